@@ -83,7 +83,13 @@ def test_synchronise_and_windows(tmp_path):
     assert (s.frame_index[::2] >= 0).all() and (s.frame_index[1::2] == -1).all()
     ws = make_windows(s, obs=10, pred=20, stride=5)
     assert len(ws) == 4  # starts 0, 5, 10, 15 need 31 frames of 50
-    np.testing.assert_allclose(ws.H[0, :, 0], 0.1, atol=1e-9)  # 1 m/s at 10 Hz
+    np.testing.assert_allclose(np.hypot(ws.H[0, :, 0], ws.H[0, :, 1]), 0.1, atol=1e-9)  # 1 m/s
+    # (Δx, Δy) are in the last observed pose's frame: the walk is along x, the head turned by
+    # 0.01 rad per frame, so the displacement points to −yaw_last.
+    yaw_last = s.pose[ws.start[0] + 9, 3]
+    np.testing.assert_allclose(
+        ws.H[0, -1, :2], 0.1 * np.array([np.cos(yaw_last), -np.sin(yaw_last)]), atol=1e-9
+    )
     np.testing.assert_allclose(ws.H[0, :, 2], 0.01, atol=1e-9)
     # Targets are in the last observed pose's frame: almost straight ahead.
     assert ws.target[0, -1, 0] == pytest.approx(2.0, abs=0.05) and abs(ws.target[0, -1, 1]) < 0.25

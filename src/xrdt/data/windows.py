@@ -1,8 +1,10 @@
 """Windows of T_obs observed + T_pred predicted frames with ATLAS's four modalities.
 
 Per window (paper Sec. IV-C):
-* H (T_obs, 3): ego-displacement (Δx, Δy, Δθ) between consecutive frames of the headset pose, in
-  the world frame (Δθ wrapped), the first one from the frame before the window;
+* H (T_obs, 3): ego-displacement (Δx, Δy, Δθ) between consecutive frames of the headset pose,
+  (Δx, Δy) rotated into the heading frame of the last observed pose (the frame of the target, so
+  the model never needs the absolute yaw), Δθ wrapped; the first one from the frame before the
+  window;
 * P (T_obs, max_people, 17, 2) keypoints of people in view, with mask (T_obs, max_people);
 * C (T_obs,) indices of the segmentation frames (the scene autoencoder that compresses them belongs
   to the ATLAS model); −1 where none was matched;
@@ -53,6 +55,8 @@ def make_windows(
         o = slice(a + 1, a + 1 + obs)  # observed frames
         dxy = xy[a + 1 : a + 1 + obs] - xy[a : a + obs]
         dth = wrap(yaw[a + 1 : a + 1 + obs] - yaw[a : a + obs])
+        c0, s0 = np.cos(yaw[o.stop - 1]), np.sin(yaw[o.stop - 1])
+        dxy = np.stack([c0 * dxy[:, 0] + s0 * dxy[:, 1], -s0 * dxy[:, 0] + c0 * dxy[:, 1]], 1)
         out["H"].append(np.concatenate([dxy, dth[:, None]], 1))
         P = np.zeros((obs, max_people, 17, 2))
         Pm = np.zeros((obs, max_people), bool)
@@ -92,7 +96,8 @@ def make_windows(
 
 @dataclass
 class Normaliser:
-    """Per-feature mean/std of H, G and target, fitted on the training windows only."""
+    """Per-feature mean/std of H, P (keypoint pixels), G and target, fitted on the training
+    windows only."""
 
     mean: dict[str, np.ndarray]
     std: dict[str, np.ndarray]
@@ -105,6 +110,9 @@ class Normaliser:
         for k in ("H", "target"):
             x = getattr(train, k).reshape(-1, 3)
             mean[k], std[k] = x.mean(0), np.maximum(x.std(0), 1e-6)
+        kp = train.P[train.P_mask]  # (n, K, 2): per keypoint (or feature) statistics
+        mean["P"] = kp.mean(0) if len(kp) else np.zeros(train.P.shape[-2:])
+        std["P"] = np.maximum(kp.std(0), 1e-6) if len(kp) else np.ones(train.P.shape[-2:])
         g = train.G[train.G_mask]
         mean["G"] = g.mean(0) if len(g) else np.zeros(2)
         std["G"] = np.maximum(g.std(0), 1e-6) if len(g) else np.ones(2)
@@ -112,3 +120,21 @@ class Normaliser:
 
     def apply(self, key: str, x: np.ndarray) -> np.ndarray:
         return (x - self.mean[key]) / self.std[key]
+
+    def invert(self, key: str, x: np.ndarray) -> np.ndarray:
+        return x * self.std[key] + self.mean[key]
+
+    def to_json(self) -> dict[str, dict[str, list[float]]]:
+        return {
+            "mean": {k: np.asarray(v).tolist() for k, v in self.mean.items()},
+            "std": {k: np.asarray(v).tolist() for k, v in self.std.items()},
+        }
+
+    @staticmethod
+    def from_json(data: dict[str, dict[str, list[float]]]) -> Normaliser:
+        try:
+            mean = {k: np.asarray(v, dtype=np.float64) for k, v in data["mean"].items()}
+            std = {k: np.asarray(v, dtype=np.float64) for k, v in data["std"].items()}
+        except (KeyError, AttributeError, TypeError) as exc:
+            raise ValueError(f"malformed normalisation statistics: {exc}") from exc
+        return Normaliser(mean, std)

@@ -1,0 +1,480 @@
+"""ATLAS: Attention-based Trajectory Learning with Anticipatory Sensing (paper Sec. IV-C).
+
+Inputs over T_obs frames (B = batch of people, shapes per item):
+* H (B, T_obs, 3) ego-displacement (Δx, Δy, Δθ), normalised;
+* P (B, T_obs, M, F_p) per-person features of the people in view (17 COCO keypoints × (u, v),
+  normalised; on ETH/UCY the neighbours' relative positions), with P_mask (B, T_obs, M);
+* C (B, T_obs, F_c) scene codes from `SceneAutoencoder`, with C_mask (B, T_obs) for dropped frames;
+* G (B, T_obs, 2) gaze fixation (u, v), normalised, with G_mask (B, T_obs) (blinks, dropouts).
+
+Each stream: linear embedding to d, sinusoidal positional encoding, a Pre-LN Transformer encoder
+→ E_m (B, T_obs, d). People are embedded one by one and mean-pooled over the valid ones per
+frame; a frame with nobody in view, or a dropped scene frame, gets a learned "empty" token (it
+still says something: the way ahead is clear). Fusion E = CXA(CXA(E_H, E_P), E_C), each a
+residual cross-attention. Gaze: TGXA, E += softmax(QKᵀ/√d_k + B)V with Q from E, K, V from E_G,
+B (heads, T_obs, T_obs) learned and initialised as a Gaussian bump of width `tgxa_width` frames
+(σ, default 3) and height `tgxa_amplitude` (logits, default 2) on the diagonal i − j = Δ
+(`tgxa_lag`, default 10 frames = 1 s at 10 Hz): the fused frame i first attends to the gaze Δ
+frames before it. Invalid gaze frames are masked out of the keys. With `gaze_fusion="cxa"` the
+same block runs without B (the paper's "+G (CXA)" row).
+
+Decoder: a Pre-LN Transformer decoder (causal self-attention, cross-attention to E, feed-forward)
+generating T_pred frames of (x, y, θ) autoregressively — relative to the last observed pose, in its
+heading frame, normalised — from a start token at the origin; output MLP to (x, y, θ), by default
+as a change of the last step (`residual_output="velocity"`: an untrained model extrapolates the
+last observed displacement, and training learns the deviations from it). Training uses
+teacher forcing (`forward(batch, target)`); inference (`generate`) feeds back its own outputs and
+can reuse each layer's keys/values (KV cache) instead of recomputing the prefix.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import torch
+import torch.nn.functional as F
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+from torch import Tensor, nn
+
+_NEG = -1e9  # finite "minus infinity": fully masked rows stay NaN-free (their output is zeroed)
+
+
+class ATLASConfig(BaseModel):
+    """Model sizes (paper defaults) and modality switches."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    d_model: int = Field(512, ge=8, description="embedding size d (paper: 512)")
+    heads: int = Field(8, ge=1, description="attention heads (paper: 8, so d_k = 64)")
+    encoder_layers: int = Field(3, ge=1, description="layers per modality encoder (paper: 3)")
+    decoder_layers: int = Field(3, ge=1, description="decoder layers (paper: 3)")
+    ff_mult: int = Field(4, ge=1, description="feed-forward width / d (not given; ours 4)")
+    dropout: float = Field(0.1, ge=0, lt=1, description="dropout (not given; ours 0.1)")
+    obs: int = Field(20, ge=2, description="T_obs observed frames (paper: 20 at 10 Hz)")
+    pred: int = Field(40, ge=1, description="T_pred predicted frames (paper: 40 at 10 Hz)")
+    dt: float = Field(0.1, gt=0, description="frame period, s")
+    use_social: bool = Field(True, description="P stream")
+    use_scene: bool = Field(True, description="C stream")
+    use_gaze: bool = Field(True, description="G stream")
+    gaze_fusion: Literal["tgxa", "cxa"] = Field("tgxa", description="TGXA or plain CXA")
+    ego_features: int = Field(3, ge=1)
+    person_features: int = Field(34, ge=1, description="17 keypoints × (u, v)")
+    scene_features: int = Field(32, ge=1, description="scene autoencoder code size")
+    gaze_features: int = Field(2, ge=1)
+    output_features: int = Field(3, ge=2, description="(x, y, θ)")
+    tgxa_lag: float = Field(10.0, ge=0, description="Δ, frames (paper: ≈ 10)")
+    tgxa_width: float = Field(3.0, gt=0, description="σ of the initial Gaussian bias, frames")
+    tgxa_amplitude: float = Field(2.0, ge=0, description="peak of the initial bias, logits")
+    residual_output: Literal["velocity", "position", "none"] = Field(
+        "velocity",
+        description="what the output MLP predicts (ours): velocity — the change of the step, "
+        "ĥ_t = 2ĥ_{t−1} − ĥ_{t−2} + MLP (with ĥ_{−1} the pose before the last observed one, so an "
+        "untrained model extrapolates the last displacement and training learns the deviations); "
+        "position — ĥ_t = ĥ_{t−1} + MLP; none — ĥ_t = MLP",
+    )
+
+    @model_validator(mode="after")
+    def _heads_divide(self) -> ATLASConfig:
+        if self.d_model % self.heads:
+            raise ValueError(f"d_model {self.d_model} is not divisible by heads {self.heads}")
+        return self
+
+
+ABLATIONS: dict[str, dict[str, object]] = {
+    "H": {"use_social": False, "use_scene": False, "use_gaze": False},
+    "H+P": {"use_social": True, "use_scene": False, "use_gaze": False},
+    "H+P+C": {"use_social": True, "use_scene": True, "use_gaze": False},
+    "H+P+C+G (CXA)": {
+        "use_social": True,
+        "use_scene": True,
+        "use_gaze": True,
+        "gaze_fusion": "cxa",
+    },
+    "ATLAS (TGXA)": {
+        "use_social": True,
+        "use_scene": True,
+        "use_gaze": True,
+        "gaze_fusion": "tgxa",
+    },
+}
+
+
+def ablation_config(name: str, **overrides: object) -> ATLASConfig:
+    """One of the paper's five ablation rows (`ABLATIONS`), with size overrides (e.g. d_model)."""
+    if name not in ABLATIONS:
+        raise ValueError(f"unknown ablation {name!r}; choose from {', '.join(ABLATIONS)}")
+    return ATLASConfig(**{**ABLATIONS[name], **overrides})
+
+
+def sinusoidal_encoding(length: int, d: int) -> Tensor:
+    """(length, d) sinusoidal positional encoding (Vaswani et al. 2017)."""
+    pos = torch.arange(length, dtype=torch.float32)[:, None]
+    div = torch.exp(torch.arange(0, d, 2, dtype=torch.float32) * (-math.log(10000.0) / d))
+    pe = torch.zeros(length, d)
+    pe[:, 0::2] = torch.sin(pos * div)
+    pe[:, 1::2] = torch.cos(pos * div)[:, : d // 2]
+    return pe
+
+
+def tgxa_bias_init(heads: int, length: int, lag: float, width: float, amplitude: float) -> Tensor:
+    """(heads, length, length) bias: amplitude · exp(−((i − j) − lag)² / (2 width²))."""
+    i = torch.arange(length, dtype=torch.float32)[:, None]
+    j = torch.arange(length, dtype=torch.float32)[None, :]
+    b = amplitude * torch.exp(-(((i - j) - lag) ** 2) / (2 * width**2))
+    return b.expand(heads, length, length).clone()
+
+
+def _safe_padding(pad: Tensor | None) -> tuple[Tensor | None, Tensor | None]:
+    """Key padding mask (True = ignore) with fully padded rows unmasked, and the rows' validity."""
+    if pad is None:
+        return None, None
+    any_valid = (~pad).any(-1)
+    return pad & any_valid[:, None], any_valid
+
+
+class ModalityEncoder(nn.Module):
+    """Positional encoding + Pre-LN Transformer encoder over already embedded tokens (B, T, d)."""
+
+    def __init__(self, cfg: ATLASConfig) -> None:
+        super().__init__()
+        layer = nn.TransformerEncoderLayer(
+            cfg.d_model,
+            cfg.heads,
+            cfg.ff_mult * cfg.d_model,
+            cfg.dropout,
+            activation="gelu",
+            batch_first=True,
+            norm_first=True,
+        )
+        self.encoder = nn.TransformerEncoder(
+            layer, cfg.encoder_layers, norm=nn.LayerNorm(cfg.d_model), enable_nested_tensor=False
+        )
+        self.register_buffer("pe", sinusoidal_encoding(cfg.obs, cfg.d_model), persistent=False)
+
+    def forward(self, tokens: Tensor, pad: Tensor | None = None) -> Tensor:
+        pad, _ = _safe_padding(pad)
+        return self.encoder(tokens + self.pe[: tokens.shape[1]], src_key_padding_mask=pad)
+
+
+class Attention(nn.Module):
+    """Multi-head attention with separate projections (quantisable nn.Linear), an optional
+    additive bias per head, key padding and a key/value cache for incremental decoding."""
+
+    def __init__(self, d: int, heads: int, dropout: float) -> None:
+        super().__init__()
+        self.h, self.dk = heads, d // heads
+        self.q, self.k, self.v, self.o = (nn.Linear(d, d) for _ in range(4))
+        self.dropout = dropout
+
+    def split(self, x: Tensor) -> Tensor:
+        B, T, _ = x.shape
+        return x.view(B, T, self.h, self.dk).transpose(1, 2)  # (B, h, T, dk)
+
+    def keys_values(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        return self.split(self.k(x)), self.split(self.v(x))
+
+    def attend(
+        self,
+        x: Tensor,
+        k: Tensor,
+        v: Tensor,
+        *,
+        bias: Tensor | None = None,
+        pad: Tensor | None = None,
+        causal: bool = False,
+    ) -> Tensor:
+        """x (B, T, d) queries against k, v (B, h, S, dk); bias (h, T, S); pad (B, S)."""
+        q = self.split(self.q(x))
+        mask = None
+        if bias is not None or pad is not None:
+            B, T, S = x.shape[0], x.shape[1], k.shape[2]
+            mask = torch.zeros(B, 1, T, S, dtype=q.dtype, device=q.device)
+            if bias is not None:
+                mask = mask + bias[None]
+            if pad is not None:
+                mask = mask.masked_fill(pad[:, None, None, :], _NEG)
+        p = self.dropout if self.training else 0.0
+        out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p, is_causal=causal)
+        B, _, T, _ = out.shape
+        return self.o(out.transpose(1, 2).reshape(B, T, self.h * self.dk))
+
+
+class CrossAttentionFusion(nn.Module):
+    """E + Attn(LN(E), LN(M)): CXA, or TGXA with a learned (heads, T, T) temporal bias."""
+
+    def __init__(self, cfg: ATLASConfig, temporal_bias: bool = False) -> None:
+        super().__init__()
+        d = cfg.d_model
+        self.nq, self.nkv = nn.LayerNorm(d), nn.LayerNorm(d)
+        self.attn = Attention(d, cfg.heads, cfg.dropout)
+        self.drop = nn.Dropout(cfg.dropout)
+        self.bias = (
+            nn.Parameter(
+                tgxa_bias_init(cfg.heads, cfg.obs, cfg.tgxa_lag, cfg.tgxa_width, cfg.tgxa_amplitude)
+            )
+            if temporal_bias
+            else None
+        )
+
+    def forward(self, E: Tensor, M: Tensor, pad: Tensor | None = None) -> Tensor:
+        pad, any_valid = _safe_padding(pad)
+        k, v = self.attn.keys_values(self.nkv(M))
+        bias = None if self.bias is None else self.bias[:, : E.shape[1], : M.shape[1]]
+        out = self.attn.attend(self.nq(E), k, v, bias=bias, pad=pad)
+        if any_valid is not None:  # nothing to attend to: leave E unchanged
+            out = out * any_valid[:, None, None].to(out.dtype)
+        return E + self.drop(out)
+
+
+class DecoderLayer(nn.Module):
+    """Pre-LN decoder layer. Hand-written because nn.TransformerDecoder has no incremental
+    (KV-cached) decoding."""
+
+    def __init__(self, cfg: ATLASConfig) -> None:
+        super().__init__()
+        d = cfg.d_model
+        self.n1, self.n2, self.n3 = nn.LayerNorm(d), nn.LayerNorm(d), nn.LayerNorm(d)
+        self.self_attn = Attention(d, cfg.heads, cfg.dropout)
+        self.cross_attn = Attention(d, cfg.heads, cfg.dropout)
+        self.ff = nn.Sequential(
+            nn.Linear(d, cfg.ff_mult * d),
+            nn.GELU(),
+            nn.Dropout(cfg.dropout),
+            nn.Linear(cfg.ff_mult * d, d),
+        )
+        self.drop = nn.Dropout(cfg.dropout)
+
+    def forward(
+        self,
+        x: Tensor,
+        memory_kv: tuple[Tensor, Tensor],
+        cache: dict[str, Tensor] | None = None,
+    ) -> Tensor:
+        """x (B, L, d): the whole prefix (cache None, causal) or the newest token(s) (cache)."""
+        h = self.n1(x)
+        k, v = self.self_attn.keys_values(h)
+        if cache is not None:
+            if "k" in cache:
+                k = torch.cat([cache["k"], k], 2)
+                v = torch.cat([cache["v"], v], 2)
+            cache["k"], cache["v"] = k, v
+            causal = x.shape[1] > 1 and k.shape[2] == x.shape[1]
+        else:
+            causal = True
+        x = x + self.drop(self.self_attn.attend(h, k, v, causal=causal))
+        x = x + self.drop(self.cross_attn.attend(self.n2(x), *memory_kv))
+        return x + self.drop(self.ff(self.n3(x)))
+
+
+class ATLAS(nn.Module):
+    """The ATLAS model (see the module docstring). Batch dict keys: H, P, P_mask, C, C_mask, G,
+    G_mask (unused streams may be absent)."""
+
+    def __init__(self, cfg: ATLASConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        d = cfg.d_model
+        self.embed_h = nn.Linear(cfg.ego_features, d)
+        self.enc_h = ModalityEncoder(cfg)
+        if cfg.use_social:
+            self.embed_p = nn.Linear(cfg.person_features, d)
+            self.empty_p = nn.Parameter(torch.zeros(d))
+            self.enc_p = ModalityEncoder(cfg)
+            self.fuse_p = CrossAttentionFusion(cfg)
+        if cfg.use_scene:
+            self.embed_c = nn.Linear(cfg.scene_features, d)
+            self.empty_c = nn.Parameter(torch.zeros(d))
+            self.enc_c = ModalityEncoder(cfg)
+            self.fuse_c = CrossAttentionFusion(cfg)
+        if cfg.use_gaze:
+            self.embed_g = nn.Linear(cfg.gaze_features, d)
+            self.enc_g = ModalityEncoder(cfg)
+            self.fuse_g = CrossAttentionFusion(cfg, temporal_bias=cfg.gaze_fusion == "tgxa")
+        self.memory_norm = nn.LayerNorm(d)
+        self.embed_out = nn.Linear(cfg.output_features, d)
+        self.decoder = nn.ModuleList(DecoderLayer(cfg) for _ in range(cfg.decoder_layers))
+        self.final_norm = nn.LayerNorm(d)
+        self.head = nn.Sequential(nn.Linear(d, d), nn.GELU(), nn.Linear(d, cfg.output_features))
+        if cfg.residual_output != "none":  # start as the residual's prior (see the config)
+            nn.init.zeros_(self.head[-1].weight)
+            nn.init.zeros_(self.head[-1].bias)
+        self.register_buffer("pe_dec", sinusoidal_encoding(cfg.pred, d), persistent=False)
+        # The decoder starts from the last observed pose, the origin of the target frame; the
+        # statistics that map it (and the last displacement) to normalised units are buffers set
+        # from the training split.
+        f = cfg.output_features
+        self.register_buffer("target_mean", torch.zeros(f))
+        self.register_buffer("target_std", torch.ones(f))
+        self.register_buffer("ego_mean", torch.zeros(cfg.ego_features))
+        self.register_buffer("ego_std", torch.ones(cfg.ego_features))
+
+    def set_normalisation(
+        self, target_mean: Tensor, target_std: Tensor, ego_mean: Tensor, ego_std: Tensor
+    ) -> None:
+        """The training split's statistics of the target and of H (normalised = (x − μ)/σ)."""
+        for name, v in (
+            ("target_mean", target_mean),
+            ("target_std", target_std),
+            ("ego_mean", ego_mean),
+            ("ego_std", ego_std),
+        ):
+            getattr(self, name).copy_(torch.as_tensor(v, dtype=torch.float32))
+
+    @property
+    def start(self) -> Tensor:
+        """(F,) the origin in normalised units."""
+        return -self.target_mean / self.target_std
+
+    def _before_start(self, batch: dict[str, Tensor]) -> Tensor:
+        """(B, 1, F) the pose one frame before the last observed one, normalised: minus the last
+        displacement (H is in the last pose's frame)."""
+        f = min(self.cfg.output_features, self.cfg.ego_features)
+        d = batch["H"][:, -1, :f] * self.ego_std[:f] + self.ego_mean[:f]
+        prev = torch.zeros(d.shape[0], self.cfg.output_features, dtype=d.dtype, device=d.device)
+        prev[:, :f] = -d
+        return ((prev - self.target_mean) / self.target_std)[:, None]
+
+    # ------------------------------------------------------------------ encoder
+    def encode(self, batch: dict[str, Tensor]) -> Tensor:
+        """Fused memory E (B, T_obs, d)."""
+        cfg = self.cfg
+        E = self.enc_h(self.embed_h(batch["H"]))
+        if cfg.use_social:
+            m = batch["P_mask"].to(E.dtype)  # (B, T, M)
+            per = self.embed_p(batch["P"])  # (B, T, M, d)
+            n = m.sum(-1, keepdim=True)
+            pooled = (per * m[..., None]).sum(2) / n.clamp(min=1)
+            tok = torch.where(n > 0, pooled, self.empty_p.expand_as(pooled))
+            E = self.fuse_p(E, self.enc_p(tok))
+        if cfg.use_scene:
+            ok = batch["C_mask"][..., None]
+            emb = self.embed_c(batch["C"])
+            tok = torch.where(ok, emb, self.empty_c.expand_as(emb))
+            E = self.fuse_c(E, self.enc_c(tok))
+        if cfg.use_gaze:
+            pad = ~batch["G_mask"]
+            E = self.fuse_g(E, self.enc_g(self.embed_g(batch["G"]), pad), pad)
+        return self.memory_norm(E)
+
+    def _memory_kv(self, E: Tensor) -> list[tuple[Tensor, Tensor]]:
+        return [layer.cross_attn.keys_values(E) for layer in self.decoder]
+
+    def _decode(
+        self,
+        tokens: Tensor,
+        before: Tensor,
+        mem: list[tuple[Tensor, Tensor]],
+        offset: int,
+        caches: list[dict[str, Tensor]] | None,
+    ) -> Tensor:
+        """tokens (B, L, F): the frames before the ones predicted; before (B, L, F): the frame
+        before each token."""
+        x = self.embed_out(tokens) + self.pe_dec[offset : offset + tokens.shape[1]]
+        for i, layer in enumerate(self.decoder):
+            x = layer(x, mem[i], None if caches is None else caches[i])
+        y = self.head(self.final_norm(x))
+        if self.cfg.residual_output == "velocity":
+            return 2 * tokens - before + y
+        if self.cfg.residual_output == "position":
+            return tokens + y
+        return y
+
+    # ------------------------------------------------------------------ entry points
+    def forward(self, batch: dict[str, Tensor], target: Tensor) -> Tensor:
+        """Teacher-forced prediction (B, T_pred, 3) of the normalised target (B, T_pred, 3)."""
+        E = self.encode(batch)
+        start = self.start.expand(target.shape[0], 1, -1)
+        tokens = torch.cat([start, target[:, :-1]], 1)
+        before = torch.cat([self._before_start(batch), tokens[:, :-1]], 1)
+        return self._decode(tokens, before, self._memory_kv(E), 0, None)
+
+    @torch.no_grad()
+    def generate(
+        self, batch: dict[str, Tensor], steps: int | None = None, use_cache: bool = True
+    ) -> Tensor:
+        """Autoregressive prediction (B, steps, 3), normalised (steps ≤ T_pred)."""
+        return self.rollout(batch, steps, use_cache)
+
+    def rollout(
+        self, batch: dict[str, Tensor], steps: int | None = None, use_cache: bool = True
+    ) -> Tensor:
+        """`generate` with autograd (free-running training: the decoder is fed its own outputs,
+        so training sees the inputs inference will see)."""
+        steps = self.cfg.pred if steps is None else steps
+        if not 1 <= steps <= self.cfg.pred:
+            raise ValueError(f"steps must be in 1..{self.cfg.pred}, got {steps}")
+        E = self.encode(batch)
+        mem = self._memory_kv(E)
+        B = E.shape[0]
+        tokens = self.start.expand(B, 1, -1)
+        prior = self._before_start(batch)
+        outs = []
+        caches: list[dict[str, Tensor]] | None = [{} for _ in self.decoder] if use_cache else None
+        for t in range(steps):
+            if use_cache:
+                bef = prior if t == 0 else tokens[:, -2:-1]
+                y = self._decode(tokens[:, -1:], bef, mem, t, caches)[:, -1:]
+            else:
+                before = torch.cat([prior, tokens[:, :-1]], 1)
+                y = self._decode(tokens, before, mem, 0, None)[:, -1:]
+            outs.append(y)
+            tokens = torch.cat([tokens, y], 1)
+        return torch.cat(outs, 1)
+
+
+class SceneAutoencoder(nn.Module):
+    """Convolutional autoencoder of one-hot segmentation maps (classes, height, width) → code.
+
+    Three stride-2 convolutions (16, 32, 64 channels) and a linear layer to `code` features; the
+    decoder mirrors it with transposed convolutions to per-pixel class logits. Maps of another
+    size are resized (nearest) to (height, width), which must be multiples of 8.
+    """
+
+    def __init__(self, classes: int = 6, height: int = 48, width: int = 64, code: int = 32):
+        super().__init__()
+        if height % 8 or width % 8:
+            raise ValueError(f"height and width must be multiples of 8, got {height}×{width}")
+        self.classes, self.height, self.width, self.code = classes, height, width, code
+        flat = 64 * (height // 8) * (width // 8)
+        self.enc = nn.Sequential(
+            nn.Conv2d(classes, 16, 3, 2, 1),
+            nn.ReLU(),
+            nn.Conv2d(16, 32, 3, 2, 1),
+            nn.ReLU(),
+            nn.Conv2d(32, 64, 3, 2, 1),
+            nn.ReLU(),
+            nn.Flatten(),
+            nn.Linear(flat, code),
+        )
+        self.dec_in = nn.Linear(code, flat)
+        self.dec = nn.Sequential(
+            nn.ReLU(),
+            nn.ConvTranspose2d(64, 32, 4, 2, 1),
+            nn.ReLU(),
+            nn.ConvTranspose2d(32, 16, 4, 2, 1),
+            nn.ReLU(),
+            nn.ConvTranspose2d(16, classes, 4, 2, 1),
+        )
+
+    def one_hot(self, seg: Tensor) -> Tensor:
+        """(N, H, W) integer class map → (N, classes, height, width) float."""
+        seg = seg.long()
+        if seg.ndim != 3:
+            raise ValueError(f"segmentation must be (N, H, W), got {tuple(seg.shape)}")
+        if int(seg.max()) >= self.classes or int(seg.min()) < 0:
+            raise ValueError(f"segmentation classes must be in 0..{self.classes - 1}")
+        x = F.one_hot(seg, self.classes).permute(0, 3, 1, 2).float()
+        if x.shape[-2:] != (self.height, self.width):
+            x = F.interpolate(x, size=(self.height, self.width), mode="nearest")
+        return x
+
+    def encode(self, seg: Tensor) -> Tensor:
+        """(N, H, W) class map → (N, code)."""
+        return self.enc(self.one_hot(seg))
+
+    def forward(self, seg: Tensor) -> Tensor:
+        """Class logits (N, classes, height, width)."""
+        z = self.encode(seg)
+        h = self.dec_in(z).view(-1, 64, self.height // 8, self.width // 8)
+        return self.dec(h)
