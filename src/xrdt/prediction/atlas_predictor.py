@@ -1,0 +1,216 @@
+"""`ATLASPredictor`: a trained ATLAS run behind the `Predictor` interface used by the planner.
+
+Each tracked person wears a headset (or is observed by one) and gives, per frame, an
+`EgoObservation`: the headset pose and, when available, the gaze point, the keypoints of the
+people in view and the segmentation map. The predictor keeps the last T_obs + 1 frames per track
+and, for every track with a full history, runs ATLAS on all of them in one batch. The predicted
+(x, y) in the last pose's heading frame are rotated back to the world, and Σ_h(t) (measured on the
+validation split, same frame) is rotated with them: Σ_world = R Σ_h Rᵀ.
+
+Tracks observed by position only (`observe(stamp, positions)` without `ego`) get a pose whose
+yaw is their walking direction and no P, C or G (the masks say "missing"). Tracks younger than
+T_obs + 1 frames are extrapolated at constant velocity with the same Σ_h(t) until their history
+fills up.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from xrdt.data.sync import wrap
+from xrdt.prediction.atlas_train import Run, load_run
+from xrdt.types import Prediction
+
+
+@dataclass
+class EgoObservation:
+    """One person's headset frame.
+
+    pose (3,) x, y (m), yaw (rad) in the world; gaze (2,) pixels or None (blink, dropout);
+    keypoints (M, 17, 2) pixels of the people in view or None; segmentation (H, W) uint8 class
+    map or None (frame dropped).
+    """
+
+    pose: np.ndarray
+    gaze: np.ndarray | None = None
+    keypoints: np.ndarray | None = None
+    segmentation: np.ndarray | None = None
+
+
+@dataclass
+class _Frame:
+    stamp: float
+    pose: np.ndarray  # (3,)
+    gaze: np.ndarray | None
+    keypoints: np.ndarray | None  # (M, 17, 2)
+    code: np.ndarray | None  # (F_c,)
+
+
+class ATLASPredictor:
+    """Implements `Predictor` with a trained ATLAS run (see the module docstring)."""
+
+    def __init__(self, run: Run, device: str = "cpu", max_age: float = 1.0) -> None:
+        self.run = run
+        self.device = device
+        self.max_age = max_age
+        self.cfg = run.config.model
+        if self.cfg.use_social and self.cfg.person_features != 34:
+            raise ValueError(
+                "this run's social stream is not 17 keypoints per person (an ETH/UCY run?); "
+                "ATLASPredictor needs a run trained on egocentric sessions"
+            )
+        self.max_people = run.config.max_people
+        self.tracks: dict[int, deque[_Frame]] = {}
+        self.stamp = 0.0
+        run.model.to(device).eval()
+
+    @classmethod
+    def load(cls, run: str | Path, device: str = "cpu", max_age: float = 1.0) -> ATLASPredictor:
+        return cls(load_run(run, device), device, max_age)
+
+    def reset(self) -> None:
+        self.tracks.clear()
+
+    def track_ids(self) -> list[int]:
+        return list(self.tracks)
+
+    # ------------------------------------------------------------------ observations
+    def observe(
+        self,
+        stamp: float,
+        positions: Mapping[int, np.ndarray],
+        ego: Mapping[int, EgoObservation] | None = None,
+    ) -> None:
+        """positions: track id → (2,) m; ego (optional): track id → that person's headset frame
+        (its pose wins over the position)."""
+        if not np.isfinite(stamp):
+            raise ValueError(f"stamp must be finite, got {stamp}")
+        ego = ego or {}
+        ids = list(dict.fromkeys([*positions, *ego]))
+        segs = {t: e.segmentation for t, e in ego.items() if e.segmentation is not None}
+        codes = self._codes(segs)
+        for tid in ids:
+            if tid in ego:
+                e = ego[tid]
+                pose = np.asarray(e.pose, dtype=np.float64)
+                if pose.shape != (3,) or not np.isfinite(pose).all():
+                    raise ValueError(f"pose of track {tid} must be a finite (3,) array")
+                gaze = None if e.gaze is None else np.asarray(e.gaze, dtype=np.float64)
+                kp = None if e.keypoints is None else np.asarray(e.keypoints, dtype=np.float64)
+                if kp is not None and (kp.ndim != 3 or kp.shape[1:] != (17, 2)):
+                    raise ValueError(f"keypoints of track {tid} must be (M, 17, 2), got {kp.shape}")
+                frame = _Frame(float(stamp), pose, gaze, kp, codes.get(tid))
+            else:
+                p = np.asarray(positions[tid], dtype=np.float64)
+                if p.shape != (2,) or not np.isfinite(p).all():
+                    raise ValueError(f"position of track {tid} must be a finite (2,) array")
+                frame = _Frame(
+                    float(stamp), np.array([*p, self._walk_yaw(tid, p)]), None, None, None
+                )
+            hist = self.tracks.setdefault(tid, deque(maxlen=self.cfg.obs + 1))
+            if hist and stamp < hist[-1].stamp:
+                raise ValueError(f"observation at {stamp} s is older than track {tid}'s last")
+            hist.append(frame)
+        self.stamp = float(stamp)
+        for tid in [t for t, h in self.tracks.items() if stamp - h[-1].stamp > self.max_age]:
+            del self.tracks[tid]
+
+    def _walk_yaw(self, tid: int, p: np.ndarray) -> float:
+        hist = self.tracks.get(tid)
+        if not hist:
+            return 0.0
+        d = p - hist[-1].pose[:2]
+        return (
+            float(np.arctan2(d[1], d[0])) if np.linalg.norm(d) > 1e-3 else float(hist[-1].pose[2])
+        )
+
+    @torch.no_grad()
+    def _codes(self, segs: Mapping[int, np.ndarray]) -> dict[int, np.ndarray]:
+        ae = self.run.autoencoder
+        if not segs or ae is None or not self.cfg.use_scene:
+            return {}
+        ids = list(segs)
+        z = ae.encode(torch.as_tensor(np.stack([segs[t] for t in ids])))
+        return {t: z[i].numpy() for i, t in enumerate(ids)}
+
+    # ------------------------------------------------------------------ prediction
+    def _inputs(self, hists: list[list[_Frame]]) -> dict[str, torch.Tensor]:
+        """Normalised model inputs for full histories (obs + 1 frames each)."""
+        norm, T, M = self.run.normaliser, self.cfg.obs, self.max_people
+        n = len(hists)
+        H = np.zeros((n, T, 3))
+        P = np.zeros((n, T, M, 17, 2))
+        Pm = np.zeros((n, T, M), bool)
+        C = np.zeros((n, T, self.cfg.scene_features), np.float32)
+        Cm = np.zeros((n, T), bool)
+        G = np.zeros((n, T, 2))
+        Gm = np.zeros((n, T), bool)
+        for i, h in enumerate(hists):
+            pose = np.stack([f.pose for f in h])  # (T + 1, 3)
+            d = np.diff(pose[:, :2], axis=0)
+            c, s = np.cos(pose[-1, 2]), np.sin(pose[-1, 2])
+            H[i, :, 0] = c * d[:, 0] + s * d[:, 1]
+            H[i, :, 1] = -s * d[:, 0] + c * d[:, 1]
+            H[i, :, 2] = wrap(np.diff(pose[:, 2]))
+            for k, f in enumerate(h[1:]):
+                if f.keypoints is not None and len(f.keypoints):
+                    m = min(M, len(f.keypoints))
+                    P[i, k, :m] = f.keypoints[:m]
+                    Pm[i, k, :m] = True
+                if f.code is not None:
+                    C[i, k], Cm[i, k] = f.code, True
+                if f.gaze is not None and np.isfinite(f.gaze).all():
+                    G[i, k], Gm[i, k] = f.gaze, True
+        P = norm.apply("P", P) * Pm[..., None, None] if "P" in norm.mean else P
+        G = norm.apply("G", G) * Gm[..., None]
+        f32, dev = torch.float32, self.device
+        return {
+            "H": torch.as_tensor(norm.apply("H", H), dtype=f32, device=dev),
+            "P": torch.as_tensor(P.reshape(n, T, M, 34), dtype=f32, device=dev),
+            "P_mask": torch.as_tensor(Pm, device=dev),
+            "C": torch.as_tensor(C, device=dev),
+            "C_mask": torch.as_tensor(Cm, device=dev),
+            "G": torch.as_tensor(G, dtype=f32, device=dev),
+            "G_mask": torch.as_tensor(Gm, device=dev),
+        }
+
+    def predict(self, horizon: int, dt: float) -> Prediction:
+        if abs(dt - self.cfg.dt) > 1e-9:
+            raise ValueError(f"this ATLAS run predicts at dt = {self.cfg.dt} s, asked for {dt} s")
+        if not 1 <= horizon <= self.cfg.pred:
+            raise ValueError(f"horizon must be in 1..{self.cfg.pred} steps, got {horizon}")
+        ids = self.track_ids()
+        if not ids:
+            return Prediction.empty(horizon)
+        sigma = self.run.sigma_h[:horizon]
+        mean = np.zeros((len(ids), horizon, 2))
+        yaws = np.zeros(len(ids))
+        full = [i for i, t in enumerate(ids) if len(self.tracks[t]) == self.cfg.obs + 1]
+        if full:
+            hists = [list(self.tracks[ids[i]]) for i in full]
+            out = self.run.model.generate(self._inputs(hists), steps=horizon)
+            rel = self.run.normaliser.invert("target", out.cpu().numpy().astype(np.float64))
+            for j, i in enumerate(full):
+                x, y, th = hists[j][-1].pose
+                c, s = np.cos(th), np.sin(th)
+                mean[i, :, 0] = x + c * rel[j, :, 0] - s * rel[j, :, 1]
+                mean[i, :, 1] = y + s * rel[j, :, 0] + c * rel[j, :, 1]
+                yaws[i] = th
+        for i, t in enumerate(ids):  # warm-up: constant velocity
+            if i in full:
+                continue
+            h = self.tracks[t]
+            p = h[-1].pose[:2]
+            v = (p - h[0].pose[:2]) / max(h[-1].stamp - h[0].stamp, 1e-9) if len(h) > 1 else 0 * p
+            mean[i] = p + v * dt * np.arange(1, horizon + 1)[:, None]
+            yaws[i] = h[-1].pose[2]
+        c, s = np.cos(yaws), np.sin(yaws)
+        R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (n, 2, 2)
+        cov = np.einsum("nij,tjk,nlk->ntil", R, sigma, R)
+        return Prediction(mean=mean, cov=cov)
