@@ -12,11 +12,12 @@ drawn from the trial seed). Methods and their predictors:
 | ha-mppi-xr   | HAMPPI, people plan-aware      | the same                                         |
 
 (The paper gives the baselines a Kalman filter with constant-velocity predictions; HA-MPPI uses
-ATLAS, which a later issue plugs in — until then the Kalman mean with the residual covariance
-of that predictor, measured on simulated walks of the same scenario with seeds disjoint from the
-trials.) All MPPI planners share MPPIConfig's costs and the Husky limits; SH-MPC uses the same
-cost weights and limits. DRA-MPPI runs with its authors' K = 400 and, for this CPU's budget,
-4000 Monte Carlo points per step instead of 20 000.
+ATLAS: `predictor="atlas"` with a trained run gives HA-MPPI an `ATLASPredictor` fed by each
+pedestrian's simulated headset (`sim/egocentric.py`); the default `kf` gives it the Kalman
+mean with the residual covariance of that predictor, measured on simulated walks of the same
+scenario with seeds disjoint from the trials.) All MPPI planners share MPPIConfig's costs and
+the Husky limits; SH-MPC uses the same cost weights and limits. DRA-MPPI runs with its authors'
+K = 400 and, for this CPU's budget, 4000 Monte Carlo points per step instead of 20 000.
 """
 
 from __future__ import annotations
@@ -59,6 +60,8 @@ class Job:
     human_model: str = "social_force"
     samples: int = 1024
     keep_trajectory: bool = False
+    predictor: str = "kf"  # HA-MPPI's predictor: kf (Kalman + measured Σ_h) or atlas
+    atlas_run: str | None = None
 
 
 def _planner(method: str, world: Any, seed: int, samples: int) -> Any:
@@ -100,8 +103,19 @@ def run_job(job: Job) -> dict[str, Any]:
     else:
         raise ValueError(f"unknown human model {job.human_model!r}; choose social_force or orca")
     predictor: Any = KalmanPredictor()
-    if job.method.startswith("ha-mppi"):
+    sensors = None
+    if job.method.startswith("ha-mppi") and job.predictor == "atlas":
+        from xrdt.prediction.atlas_predictor import ATLASPredictor
+        from xrdt.sim.egocentric import EgocentricRig
+
+        if job.atlas_run is None:
+            raise ValueError("--predictor atlas needs the run folder of a trained ATLAS model")
+        predictor = ATLASPredictor.load(job.atlas_run)
+        sensors = EgocentricRig(trial.world, seed=job.seed).observe
+    elif job.method.startswith("ha-mppi"):
         predictor = CalibratedPredictor(predictor, kalman_residual_covariance(job.scenario))
+    elif job.predictor not in ("kf", "atlas"):
+        raise ValueError(f"unknown predictor {job.predictor!r}; choose kf or atlas")
     planner = _planner(job.method, trial.world, job.seed, job.samples)
     t0 = time.perf_counter()
     res = run_episode(
@@ -116,6 +130,7 @@ def run_job(job: Job) -> dict[str, Any]:
         actuation_noise=(0.02, 0.05),
         observation_noise=0.03,
         seed=job.seed,
+        sensors=sensors,
     )
     goals = np.array([w.waypoints[-1] for w in trial.walkers]).reshape(-1, 2)
     row: dict[str, Any] = {
@@ -124,6 +139,7 @@ def run_job(job: Job) -> dict[str, Any]:
         "peds": job.peds,
         "seed": job.seed,
         "human_model": job.human_model,
+        "predictor": job.predictor if job.method.startswith("ha-mppi") else "kf",
         **res.metrics(goals),
         "wall_s": time.perf_counter() - t0,
     }
@@ -253,7 +269,13 @@ def write_results(out: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -
     (out / "results.json").write_text(
         json.dumps({"meta": meta, "trials": clean, "summary": summary}, indent=1, default=float)
     )
-    (out / "table.md").write_text(table_markdown(summary))
+    md = table_markdown(summary)
+    if meta.get("predictor") == "atlas":
+        md = (
+            f"HA-MPPI rows: ATLAS predictor (run `{meta.get('atlas_run')}`, fed by simulated "
+            "headsets); baselines: Kalman filter.\n\n" + md
+        )
+    (out / "table.md").write_text(md)
     return summary
 
 

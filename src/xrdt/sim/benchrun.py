@@ -35,6 +35,8 @@ def run_benchmark(
     seed: int = 0,
     animations: bool = True,
     console: Console | None = None,
+    predictor: str = "kf",
+    atlas_run: Path | None = None,
 ) -> dict[str, Any]:
     console = console or Console()
     spec = load_scenario(scenario)  # fails early on a bad name or file
@@ -46,9 +48,27 @@ def run_benchmark(
         spec.sample(0, n)  # validates the pedestrian count
     if human_model not in ("social_force", "orca"):
         raise ValueError(f"unknown human model {human_model!r}; choose social_force or orca")
+    if predictor not in ("kf", "atlas"):
+        raise ValueError(f"unknown predictor {predictor!r}; choose kf or atlas")
+    if predictor == "atlas":
+        from xrdt.prediction.atlas_train import load_run
+
+        if atlas_run is None:
+            raise ValueError("--predictor atlas needs --atlas-run RUN (a trained ATLAS run)")
+        load_run(atlas_run)  # fails early on an incomplete run
     workers = workers or default_workers()
+    run_arg = None if atlas_run is None else str(atlas_run)
     jobs = [
-        Job(m, scenario, n, seed + k, human_model, keep_trajectory=True)
+        Job(
+            m,
+            scenario,
+            n,
+            seed + k,
+            human_model,
+            keep_trajectory=True,
+            predictor=predictor,
+            atlas_run=run_arg,
+        )
         for n in peds
         for k in range(trials)
         for m in chosen
@@ -71,6 +91,8 @@ def run_benchmark(
         "trials": trials,
         "methods": chosen,
         "human_model": human_model,
+        "predictor": predictor,
+        "atlas_run": run_arg,
         "workers": workers,
         "first_seed": seed,
         "wall_time_s": wall,
@@ -100,6 +122,7 @@ def run_benchmark(
                     f"{LABELS[m]}, {scenario}, {n} ped., seed {seed}: {r['outcome']}",
                 )
             )
+    suffix = " (ATLAS)" if predictor == "atlas" else ""
     table = Table(title=f"xrdt bench — {scenario}, {trials} trials, {human_model}")
     table.add_column("peds")
     table.add_column("method")
@@ -110,7 +133,7 @@ def run_benchmark(
         for m, e in block.items():
             table.add_row(
                 pk,
-                LABELS[m],
+                LABELS[m] + (suffix if m.startswith("ha-mppi") else ""),
                 f"{e['success_rate']:.2f}/{e['collision_rate']:.2f}/{e['timeout_rate']:.2f}",
                 *[f"{e[k]['mean']:.2f} ± {e[k]['std']:.2f}" for k, _ in PAPER_METRICS],
             )

@@ -10,7 +10,9 @@ kept.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
@@ -179,6 +181,7 @@ def run_episode(
     actuation_noise: tuple[float, float] = (0.0, 0.0),
     observation_noise: float = 0.0,
     seed: int = 0,
+    sensors: Callable[[Any], Mapping[int, Any]] | None = None,
 ) -> EpisodeResult:
     """Run the planner in closed loop until the goal, a collision or `max_time` (s).
 
@@ -187,7 +190,9 @@ def run_episode(
     10 Hz is 2 s; the filter gets the same; a reactive crowd walks that pre-roll with the robot
     standing still). The world advances in `sim_dt` substeps (default: the planner's dt); the
     applied control gets Gaussian noise of std `actuation_noise` (m/s, rad/s) per planner step;
-    observed positions get std `observation_noise` (m). A collision is a robot–person centre
+    observed positions get std `observation_noise` (m). `sensors(crowd)`, when given, returns
+    each person's headset frame (e.g. `EgocentricRig.observe`), passed to the predictor as
+    `observe(t, positions, ego=...)` (ATLAS). A collision is a robot–person centre
     distance below the sum of radii, or the robot disc overlapping a static obstacle.
     """
     cfg = planner.config
@@ -213,7 +218,11 @@ def run_episode(
     def observe(t: float) -> None:
         pos = crowd.pos
         noisy = pos + rng.normal(0.0, observation_noise, pos.shape) if observation_noise else pos
-        predictor.observe(t, {j: noisy[j] for j in range(len(noisy))})
+        positions = {j: noisy[j] for j in range(len(noisy))}
+        if sensors is not None:
+            predictor.observe(t, positions, ego=sensors(crowd))  # type: ignore[call-arg]
+        else:
+            predictor.observe(t, positions)
 
     if isinstance(crowd, ScriptedPedestrians):
         crowd.time = -history

@@ -97,6 +97,11 @@ class OrcaCrowd:
     def radii(self) -> np.ndarray:
         return np.array([w.radius for w in self.walkers], dtype=np.float64)
 
+    @property
+    def wp_index(self) -> np.ndarray:
+        """(H,) index of each person's current waypoint (kept by the intent model)."""
+        return self._intent.wp_index
+
     def step(
         self,
         dt: float,

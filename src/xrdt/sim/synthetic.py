@@ -233,6 +233,57 @@ def _fixations(
     return targets, distract
 
 
+def sense(
+    cam: Camera,
+    segs: tuple[np.ndarray, np.ndarray],
+    eye: np.ndarray,
+    yaw: float,
+    fixation: np.ndarray,
+    others: np.ndarray,
+    others_motion: np.ndarray,
+    radii: np.ndarray,
+    cfg: SynthConfig,
+    rng: np.random.Generator,
+    gaze_valid: bool = True,
+) -> tuple[np.ndarray, np.ndarray, list[PersonKeypoints]]:
+    """One headset frame: gaze (u, v, valid) in pixels, segmentation (H, W) and the keypoints of
+    the people in view. eye (2,) and yaw: the wearer's head; fixation (2,) the gazed floor point;
+    others (n, 2) people, others_motion (n, 2) their displacement (for their facing); radii (n,)."""
+    # Gaze point: the fixation target projected to pixels (it may lie outside the image when the
+    # eyes lead the head); invalid during blinks / tracking dropouts.
+    rel = (fixation - eye)[None]
+    gu, gv, gdep = cam.project(rel, np.array([0.9]), yaw)
+    valid = bool(gdep[0] > 0.05) and gaze_valid
+    gaze = np.array(
+        [gu[0] + rng.normal(0, cfg.gaze_noise_px), gv[0] + rng.normal(0, cfg.gaze_noise_px), valid]
+    )
+    seg, static_d = render(cam, segs, eye, yaw, others, radii, cfg.wall_height)
+    people = []
+    for j in range(len(others)):
+        vel = others_motion[j]
+        hdg = math.atan2(vel[1], vel[0]) if np.linalg.norm(vel) > 1e-6 else 0.0
+        side = np.array([-math.sin(hdg), math.cos(hdg)])
+        pts = others[j] + _SKELETON[:, :1] * side
+        u, v, dep = cam.project(pts - eye, _SKELETON[:, 1], yaw)
+        col = np.clip(np.round(u).astype(int), 0, cfg.width - 1)
+        dist = np.linalg.norm(pts - eye, axis=1)
+        vis = (
+            (dep > 0.2)
+            & (u >= 0)
+            & (u < cfg.width)
+            & (v >= 0)
+            & (v < cfg.height)
+            & (dist < static_d[col])
+        )
+        if vis.sum() < 3:
+            continue
+        noise = rng.normal(0, cfg.keypoint_noise_px, (17, 2))
+        kp = [(float(a + n0), float(b + n1)) for a, b, (n0, n1) in zip(u, v, noise, strict=True)]
+        sc = [float(np.clip(0.9 + rng.normal(0, 0.05), 0, 1)) if ok else 0.0 for ok in vis]
+        people.append(PersonKeypoints(track_id=j + 1, keypoints=kp, scores=sc))
+    return gaze, seg, people
+
+
 def generate_session(
     path: str | Path, session_id: str, cfg: SynthConfig, seed: int
 ) -> dict[str, float]:
@@ -283,6 +334,8 @@ def generate_session(
                 jitter = rng.normal(0, 0.003)
                 pn, an = cfg.pose_noise
                 yaw = float(math.atan2(math.sin(head[k]), math.cos(head[k])))
+                if blink_left <= 0 and rng.random() < cfg.blink_rate / cfg.hz:
+                    blink_left = round(rng.uniform(0.1, 0.3) * cfg.hz)
                 w.write(
                     "/headset/pose",
                     HeadsetPose(
@@ -296,55 +349,31 @@ def generate_session(
                         roll=0.0,
                     ),
                 )
-                eye = me[k]
-                # Gaze point: the fixation target projected to pixels (it may lie outside the image
-                # when the eyes lead the head); invalid only during blinks / tracking dropouts.
-                rel = (targets[k] - eye)[None]
-                gu, gv, gdep = cam.project(rel, np.array([0.9]), yaw)
-                if blink_left <= 0 and rng.random() < cfg.blink_rate / cfg.hz:
-                    blink_left = round(rng.uniform(0.1, 0.3) * cfg.hz)
-                valid = bool(gdep[0] > 0.05) and blink_left <= 0
+                gaze, seg, people = sense(
+                    cam,
+                    segs,
+                    me[k],
+                    yaw,
+                    targets[k],
+                    others[k],
+                    others[min(k + 1, len(me) - 1)] - others[max(k - 1, 0)],
+                    radii[1:],
+                    cfg,
+                    rng,
+                    gaze_valid=blink_left <= 0,
+                )
                 blink_left -= 1
                 w.write(
                     "/headset/gaze",
                     EyeGaze(
                         stamp=t,
                         receive_stamp=t + 0.02,
-                        u=float(gu[0] + rng.normal(0, cfg.gaze_noise_px)),
-                        v=float(gv[0] + rng.normal(0, cfg.gaze_noise_px)),
-                        valid=valid,
+                        u=float(gaze[0]),
+                        v=float(gaze[1]),
+                        valid=bool(gaze[2]),
                     ),
                 )
-                seg, static_d = render(cam, segs, eye, yaw, others[k], radii[1:], cfg.wall_height)
                 w.write_frame("/headset/segmentation", Frame(t, t + 0.03, seg))
-                people = []
-                for j in range(others.shape[1]):
-                    vel = others[min(k + 1, len(me) - 1), j] - others[max(k - 1, 0), j]
-                    hdg = math.atan2(vel[1], vel[0]) if np.linalg.norm(vel) > 1e-6 else 0.0
-                    side = np.array([-math.sin(hdg), math.cos(hdg)])
-                    pts = others[k, j] + _SKELETON[:, :1] * side
-                    u, v, dep = cam.project(pts - eye, _SKELETON[:, 1], yaw)
-                    col = np.clip(np.round(u).astype(int), 0, cfg.width - 1)
-                    dist = np.linalg.norm(pts - eye, axis=1)
-                    vis = (
-                        (dep > 0.2)
-                        & (u >= 0)
-                        & (u < cfg.width)
-                        & (v >= 0)
-                        & (v < cfg.height)
-                        & (dist < static_d[col])
-                    )
-                    if vis.sum() < 3:
-                        continue
-                    noise = rng.normal(0, cfg.keypoint_noise_px, (17, 2))
-                    kp = [
-                        (float(a + n0), float(b + n1))
-                        for a, b, (n0, n1) in zip(u, v, noise, strict=True)
-                    ]
-                    sc = [
-                        float(np.clip(0.9 + rng.normal(0, 0.05), 0, 1)) if ok else 0.0 for ok in vis
-                    ]
-                    people.append(PersonKeypoints(track_id=j + 1, keypoints=kp, scores=sc))
                 w.write(
                     "/headset/keypoints",
                     Keypoints2D(stamp=t, receive_stamp=t + 0.03, people=people),
