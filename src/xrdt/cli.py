@@ -93,6 +93,10 @@ def bench(
     workers: int = typer.Option(0, help="Processes (0: one per core)."),
     seed: int = typer.Option(0, help="First trial seed."),
     animations: bool = typer.Option(True, help="Write one GIF per method."),
+    predictor: str = typer.Option(
+        "kf", help="HA-MPPI's predictor: kf (Kalman + measured Σ_h) or atlas (needs --atlas-run)."
+    ),
+    atlas_run: Path | None = typer.Option(None, help="Trained ATLAS run folder (xrdt train)."),
 ) -> None:
     """Closed-loop benchmark: every method over the same seeded trials; writes results.json,
     table.md, box plots, overlaid paths and one animation per method.
@@ -128,6 +132,8 @@ def bench(
             seed=seed,
             animations=animations,
             console=console,
+            predictor=predictor,
+            atlas_run=atlas_run,
         )
     except (ValueError, FileNotFoundError) as exc:
         console.print(f"[red]error:[/red] {exc}")
@@ -142,6 +148,15 @@ def synth(
     session_minutes: float = typer.Option(2.0, min=0.1, help="Length of each session."),
 ) -> None:
     """Synthetic egocentric sessions (pose, gaze, segmentation, keypoints) in the MCAP schema."""
+    info = _synthesise(out, hours, seed, session_minutes)
+    console.print(
+        f"{info['sessions']} sessions, {info['recorded_s'] / 3600:.2f} h recorded in "
+        f"{info['wall_s']:.1f} s: {info['realtime_factor']:.0f}× real time; splits in "
+        f"{out / 'splits.json'}"
+    )
+
+
+def _synthesise(out: Path, hours: float, seed: int, session_minutes: float) -> dict:
     import json
     import time
 
@@ -164,10 +179,173 @@ def synth(
     write_manifest(out / "splits.json", split_sessions(ids, seed=seed), seed)
     info = {"sessions": n, "recorded_s": total, "wall_s": wall, "realtime_factor": total / wall}
     (out / "synth.json").write_text(json.dumps(info, indent=2))
-    console.print(
-        f"{n} sessions, {total / 3600:.2f} h recorded in {wall:.1f} s: "
-        f"{total / wall:.0f}× real time; splits in {out / 'splits.json'}"
+    return info
+
+
+@app.command()
+def train(
+    data: Path = typer.Option(..., help="Session folder (with splits.json) or ETH/UCY tree."),
+    config: Path | None = typer.Option(None, help="Training config (YAML, TOML or JSON)."),
+    out: Path = typer.Option(Path("out/atlas"), help="Run folder (the model artifact)."),
+    resume: bool = typer.Option(False, help="Continue from OUT/checkpoint.pt."),
+    seed: int | None = typer.Option(None, help="Override the config's seed."),
+) -> None:
+    """Train ATLAS; writes the run artifact (weights, config, normalisation, Σ_h(t), logs)."""
+    import json
+
+    from xrdt.prediction.atlas_train import load_train_config, prepare
+    from xrdt.prediction.atlas_train import train as run_train
+
+    try:
+        cfg = load_train_config(config)
+        if seed is not None:
+            cfg = cfg.model_copy(update={"seed": seed})
+        prepared = prepare(data, cfg, log=console.print)
+        console.print(f"windows: {prepared.info['windows_used']}")
+        result = run_train(cfg, prepared, out, resume=resume, console=console)
+    except (ValueError, FileNotFoundError) as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(code=2) from exc
+    _print_errors(f"ATLAS run {out}", {"val": result["val"], "test": result["test"]})
+    console.print(f"best epoch {result['best_epoch']}, {result['train_s']:.0f} s; wrote {out}")
+    console.print(json.dumps({k: result["test"][k] for k in ("ade", "fde")}))
+
+
+def _print_errors(title: str, rows: dict[str, dict]) -> None:
+    table = Table(title=title)
+    table.add_column("split")
+    table.add_column("windows", justify="right")
+    table.add_column("ADE (m)", justify="right")
+    table.add_column("FDE (m)", justify="right")
+    secs = list(next(iter(rows.values()))["per_second"])
+    for s in secs:
+        table.add_column(f"@{s}", justify="right")
+    for name, r in rows.items():
+        table.add_row(
+            name,
+            str(r["windows"]),
+            f"{r['ade']:.3f}",
+            f"{r['fde']:.3f}",
+            *[f"{r['per_second'][s]:.3f}" for s in secs],
+        )
+    console.print(table)
+
+
+@app.command()
+def ablation(
+    data: Path = typer.Option(Path("out/ablation/sessions"), help="Session folder."),
+    out: Path = typer.Option(Path("out/ablation"), help="Output folder."),
+    hours: float = typer.Option(3.0, min=0.05, help="Hours to synthesise if DATA is empty."),
+    config: Path | None = typer.Option(None, help="Training config (YAML, TOML or JSON)."),
+    d_model: int = typer.Option(64, min=8, help="Embedding size d for every configuration."),
+    epochs: int | None = typer.Option(None, min=1, help="Override the config's epochs."),
+    seed: int = typer.Option(0, help="Seed of the synthetic sessions and of training."),
+) -> None:
+    """Table I analogue: the five ATLAS configurations + CV and Kalman baselines."""
+    from xrdt.prediction.ablation import run_ablation
+    from xrdt.prediction.atlas_train import load_train_config
+
+    try:
+        cfg = load_train_config(config)
+        model = cfg.model.model_copy(update={"d_model": d_model})
+        upd: dict = {"model": model, "seed": seed}
+        if epochs is not None:
+            upd["epochs"] = epochs
+        cfg = cfg.model_copy(update=upd)
+        if not (data / "splits.json").exists():
+            console.print(f"synthesising {hours:g} h of sessions into {data}")
+            _synthesise(data, hours, seed, 2.0)
+        payload = run_ablation(data, out, cfg, console=console)
+    except (ValueError, FileNotFoundError) as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(code=2) from exc
+    table = Table(title=f"ATLAS ablation (d = {d_model}), test split")
+    for col in ("model", "ADE / FDE (m)", "ADE gain vs H", "FDE gain vs H"):
+        table.add_column(col, justify="right" if col != "model" else "left")
+    for name, r in payload["rows"].items():
+        table.add_row(
+            name,
+            f"{r['ade']:.3f} / {r['fde']:.3f}",
+            f"{100 * r.get('ade_gain_vs_H', float('nan')):+.1f}%",
+            f"{100 * r.get('fde_gain_vs_H', float('nan')):+.1f}%",
+        )
+    console.print(table)
+    console.print(f"wrote {out / 'ablation.md'}, {out / 'ablation.json'}, {payload['figure']}")
+
+
+@app.command()
+def ethucy(
+    data: Path = typer.Option(Path("../shared/data/ethucy"), help="ETH/UCY split tree."),
+    config: Path = typer.Option(
+        Path("configs/atlas_ethucy.yaml"), help="Training config of the H+P variant."
+    ),
+    out: Path = typer.Option(Path("out/ethucy"), help="Output folder (one run per scene)."),
+    scenes: list[str] = typer.Option(
+        ["eth", "hotel", "univ", "zara1", "zara2"], help="Left-out scenes."
+    ),
+) -> None:
+    """ATLAS H+P on ETH/UCY, leave-one-scene-out, beside constant velocity."""
+    from xrdt.prediction.atlas_train import load_train_config
+    from xrdt.prediction.ethucy_atlas import run_ethucy
+
+    try:
+        cfg = load_train_config(config)
+        payload = run_ethucy(data, out, cfg, tuple(scenes), console=console)
+    except (ValueError, FileNotFoundError) as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(code=2) from exc
+    table = Table(title="ETH/UCY leave-one-scene-out, ADE / FDE (m)")
+    for col in ("scene", "windows", "constant velocity", "ATLAS (H+P)"):
+        table.add_column(col, justify="right")
+    for scene, r in payload["scenes"].items():
+        table.add_row(
+            scene,
+            str(r["windows"]),
+            f"{r['cv']['ade']:.2f} / {r['cv']['fde']:.2f}",
+            f"{r['atlas_hp']['ade']:.2f} / {r['atlas_hp']['fde']:.2f}",
+        )
+    a = payload["average"]
+    table.add_row(
+        "avg",
+        "",
+        f"{a['cv']['ade']:.2f} / {a['cv']['fde']:.2f}",
+        f"{a['atlas_hp']['ade']:.2f} / {a['atlas_hp']['fde']:.2f}",
     )
+    console.print(table)
+    console.print(f"wrote {out / 'ethucy.md'}, {out / 'ethucy.json'}")
+
+
+@app.command()
+def features(
+    session: Path = typer.Option(..., help="Recorded session (.mcap) with a video topic."),
+    out: Path = typer.Option(..., help="Output session with segmentation and keypoints."),
+    seg_model: Path = typer.Option(..., help="Local Mask2Former weights folder."),
+    pose_model: Path | None = typer.Option(None, help="Local ViTPose weights folder."),
+    video_topic: str = typer.Option("/headset/video", help="Topic of the RGB frames."),
+    device: str = typer.Option("cpu", help="Torch device."),
+) -> None:
+    """Video → ATLAS's P and C streams (Mask2Former + ViTPose, extra `vision`)."""
+    from rich.progress import Progress
+
+    from xrdt.prediction.vision import PoseAdapter, SegmentationAdapter, video_to_streams
+
+    try:
+        seg = SegmentationAdapter.from_pretrained(seg_model, device)
+        pose = PoseAdapter.from_pretrained(pose_model, device) if pose_model else None
+        with Progress(console=console) as prog:
+            task = prog.add_task("frames", total=None)
+            info = video_to_streams(
+                session,
+                out,
+                seg,
+                pose,
+                video_topic,
+                lambda i, n: prog.update(task, completed=i, total=n),
+            )
+    except (ValueError, FileNotFoundError, ImportError) as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(code=2) from exc
+    console.print(f"{info['frames']} frames, {info['people']} person detections → {out}")
 
 
 @app.command("eval")
@@ -175,12 +353,31 @@ def evaluate(
     dataset: str = typer.Option("ethucy", help="Dataset: ethucy."),
     predictor: list[str] = typer.Option(["cv", "kf"], help="Predictors: cv, kf (repeatable)."),
     data: Path = typer.Option(
-        Path("../shared/data/ethucy"), help="Folder in the ETH/UCY split layout."
+        Path("../shared/data/ethucy"), help="Folder in the ETH/UCY split layout or sessions."
     ),
     out: Path | None = typer.Option(None, help="Also write eval.json here."),
+    run: Path | None = typer.Option(
+        None, help="An ATLAS run: evaluate it on DATA's test split instead."
+    ),
+    split: str = typer.Option("test", help="Split to evaluate a run on."),
 ) -> None:
-    """Prediction accuracy (ADE/FDE, 8 observed / 12 predicted frames at 2.5 Hz) per scene."""
+    """Prediction accuracy. Without --run: CV/KF per ETH/UCY scene (8 observed / 12 predicted
+    frames at 2.5 Hz). With --run: ADE/FDE and the error at each second of an ATLAS run."""
     import json
+
+    if run is not None:
+        from xrdt.prediction.atlas_train import evaluate_run
+
+        try:
+            res = evaluate_run(run, data, split)
+        except (ValueError, FileNotFoundError, KeyError) as exc:
+            console.print(f"[red]error:[/red] {exc}")
+            raise typer.Exit(code=2) from exc
+        _print_errors(f"ATLAS {run} on {data}", {split: res})
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "eval.json").write_text(json.dumps(res, indent=2))
+        return
 
     from xrdt.data.ethucy import SCENES, load_split
     from xrdt.prediction.evaluation import evaluate as run_eval

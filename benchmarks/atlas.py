@@ -1,0 +1,254 @@
+"""ATLAS inference benchmark: the full d = 512 model predicting 40 frames for a batch of people.
+
+For batches of 1, 4 and 8 people and 1 and 2 CPU threads, times `generate()` (encoders, fusion and
+the 40-step autoregressive decoder) three ways:
+* eager: the decoder recomputes the whole prefix at every step (no cache);
+* KV cache: each decoder layer keeps its keys/values (the default inference path);
+* int8: dynamic per-channel int8 quantisation (torch.ao quantize_dynamic) of every nn.Linear —
+  the fusion, decoder and output layers and the encoders' feed-forward layers (the packed
+  projections of nn.MultiheadAttention inside the encoders stay float) — plus the KV cache, with
+  its accuracy change: the largest and mean deviation of the predicted positions from the float
+  model (metres, de-normalised with the run's statistics when --run is given).
+On a CUDA machine it also times eager and KV cache on the GPU (float32).
+
+Inputs are real test windows of a session folder when --run and --data are given (the run's
+weights and normalisation), otherwise random inputs with random weights (timing does not depend
+on the weights; the accuracy change then is in normalised units).
+
+    python benchmarks/atlas.py --out out/bench_atlas [--run RUN --data DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.console import Console
+from rich.table import Table
+
+from xrdt.prediction.atlas import ATLAS, ATLASConfig
+
+console = Console()
+TARGET_MS_PER_PERSON = 15.0  # at batch 4 on this CPU (the paper: < 5 ms per person on a GPU)
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def random_inputs(cfg: ATLASConfig, n: int, seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    T, M = cfg.obs, 8
+    return {
+        "H": torch.randn(n, T, 3, generator=g),
+        "P": torch.randn(n, T, M, cfg.person_features, generator=g),
+        "P_mask": torch.rand(n, T, M, generator=g) < 0.3,
+        "C": torch.randn(n, T, cfg.scene_features, generator=g),
+        "C_mask": torch.rand(n, T, generator=g) < 0.95,
+        "G": torch.randn(n, T, 2, generator=g),
+        "G_mask": torch.rand(n, T, generator=g) < 0.9,
+    }
+
+
+def time_call(fn, reps: int) -> tuple[float, float]:
+    fn()  # warm-up
+    fn()
+    ts = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        ts.append((time.perf_counter() - t0) * 1e3)
+    return float(np.median(ts)), float(np.percentile(ts, 90))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", type=Path, default=Path("out/bench_atlas"))
+    ap.add_argument("--run", type=Path, default=None, help="trained run (d = 512) for weights")
+    ap.add_argument("--data", type=Path, default=None, help="session folder for real inputs")
+    ap.add_argument("--reps", type=int, default=7)
+    ap.add_argument("--batches", type=int, nargs="+", default=[1, 4, 8])
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    args = ap.parse_args()
+
+    torch.manual_seed(0)
+    norm = None
+    if args.run is not None:
+        from xrdt.prediction.atlas_train import load_run
+
+        run = load_run(args.run)
+        model, cfg, norm = run.model, run.config.model, run.normaliser
+    else:
+        cfg = ATLASConfig()  # the paper's sizes
+        model = ATLAS(cfg)
+    model.eval()
+    if cfg.d_model != 512:
+        console.print(f"[yellow]note:[/yellow] this run has d = {cfg.d_model}, not 512")
+    pool = None
+    if args.run is not None and args.data is not None:
+        from xrdt.prediction.atlas_train import prepare_sessions
+
+        p = prepare_sessions(
+            args.data,
+            run.config.model_copy(update={"max_eval_windows": max(args.batches) * 4}),
+            autoencoder=run.autoencoder,
+            log=lambda _: None,
+        )
+        pool = p.test
+    qmodel = torch.ao.quantization.quantize_dynamic(
+        model,
+        {torch.nn.Linear: torch.ao.quantization.per_channel_dynamic_qconfig},
+        dtype=torch.qint8,
+    )
+
+    def q_generate(b: dict[str, torch.Tensor]) -> torch.Tensor:
+        # nn.TransformerEncoderLayer's fused fast path reads `linear.weight` as a tensor, which a
+        # dynamically quantised Linear does not have: run the encoders on the regular path.
+        torch.backends.mha.set_fastpath_enabled(False)
+        try:
+            return qmodel.generate(b, use_cache=True)
+        finally:
+            torch.backends.mha.set_fastpath_enabled(True)
+
+    params = sum(p.numel() for p in model.parameters())
+    rows = []
+    accuracy = {}
+    for B in args.batches:
+        if pool is not None:
+            batch = pool.batch(slice(0, B))
+            batch.pop("target")
+        else:
+            batch = random_inputs(cfg, B)
+        ref = model.generate(batch, use_cache=True)
+        q = q_generate(batch)
+        diff = (q - ref).numpy().astype(np.float64)
+        if norm is not None:
+            scale = norm.std["target"][:2]
+            dpos = np.linalg.norm(diff[..., :2] * scale, axis=-1)
+            unit = "m"
+        else:
+            dpos = np.linalg.norm(diff[..., :2], axis=-1)
+            unit = "normalised"
+        nocache_gap = float((model.generate(batch, use_cache=False) - ref).abs().max())
+        accuracy[B] = {
+            "int8_max_dev": float(dpos.max()),
+            "int8_mean_dev": float(dpos.mean()),
+            "unit": unit,
+            "eager_vs_cache_max_abs": nocache_gap,
+        }
+        for th in args.threads:
+            torch.set_num_threads(th)
+            for mode, fn in (
+                ("eager (no cache)", lambda b=batch: model.generate(b, use_cache=False)),
+                ("KV cache", lambda b=batch: model.generate(b, use_cache=True)),
+                ("int8 + KV cache", lambda b=batch: q_generate(b)),
+            ):
+                reps = max(3, args.reps // 2) if mode.startswith("eager") else args.reps
+                med, p90 = time_call(fn, reps)
+                rows.append(
+                    {
+                        "device": "cpu",
+                        "threads": th,
+                        "batch": B,
+                        "mode": mode,
+                        "median_ms": med,
+                        "p90_ms": p90,
+                        "ms_per_person": med / B,
+                    }
+                )
+                console.print(f"cpu {th} thr, batch {B}, {mode}: {med:.1f} ms ({med / B:.1f}/p.)")
+    if torch.cuda.is_available():
+        gm = ATLAS(cfg).cuda().eval()
+        gm.load_state_dict(model.state_dict())
+        for B in args.batches:
+            batch = {k: v.cuda() for k, v in random_inputs(cfg, B).items()}
+            for mode, fn in (
+                ("eager (no cache)", lambda b=batch: gm.generate(b, use_cache=False)),
+                ("KV cache", lambda b=batch: gm.generate(b, use_cache=True)),
+            ):
+
+                def sync_fn(f=fn) -> None:
+                    f()
+                    torch.cuda.synchronize()
+
+                med, p90 = time_call(sync_fn, args.reps)
+                rows.append(
+                    {
+                        "device": torch.cuda.get_device_name(),
+                        "threads": 0,
+                        "batch": B,
+                        "mode": mode,
+                        "median_ms": med,
+                        "p90_ms": p90,
+                        "ms_per_person": med / B,
+                    }
+                )
+
+    table = Table(
+        title=f"ATLAS inference, d = {cfg.d_model}, {params / 1e6:.1f} M parameters, "
+        f"{cfg.pred} frames"
+    )
+    for col in ("device", "threads", "batch", "mode", "median ms", "p90 ms", "ms / person"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(
+            r["device"],
+            str(r["threads"]),
+            str(r["batch"]),
+            r["mode"],
+            f"{r['median_ms']:.1f}",
+            f"{r['p90_ms']:.1f}",
+            f"{r['ms_per_person']:.1f}",
+        )
+    console.print(table)
+    acc = Table(title="int8 dynamic quantisation: deviation of predicted positions from float32")
+    for col in ("batch", "max", "mean", "unit", "cache vs no cache (max abs)"):
+        acc.add_column(col, justify="right")
+    for B, a in accuracy.items():
+        acc.add_row(
+            str(B),
+            f"{a['int8_max_dev']:.4f}",
+            f"{a['int8_mean_dev']:.4f}",
+            a["unit"],
+            f"{a['eager_vs_cache_max_abs']:.1e}",
+        )
+    console.print(acc)
+    best4 = min(
+        (r["ms_per_person"] for r in rows if r["device"] == "cpu" and r["batch"] == 4),
+        default=float("nan"),
+    )
+    console.print(
+        f"best CPU time per person at batch 4: {best4:.1f} ms "
+        f"(target ≤ {TARGET_MS_PER_PERSON} ms): "
+        + ("[green]met[/green]" if best4 <= TARGET_MS_PER_PERSON else "[red]not met[/red]")
+    )
+    args.out.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "cpu": cpu_name(),
+        "torch": torch.__version__,
+        "d_model": cfg.d_model,
+        "parameters": params,
+        "weights": str(args.run) if args.run else "random",
+        "inputs": "test windows" if pool is not None else "random",
+        "rows": rows,
+        "accuracy": {str(k): v for k, v in accuracy.items()},
+        "target_ms_per_person_batch4": TARGET_MS_PER_PERSON,
+        "best_ms_per_person_batch4": best4,
+    }
+    (args.out / "atlas.json").write_text(json.dumps(payload, indent=1))
+    console.print(f"wrote {args.out / 'atlas.json'}")
+
+
+if __name__ == "__main__":
+    main()
