@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 OUT     ?= out
 
-.PHONY: setup demo test bench lint format clean
+.PHONY: setup demo test bench bench-atlas lint format clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -27,6 +27,10 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/planner.py --out $(OUT)/bench
+
+# ATLAS inference at the paper's size (random weights unless RUN= and DATA= are given).
+bench-atlas: $(STAMP)
+	$(BIN)/python benchmarks/atlas.py --out $(OUT)/bench_atlas $(if $(RUN),--run $(RUN)) $(if $(DATA),--data $(DATA))
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples

@@ -2,13 +2,13 @@
 # social stream: relative position and velocity per neighbour, 4 features).
 data: ethucy
 ethucy_scene: eth   # the left-out scene; xrdt train --config ... overrides per scene
-epochs: 10
+epochs: 8
 patience: 3
 batch_size: 64
-lr: 5.0e-4
-max_train_windows: 20000
+lr: 1.0e-3
+max_train_windows: 8000
 max_eval_windows: 2000   # thins validation (the test split is scored whole)
-decoder_inputs: teacher
+decoder_inputs: free
 model:
   d_model: 64
   obs: 8

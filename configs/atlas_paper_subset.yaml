@@ -6,6 +6,6 @@ lr: 3.0e-4
 stride: 10
 max_train_windows: 1000
 max_eval_windows: 300
-decoder_inputs: teacher
+decoder_inputs: free
 model:
   d_model: 512

@@ -21,8 +21,7 @@ same block runs without B (the paper's "+G (CXA)" row).
 Decoder: a Pre-LN Transformer decoder (causal self-attention, cross-attention to E, feed-forward)
 generating T_pred frames of (x, y, θ) autoregressively — relative to the last observed pose, in its
 heading frame, normalised — from a start token at the origin; output MLP to (x, y, θ), by default
-as a change of the last step (`residual_output="velocity"`: an untrained model extrapolates the
-last observed displacement, and training learns the deviations from it). Training uses
+as the step from the previous frame (`residual_output`). Training uses
 teacher forcing (`forward(batch, target)`); inference (`generate`) feeds back its own outputs and
 can reuse each layer's keys/values (KV cache) instead of recomputing the prefix.
 """
@@ -66,12 +65,13 @@ class ATLASConfig(BaseModel):
     tgxa_lag: float = Field(10.0, ge=0, description="Δ, frames (paper: ≈ 10)")
     tgxa_width: float = Field(3.0, gt=0, description="σ of the initial Gaussian bias, frames")
     tgxa_amplitude: float = Field(2.0, ge=0, description="peak of the initial bias, logits")
-    residual_output: Literal["velocity", "position", "none"] = Field(
-        "velocity",
-        description="what the output MLP predicts (ours): velocity — the change of the step, "
-        "ĥ_t = 2ĥ_{t−1} − ĥ_{t−2} + MLP (with ĥ_{−1} the pose before the last observed one, so an "
-        "untrained model extrapolates the last displacement and training learns the deviations); "
-        "position — ĥ_t = ĥ_{t−1} + MLP; none — ĥ_t = MLP",
+    residual_output: Literal["position", "velocity", "none"] = Field(
+        "position",
+        description="what the output MLP predicts (ours): position — the step from the previous "
+        "frame, ĥ_t = ĥ_{t−1} + MLP (zero-initialised: an untrained model stands still); "
+        "velocity — the change of the step, ĥ_t = 2ĥ_{t−1} − ĥ_{t−2} + MLP with ĥ_{−1} the pose "
+        "before the last observed one (an untrained model extrapolates the last displacement; "
+        "with teacher forcing it drifts when rolled out); none — ĥ_t = MLP",
     )
 
     @model_validator(mode="after")

@@ -82,11 +82,11 @@ class TrainConfig(BaseModel):
         "the same on the normalised features (weights the noisy θ as much as the positions); "
         "l2: the mean over t of ‖ĥ_t − h_t‖ (not squared) in m and rad, i.e. ADE as the loss",
     )
-    decoder_inputs: Literal["teacher", "free"] = Field(
-        "teacher",
-        description="teacher: teacher forcing (the decoder sees the true previous frames); free: "
-        "it is fed its own outputs while training, as at inference (about 2.4× slower per step; "
-        "with the default velocity residual it did not train better here)",
+    decoder_inputs: Literal["free", "teacher"] = Field(
+        "free",
+        description="free: the decoder is fed its own outputs while training, as at inference "
+        "(ours; about 2.4× slower per step); teacher: teacher forcing — its loss kept falling "
+        "while the rolled-out validation ADE rose (exposure bias), see README",
     )
     loss_weights: tuple[float, float, float] = Field(
         (1.0, 1.0, 1.0),
