@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 from pathlib import Path
 
@@ -31,20 +30,11 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
+from machine import cpu_name  # benchmarks/machine.py, next to this script
 from xrdt.prediction.atlas import ATLAS, ATLASConfig
 
 console = Console()
 TARGET_MS_PER_PERSON = 15.0  # at batch 4 on this CPU (the paper: < 5 ms per person on a GPU)
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def random_inputs(cfg: ATLASConfig, n: int, seed: int = 0) -> dict[str, torch.Tensor]:

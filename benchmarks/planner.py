@@ -23,6 +23,7 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
+from machine import cpu_name  # benchmarks/machine.py, next to this script
 from xrdt.planning import DRAMPPI, HAMPPI, MPPIConfig, MPPIPlanner, VanillaMPPI
 from xrdt.planning.costs import RolloutBatch
 from xrdt.planning.risk import make_risk_evaluator, monte_carlo_reference
@@ -32,16 +33,6 @@ from xrdt.sim.encounters import Encounter, oncoming_encounter
 console = Console()
 TARGET_MS = 4.0
 TARGET_SPEEDUP = 3.0
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def make_ours(kind: str, K: int, enc: Encounter, seed: int) -> MPPIPlanner:

@@ -123,6 +123,18 @@ def session_tensors(
 
 
 # ---------------------------------------------------------------------------------- ETH/UCY
+def _headings(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Displacements (A, T, 2) (the first repeats the second) and headings (A, T) of observed
+    tracks (A, T, 2); a standing agent keeps its previous heading."""
+    d = np.diff(obs, axis=1)
+    d = np.concatenate([d[:, :1], d], 1)
+    heading = np.arctan2(d[..., 1], d[..., 0])
+    still = np.linalg.norm(d, axis=-1) < 1e-3
+    for k in range(1, obs.shape[1]):
+        heading[:, k] = np.where(still[:, k], heading[:, k - 1], heading[:, k])
+    return d, heading
+
+
 def ethucy_windows(
     obs: np.ndarray, future: np.ndarray, neighbours: np.ndarray, max_people: int = 8
 ) -> WindowSet:
@@ -136,12 +148,7 @@ def ethucy_windows(
     stored in P (A, T_obs, M, 2, 2) so it flattens to 4 features; no scene, no gaze.
     """
     A, T, _ = obs.shape
-    d = np.diff(obs, axis=1)
-    d = np.concatenate([d[:, :1], d], 1)  # (A, T, 2)
-    heading = np.arctan2(d[..., 1], d[..., 0])
-    still = np.linalg.norm(d, axis=-1) < 1e-3
-    for k in range(1, T):  # a standing agent keeps its previous heading
-        heading[:, k] = np.where(still[:, k], heading[:, k - 1], heading[:, k])
+    d, heading = _headings(obs)
     th = heading[:, -1]
     c, s = np.cos(th)[:, None], np.sin(th)[:, None]
 
@@ -183,13 +190,7 @@ def ethucy_windows(
 
 def ethucy_to_world(pred: np.ndarray, obs: np.ndarray) -> np.ndarray:
     """Predicted (A, T_pred, ≥2) positions in the agents' heading frames → world (A, T_pred, 2)."""
-    d = np.diff(obs, axis=1)
-    d = np.concatenate([d[:, :1], d], 1)
-    heading = np.arctan2(d[..., 1], d[..., 0])
-    still = np.linalg.norm(d, axis=-1) < 1e-3
-    for k in range(1, obs.shape[1]):
-        heading[:, k] = np.where(still[:, k], heading[:, k - 1], heading[:, k])
-    th = heading[:, -1]
+    th = _headings(obs)[1][:, -1]
     c, s = np.cos(th)[:, None], np.sin(th)[:, None]
     x, y = pred[..., 0], pred[..., 1]
     return np.stack([c * x - s * y, s * x + c * y], -1) + obs[:, -1:, :]
