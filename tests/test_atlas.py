@@ -364,6 +364,12 @@ def test_predictor_from_positions_only_and_its_errors(trained):
         pred.observe(3.0, {1: np.array([np.nan, 0.0])})
     with pytest.raises(ValueError, match="older"):
         pred.observe(0.5, {1: np.array([0.0, 0.0])})
+    from xrdt.prediction.atlas_predictor import EgoObservation
+
+    with pytest.raises(ValueError, match=r"\(M, 17, 2\)"):
+        pred.observe(3.0, {}, ego={1: EgoObservation(np.zeros(3), keypoints=np.zeros((2, 5, 2)))})
+    with pytest.raises(ValueError, match=r"finite \(3,\)"):
+        pred.observe(3.0, {}, ego={1: EgoObservation(np.array([0.0, np.inf, 0.0]))})
     pred.observe(10.0, {2: np.array([1.0, 1.0])})  # track 1 is dropped after max_age
     assert pred.track_ids() == [2]
 

@@ -70,6 +70,16 @@ def person_boxes(seg: np.ndarray, min_pixels: int = 20) -> list[tuple[float, flo
     return boxes
 
 
+def _load_local(model_class: str, path: str | Path, what: str) -> tuple[Any, Any]:
+    """A transformers model and its image processor from a local folder (never downloads)."""
+    tf = _require_transformers()
+    path = Path(path)
+    if not path.is_dir():
+        raise FileNotFoundError(f"no {what} weights folder at {path}")
+    model = getattr(tf, model_class).from_pretrained(path, local_files_only=True)
+    return model, tf.AutoImageProcessor.from_pretrained(path, local_files_only=True)
+
+
 def _check_image(image: np.ndarray) -> np.ndarray:
     a = np.asarray(image)
     if a.ndim != 3 or a.shape[2] != 3 or a.dtype != np.uint8:
@@ -88,13 +98,7 @@ class SegmentationAdapter:
 
     @classmethod
     def from_pretrained(cls, path: str | Path, device: str = "cpu") -> SegmentationAdapter:
-        tf = _require_transformers()
-        path = Path(path)
-        if not path.is_dir():
-            raise FileNotFoundError(f"no Mask2Former weights folder at {path}")
-        model = tf.Mask2FormerForUniversalSegmentation.from_pretrained(path, local_files_only=True)
-        proc = tf.AutoImageProcessor.from_pretrained(path, local_files_only=True)
-        return cls(model, proc, device)
+        return cls(*_load_local("Mask2FormerForUniversalSegmentation", path, "Mask2Former"), device)
 
     @torch.no_grad()
     def __call__(self, image: np.ndarray) -> np.ndarray:
@@ -118,13 +122,7 @@ class PoseAdapter:
 
     @classmethod
     def from_pretrained(cls, path: str | Path, device: str = "cpu") -> PoseAdapter:
-        tf = _require_transformers()
-        path = Path(path)
-        if not path.is_dir():
-            raise FileNotFoundError(f"no ViTPose weights folder at {path}")
-        model = tf.VitPoseForPoseEstimation.from_pretrained(path, local_files_only=True)
-        proc = tf.AutoImageProcessor.from_pretrained(path, local_files_only=True)
-        return cls(model, proc, device)
+        return cls(*_load_local("VitPoseForPoseEstimation", path, "ViTPose"), device)
 
     @torch.no_grad()
     def __call__(
