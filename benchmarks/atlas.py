@@ -4,11 +4,10 @@ For batches of 1, 4 and 8 people and 1 and 2 CPU threads, times `generate()` (en
 the 40-step autoregressive decoder) three ways:
 * eager: the decoder recomputes the whole prefix at every step (no cache);
 * KV cache: each decoder layer keeps its keys/values (the default inference path);
-* int8: dynamic per-channel int8 quantisation (torch.ao quantize_dynamic) of every nn.Linear —
-  the fusion, decoder and output layers and the encoders' feed-forward layers (the packed
-  projections of nn.MultiheadAttention inside the encoders stay float) — plus the KV cache, with
-  its accuracy change: the largest and mean deviation of the predicted positions from the float
-  model (metres, de-normalised with the run's statistics when --run is given).
+* int8: dynamic per-channel int8 quantisation of every nn.Linear (`quantize_int8`: encoders,
+  fusion, decoder and output MLP — every projection of ATLAS is an nn.Linear) plus the KV cache,
+  with its accuracy change: the largest and mean deviation of the predicted positions from the
+  float model (metres, de-normalised with the run's statistics when --run is given).
 On a CUDA machine it also times eager and KV cache on the GPU (float32).
 
 Inputs are real test windows of a session folder when --run and --data are given (the run's
@@ -31,7 +30,7 @@ from rich.console import Console
 from rich.table import Table
 
 from machine import cpu_name  # benchmarks/machine.py, next to this script
-from xrdt.prediction.atlas import ATLAS, ATLASConfig
+from xrdt.prediction.atlas import ATLAS, ATLASConfig, quantize_int8
 
 console = Console()
 TARGET_MS_PER_PERSON = 15.0  # at batch 4 on this CPU (the paper: < 5 ms per person on a GPU)
@@ -96,20 +95,10 @@ def main() -> None:
             log=lambda _: None,
         )
         pool = p.test
-    qmodel = torch.ao.quantization.quantize_dynamic(
-        model,
-        {torch.nn.Linear: torch.ao.quantization.per_channel_dynamic_qconfig},
-        dtype=torch.qint8,
-    )
+    qmodel = quantize_int8(model)
 
     def q_generate(b: dict[str, torch.Tensor]) -> torch.Tensor:
-        # nn.TransformerEncoderLayer's fused fast path reads `linear.weight` as a tensor, which a
-        # dynamically quantised Linear does not have: run the encoders on the regular path.
-        torch.backends.mha.set_fastpath_enabled(False)
-        try:
-            return qmodel.generate(b, use_cache=True)
-        finally:
-            torch.backends.mha.set_fastpath_enabled(True)
+        return qmodel.generate(b, use_cache=True)
 
     params = sum(p.numel() for p in model.parameters())
     rows = []

@@ -3,6 +3,7 @@ feed it simulated headset frames of two people in a corridor, and hand its predi
 
     python examples/atlas_predictor.py                 # trains a tiny model into out/example_atlas
     python examples/atlas_predictor.py --run RUN       # uses your run (xrdt train ... --out RUN)
+    python examples/atlas_predictor.py --run RUN --int8  # int8-quantised inference (CPU)
 """
 
 from __future__ import annotations
@@ -48,10 +49,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--run", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=Path("out/example_atlas"))
+    ap.add_argument("--int8", action="store_true", help="int8-quantised model (CPU only)")
     args = ap.parse_args()
     run = args.run or tiny_run(args.out)
 
-    predictor = ATLASPredictor.load(run)
+    predictor = ATLASPredictor.load(run, int8=args.int8)
     trial = load_scenario("corridor").sample(seed=0, peds=2)
     crowd = SocialForceCrowd(trial.walkers, trial.world)
     rig = EgocentricRig(trial.world, seed=0)

@@ -13,9 +13,12 @@ from xrdt.prediction.atlas import (
     ABLATIONS,
     ATLAS,
     ATLASConfig,
+    ModalityEncoder,
     SceneAutoencoder,
     ablation_config,
+    quantize_int8,
     tgxa_bias_init,
+    upgrade_state_dict,
 )
 from xrdt.prediction.atlas_data import WindowTensors, ethucy_to_world, ethucy_windows
 
@@ -118,6 +121,74 @@ def test_kv_cache_equals_recomputing_the_prefix():
     torch.testing.assert_close(
         m.generate(b, use_cache=True), m.generate(b, use_cache=False), atol=1e-5, rtol=1e-5
     )
+
+
+def test_encoder_computes_what_torch_transformer_encoder_computes():
+    """EncoderLayer is nn.TransformerEncoderLayer(norm_first, gelu); runs saved with torch's
+    encoders load into it (upgrade_state_dict) and give the same outputs, padding included."""
+    torch.manual_seed(0)
+    cfg = ATLASConfig(d_model=32, heads=4, dropout=0.0, encoder_layers=2)
+    layer = torch.nn.TransformerEncoderLayer(
+        32, 4, 128, 0.0, activation="gelu", batch_first=True, norm_first=True
+    )
+    ref = torch.nn.TransformerEncoder(
+        layer, 2, norm=torch.nn.LayerNorm(32), enable_nested_tensor=False
+    ).eval()
+    for p in ref.parameters():  # LayerNorms start at (1, 0): make every tensor count
+        torch.nn.init.normal_(p, std=0.3)
+    legacy = {f"enc_h.encoder.{k}": v for k, v in ref.state_dict().items()}
+    ours = ModalityEncoder(cfg).eval()
+    ours.load_state_dict({k[len("enc_h.") :]: v for k, v in upgrade_state_dict(legacy).items()})
+    x = torch.randn(B, T, 32)
+    pad = torch.rand(B, T) < 0.3
+    pad[:, 0] = False
+    with torch.no_grad():
+        expect = ref(x + ours.pe, src_key_padding_mask=pad)
+        torch.testing.assert_close(ours(x, pad), expect, atol=1e-5, rtol=1e-5)
+
+
+def _legacy(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The state dict layout of earlier versions: separate q, k, v projections everywhere."""
+    out = {}
+    for k, v in state.items():
+        if ".qkv." in k:
+            for name, part in zip("qkv", v.chunk(3), strict=True):
+                out[k.replace(".qkv.", f".{name}.")] = part
+        elif ".kv." in k:
+            for name, part in zip("kv", v.chunk(2), strict=True):
+                out[k.replace(".kv.", f".{name}.")] = part
+        else:
+            out[k] = v
+    return out
+
+
+def test_runs_saved_with_separate_projections_load_and_predict_the_same():
+    torch.manual_seed(3)
+    cfg = tiny()
+    m = model(cfg)
+    old = _legacy({k: v for k, v in m.state_dict().items() if ".enc_" not in k})
+    old = {k: v for k, v in old.items() if not k.startswith("enc_")}  # decoder and fusion only
+    assert any(".k.weight" in k for k in old) and not any(".qkv." in k for k in old)
+    fresh = ATLAS(cfg).eval()
+    fresh.load_state_dict(
+        {**old, **{k: v for k, v in m.state_dict().items() if k.startswith("enc_")}}
+    )
+    b = batch(4)
+    torch.testing.assert_close(fresh.generate(b), m.generate(b), atol=0, rtol=0)
+    assert upgrade_state_dict(m.state_dict()).keys() == m.state_dict().keys()
+
+
+def test_int8_copy_quantises_every_linear_and_stays_close():
+    torch.manual_seed(0)
+    m = model(ATLASConfig(d_model=64, heads=8, dropout=0.0, pred=12))
+    q = quantize_int8(m)
+    kinds = {type(x) for x in q.modules()}
+    assert torch.nn.Linear not in kinds  # the encoders' attention too
+    assert any(type(x) is torch.nn.Linear for x in m.modules())  # the original is untouched
+    b = batch(5)
+    ref, out = m.generate(b), q.generate(b)
+    assert not torch.equal(out, ref)
+    assert float((out - ref).abs().max()) < 0.05 * float(ref.abs().max())
 
 
 def test_teacher_forcing_matches_generation_on_its_own_outputs():
@@ -317,6 +388,7 @@ def test_predictor_reproduces_the_model_on_a_recorded_window(trained, sessions):
     ref = predict(run.model, wt, run.normaliser)  # (W, 40, 3) in the last pose's frame
     kp_msgs = s.messages[ss.keypoint_topic]
     pred = ATLASPredictor(run)
+    pred8 = ATLASPredictor(run, int8=True)
     j = len(w) // 2
     a = int(w.start[j]) - 1
     for g in range(a, a + 21):
@@ -332,6 +404,7 @@ def test_predictor_reproduces_the_model_on_a_recorded_window(trained, sessions):
             segmentation=frames[fi] if fi >= 0 else None,
         )
         pred.observe(float(ss.t[g]), {}, ego={7: ego})
+        pred8.observe(float(ss.t[g]), {}, ego={7: ego})
     out = pred.predict(40, 0.1)
     x, y, th = ss.pose[a + 20, [0, 1, 3]]
     c, sn = np.cos(th), np.sin(th)
@@ -341,6 +414,11 @@ def test_predictor_reproduces_the_model_on_a_recorded_window(trained, sessions):
     np.testing.assert_allclose(np.asarray(out.mean)[0], world, atol=1e-4)
     R = np.array([[c, -sn], [sn, c]])
     np.testing.assert_allclose(np.asarray(out.cov)[0], R @ run.sigma_h @ R.T, atol=1e-9)
+    # int8 inference: the same prediction to within a few centimetres
+    dev = np.linalg.norm(np.asarray(pred8.predict(40, 0.1).mean)[0] - world, axis=-1)
+    assert dev.max() < 0.05, dev.max()
+    with pytest.raises(ValueError, match="CPU only"):
+        ATLASPredictor(run, device="cuda", int8=True)
 
 
 def test_predictor_from_positions_only_and_its_errors(trained):
@@ -429,9 +507,18 @@ def test_cli_train_eval_and_errors(sessions, tmp_path):
     )
     assert res.exit_code == 0, res.output
     assert (run / "model.safetensors").exists() and "ADE" in res.output
-    res = runner.invoke(app, ["eval", "--run", str(run), "--data", str(sessions)])
+    res = runner.invoke(
+        app, ["eval", "--run", str(run), "--data", str(sessions), "--out", str(run)]
+    )
     assert res.exit_code == 0, res.output
     assert "@4.0s" in res.output
+    fp32 = json.loads((run / "eval.json").read_text())
+    res = runner.invoke(
+        app, ["eval", "--run", str(run), "--data", str(sessions), "--int8", "--out", str(run)]
+    )
+    assert res.exit_code == 0 and "(int8)" in res.output, res.output
+    int8 = json.loads((run / "eval.json").read_text())
+    assert int8["ade"] != fp32["ade"] and abs(int8["ade"] - fp32["ade"]) < 0.05 * fp32["ade"]
     res = runner.invoke(app, ["eval", "--run", str(tmp_path), "--data", str(sessions)])
     assert res.exit_code == 2 and "missing" in res.output
     bad = tmp_path / "bad.yaml"

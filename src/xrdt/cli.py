@@ -360,6 +360,7 @@ def evaluate(
         None, help="An ATLAS run: evaluate it on DATA's test split instead."
     ),
     split: str = typer.Option("test", help="Split to evaluate a run on."),
+    int8: bool = typer.Option(False, help="Evaluate the run's int8-quantised copy (CPU)."),
 ) -> None:
     """Prediction accuracy. Without --run: CV/KF per ETH/UCY scene (8 observed / 12 predicted
     frames at 2.5 Hz). With --run: ADE/FDE and the error at each second of an ATLAS run."""
@@ -369,11 +370,11 @@ def evaluate(
         from xrdt.prediction.atlas_train import evaluate_run
 
         try:
-            res = evaluate_run(run, data, split)
+            res = evaluate_run(run, data, split, int8=int8)
         except (ValueError, FileNotFoundError, KeyError) as exc:
             console.print(f"[red]error:[/red] {exc}")
             raise typer.Exit(code=2) from exc
-        _print_errors(f"ATLAS {run} on {data}", {split: res})
+        _print_errors(f"ATLAS {run}{' (int8)' if int8 else ''} on {data}", {split: res})
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
             (out / "eval.json").write_text(json.dumps(res, indent=2))

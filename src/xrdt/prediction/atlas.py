@@ -29,6 +29,8 @@ can reuse each layer's keys/values (KV cache) instead of recomputing the prefix.
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Mapping
 from typing import Literal
 
 import torch
@@ -133,50 +135,47 @@ def _safe_padding(pad: Tensor | None) -> tuple[Tensor | None, Tensor | None]:
     return pad & any_valid[:, None], any_valid
 
 
-class ModalityEncoder(nn.Module):
-    """Positional encoding + Pre-LN Transformer encoder over already embedded tokens (B, T, d)."""
-
-    def __init__(self, cfg: ATLASConfig) -> None:
-        super().__init__()
-        layer = nn.TransformerEncoderLayer(
-            cfg.d_model,
-            cfg.heads,
-            cfg.ff_mult * cfg.d_model,
-            cfg.dropout,
-            activation="gelu",
-            batch_first=True,
-            norm_first=True,
-        )
-        self.encoder = nn.TransformerEncoder(
-            layer, cfg.encoder_layers, norm=nn.LayerNorm(cfg.d_model), enable_nested_tensor=False
-        )
-        self.register_buffer("pe", sinusoidal_encoding(cfg.obs, cfg.d_model), persistent=False)
-
-    def forward(self, tokens: Tensor, pad: Tensor | None = None) -> Tensor:
-        pad, _ = _safe_padding(pad)
-        return self.encoder(tokens + self.pe[: tokens.shape[1]], src_key_padding_mask=pad)
-
-
 class Attention(nn.Module):
-    """Multi-head attention with separate projections (quantisable nn.Linear), an optional
-    additive bias per head, key padding and a key/value cache for incremental decoding."""
+    """Multi-head attention with quantisable nn.Linear projections, an optional additive bias per
+    head, key padding and a key/value cache for incremental decoding.
 
-    def __init__(self, d: int, heads: int, dropout: float) -> None:
+    Self-attention (`fused=True`) has one (d → 3d) projection stacked q, k, v — the layout of
+    nn.MultiheadAttention's in_proj — so a token costs one matrix product; cross-attention has q
+    (d → d) for the queries and kv (d → 2d) for the memory, which is projected once per sequence.
+    Hand-written (not nn.MultiheadAttention) because its packed in_proj is a bare parameter that
+    dynamic int8 quantisation cannot reach, and it has no bias, cache or pre-split keys.
+    """
+
+    def __init__(self, d: int, heads: int, dropout: float, fused: bool) -> None:
         super().__init__()
         self.h, self.dk = heads, d // heads
-        self.q, self.k, self.v, self.o = (nn.Linear(d, d) for _ in range(4))
+        if fused:
+            self.qkv = nn.Linear(d, 3 * d)
+        else:
+            self.q, self.kv = nn.Linear(d, d), nn.Linear(d, 2 * d)
+        self.o = nn.Linear(d, d)
         self.dropout = dropout
 
-    def split(self, x: Tensor) -> Tensor:
+    def _heads(self, x: Tensor, n: int) -> tuple[Tensor, ...]:
+        """(B, T, n·d) → n tensors (B, h, T, dk)."""
         B, T, _ = x.shape
-        return x.view(B, T, self.h, self.dk).transpose(1, 2)  # (B, h, T, dk)
+        return x.view(B, T, n, self.h, self.dk).permute(2, 0, 3, 1, 4).unbind(0)
 
-    def keys_values(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        return self.split(self.k(x)), self.split(self.v(x))
+    def project(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Self-attention q, k, v (B, h, T, dk) of x (B, T, d)."""
+        return self._heads(self.qkv(x), 3)  # type: ignore[return-value]
+
+    def queries(self, x: Tensor) -> Tensor:
+        """Cross-attention queries (B, h, T, dk) of x (B, T, d)."""
+        return self._heads(self.q(x), 1)[0]
+
+    def keys_values(self, m: Tensor) -> tuple[Tensor, Tensor]:
+        """Cross-attention keys and values (B, h, S, dk) of the memory m (B, S, d)."""
+        return self._heads(self.kv(m), 2)  # type: ignore[return-value]
 
     def attend(
         self,
-        x: Tensor,
+        q: Tensor,
         k: Tensor,
         v: Tensor,
         *,
@@ -184,11 +183,10 @@ class Attention(nn.Module):
         pad: Tensor | None = None,
         causal: bool = False,
     ) -> Tensor:
-        """x (B, T, d) queries against k, v (B, h, S, dk); bias (h, T, S); pad (B, S)."""
-        q = self.split(self.q(x))
+        """q (B, h, T, dk) against k, v (B, h, S, dk) → (B, T, d); bias (h, T, S); pad (B, S)."""
         mask = None
         if bias is not None or pad is not None:
-            B, T, S = x.shape[0], x.shape[1], k.shape[2]
+            B, T, S = q.shape[0], q.shape[2], k.shape[2]
             mask = torch.zeros(B, 1, T, S, dtype=q.dtype, device=q.device)
             if bias is not None:
                 mask = mask + bias[None]
@@ -200,6 +198,54 @@ class Attention(nn.Module):
         return self.o(out.transpose(1, 2).reshape(B, T, self.h * self.dk))
 
 
+def feed_forward(cfg: ATLASConfig) -> nn.Sequential:
+    """Linear(d, ff_mult·d) → GELU → dropout → Linear(ff_mult·d, d)."""
+    d = cfg.d_model
+    return nn.Sequential(
+        nn.Linear(d, cfg.ff_mult * d),
+        nn.GELU(),
+        nn.Dropout(cfg.dropout),
+        nn.Linear(cfg.ff_mult * d, d),
+    )
+
+
+class EncoderLayer(nn.Module):
+    """Pre-LN Transformer encoder layer, x + SA(LN(x)), then x + FF(LN(x)): the computation of
+    nn.TransformerEncoderLayer(norm_first=True, activation="gelu"), with `Attention` so that
+    every projection is an nn.Linear (see `Attention`)."""
+
+    def __init__(self, cfg: ATLASConfig) -> None:
+        super().__init__()
+        d = cfg.d_model
+        self.n1, self.n2 = nn.LayerNorm(d), nn.LayerNorm(d)
+        self.self_attn = Attention(d, cfg.heads, cfg.dropout, fused=True)
+        self.ff = feed_forward(cfg)
+        self.drop = nn.Dropout(cfg.dropout)
+
+    def forward(self, x: Tensor, pad: Tensor | None = None) -> Tensor:
+        """x (B, T, d); pad (B, T) True = ignore (no row fully padded)."""
+        x = x + self.drop(self.self_attn.attend(*self.self_attn.project(self.n1(x)), pad=pad))
+        return x + self.drop(self.ff(self.n2(x)))
+
+
+class ModalityEncoder(nn.Module):
+    """Positional encoding + `encoder_layers` Pre-LN encoder layers + a final LayerNorm over
+    already embedded tokens (B, T, d)."""
+
+    def __init__(self, cfg: ATLASConfig) -> None:
+        super().__init__()
+        self.layers = nn.ModuleList(EncoderLayer(cfg) for _ in range(cfg.encoder_layers))
+        self.norm = nn.LayerNorm(cfg.d_model)
+        self.register_buffer("pe", sinusoidal_encoding(cfg.obs, cfg.d_model), persistent=False)
+
+    def forward(self, tokens: Tensor, pad: Tensor | None = None) -> Tensor:
+        pad, _ = _safe_padding(pad)
+        x = tokens + self.pe[: tokens.shape[1]]
+        for layer in self.layers:
+            x = layer(x, pad)
+        return self.norm(x)
+
+
 class CrossAttentionFusion(nn.Module):
     """E + Attn(LN(E), LN(M)): CXA, or TGXA with a learned (heads, T, T) temporal bias."""
 
@@ -207,7 +253,7 @@ class CrossAttentionFusion(nn.Module):
         super().__init__()
         d = cfg.d_model
         self.nq, self.nkv = nn.LayerNorm(d), nn.LayerNorm(d)
-        self.attn = Attention(d, cfg.heads, cfg.dropout)
+        self.attn = Attention(d, cfg.heads, cfg.dropout, fused=False)
         self.drop = nn.Dropout(cfg.dropout)
         self.bias = (
             nn.Parameter(
@@ -221,7 +267,7 @@ class CrossAttentionFusion(nn.Module):
         pad, any_valid = _safe_padding(pad)
         k, v = self.attn.keys_values(self.nkv(M))
         bias = None if self.bias is None else self.bias[:, : E.shape[1], : M.shape[1]]
-        out = self.attn.attend(self.nq(E), k, v, bias=bias, pad=pad)
+        out = self.attn.attend(self.attn.queries(self.nq(E)), k, v, bias=bias, pad=pad)
         if any_valid is not None:  # nothing to attend to: leave E unchanged
             out = out * any_valid[:, None, None].to(out.dtype)
         return E + self.drop(out)
@@ -235,14 +281,9 @@ class DecoderLayer(nn.Module):
         super().__init__()
         d = cfg.d_model
         self.n1, self.n2, self.n3 = nn.LayerNorm(d), nn.LayerNorm(d), nn.LayerNorm(d)
-        self.self_attn = Attention(d, cfg.heads, cfg.dropout)
-        self.cross_attn = Attention(d, cfg.heads, cfg.dropout)
-        self.ff = nn.Sequential(
-            nn.Linear(d, cfg.ff_mult * d),
-            nn.GELU(),
-            nn.Dropout(cfg.dropout),
-            nn.Linear(cfg.ff_mult * d, d),
-        )
+        self.self_attn = Attention(d, cfg.heads, cfg.dropout, fused=True)
+        self.cross_attn = Attention(d, cfg.heads, cfg.dropout, fused=False)
+        self.ff = feed_forward(cfg)
         self.drop = nn.Dropout(cfg.dropout)
 
     def forward(
@@ -252,8 +293,7 @@ class DecoderLayer(nn.Module):
         cache: dict[str, Tensor] | None = None,
     ) -> Tensor:
         """x (B, L, d): the whole prefix (cache None, causal) or the newest token(s) (cache)."""
-        h = self.n1(x)
-        k, v = self.self_attn.keys_values(h)
+        q, k, v = self.self_attn.project(self.n1(x))
         if cache is not None:
             if "k" in cache:
                 k = torch.cat([cache["k"], k], 2)
@@ -262,9 +302,67 @@ class DecoderLayer(nn.Module):
             causal = x.shape[1] > 1 and k.shape[2] == x.shape[1]
         else:
             causal = True
-        x = x + self.drop(self.self_attn.attend(h, k, v, causal=causal))
-        x = x + self.drop(self.cross_attn.attend(self.n2(x), *memory_kv))
+        x = x + self.drop(self.self_attn.attend(q, k, v, causal=causal))
+        x = x + self.drop(self.cross_attn.attend(self.cross_attn.queries(self.n2(x)), *memory_kv))
         return x + self.drop(self.ff(self.n3(x)))
+
+
+# nn.TransformerEncoderLayer's parameter names → EncoderLayer's (same tensors, same layout).
+_LEGACY_ENCODER = {
+    "self_attn.in_proj_weight": "self_attn.qkv.weight",
+    "self_attn.in_proj_bias": "self_attn.qkv.bias",
+    "self_attn.out_proj.weight": "self_attn.o.weight",
+    "self_attn.out_proj.bias": "self_attn.o.bias",
+    "linear1.weight": "ff.0.weight",
+    "linear1.bias": "ff.0.bias",
+    "linear2.weight": "ff.3.weight",
+    "linear2.bias": "ff.3.bias",
+    "norm1.weight": "n1.weight",
+    "norm1.bias": "n1.bias",
+    "norm2.weight": "n2.weight",
+    "norm2.bias": "n2.bias",
+}
+_LEGACY_ENC_KEY = re.compile(r"^(.*enc_[a-z]+)\.encoder\.(?:layers\.(\d+)\.)?(.+)$")
+_LEGACY_QKV_KEY = re.compile(r"^(.*)\.([qkv])\.(weight|bias)$")
+
+
+def upgrade_state_dict(state: Mapping[str, Tensor]) -> dict[str, Tensor]:
+    """Today's parameter names for a state dict saved before the encoders and the attention
+    projections were fused (encoders as nn.TransformerEncoder; separate q, k, v projections).
+    The computation is unchanged, so old runs predict exactly as before; current state dicts
+    pass through as they are. `ATLAS.load_state_dict` applies it."""
+    renamed: dict[str, Tensor] = {}
+    for key, value in state.items():
+        m = _LEGACY_ENC_KEY.match(key)
+        if m is None:
+            renamed[key] = value
+        elif m[2] is None:  # the encoder's final norm
+            renamed[f"{m[1]}.{m[3]}"] = value
+        else:
+            renamed[f"{m[1]}.layers.{m[2]}.{_LEGACY_ENCODER.get(m[3], m[3])}"] = value
+    out: dict[str, Tensor] = {}
+    for key, value in renamed.items():
+        m = _LEGACY_QKV_KEY.match(key)
+        if m is None:
+            out[key] = value
+            continue
+        base, proj, leaf = m[1], m[2], m[3]
+        if base.endswith("self_attn"):  # decoder self-attention: one stacked q, k, v
+            if proj == "q":
+                parts = [renamed[f"{base}.{p}.{leaf}"] for p in "qkv"]
+                out[f"{base}.qkv.{leaf}"] = torch.cat(parts)
+        elif proj == "q":  # cross-attention: q stays, k and v are stacked
+            out[key] = value
+        elif proj == "k":
+            out[f"{base}.kv.{leaf}"] = torch.cat([value, renamed[f"{base}.v.{leaf}"]])
+    return out
+
+
+def _upgrade_hook(module: nn.Module, state: dict[str, Tensor], prefix: str, *_: object) -> None:
+    if not any(k.startswith(prefix) and (".encoder." in k or ".k." in k) for k in state):
+        return
+    mine = {k[len(prefix) :]: state.pop(k) for k in list(state) if k.startswith(prefix)}
+    state.update({prefix + k: v for k, v in upgrade_state_dict(mine).items()})
 
 
 class ATLAS(nn.Module):
@@ -308,6 +406,7 @@ class ATLAS(nn.Module):
         self.register_buffer("target_std", torch.ones(f))
         self.register_buffer("ego_mean", torch.zeros(cfg.ego_features))
         self.register_buffer("ego_std", torch.ones(cfg.ego_features))
+        self.register_load_state_dict_pre_hook(_upgrade_hook)  # runs saved by older versions
 
     def set_normalisation(
         self, target_mean: Tensor, target_std: Tensor, ego_mean: Tensor, ego_std: Tensor
@@ -478,3 +577,33 @@ class SceneAutoencoder(nn.Module):
         z = self.encode(seg)
         h = self.dec_in(z).view(-1, 64, self.height // 8, self.width // 8)
         return self.dec(h)
+
+
+def quantize_int8(model: ATLAS) -> ATLAS:
+    """A copy of `model` with every nn.Linear dynamically quantised to int8 (per output channel
+    weights, activations quantised per call) for CPU inference; `model` is left as it is.
+
+    All projections — encoders, fusion, decoder and output MLP — are nn.Linear (see `Attention`),
+    so all of them are quantised; the positions change by a few centimetres (benchmarks/atlas.py
+    measures it). CPU only: quantised kernels (fbgemm) do not run on CUDA.
+    """
+    if any(p.device.type != "cpu" for p in model.parameters()):
+        raise ValueError("int8 quantisation runs on the CPU only; move the model to 'cpu' first")
+    import copy
+    import warnings
+
+    try:  # eager-mode dynamic quantisation, deprecated in favour of torchao but still the one
+        # with fast small-batch CPU kernels; fail clearly if a future torch drops it
+        from torch.ao.quantization import per_channel_dynamic_qconfig, quantize_dynamic
+    except ImportError as e:  # pragma: no cover - depends on the torch version
+        raise RuntimeError(f"this torch ({torch.__version__}) has no quantize_dynamic") from e
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=DeprecationWarning)
+        warnings.filterwarnings("ignore", message=".*quantize_per_channel.*")
+        warnings.filterwarnings("ignore", message=".*deprecated.*")
+        q = quantize_dynamic(
+            copy.deepcopy(model).eval(),
+            {nn.Linear: per_channel_dynamic_qconfig},
+            dtype=torch.qint8,
+        )
+    return q

@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from xrdt.data.sync import wrap
+from xrdt.prediction.atlas import quantize_int8
 from xrdt.prediction.atlas_train import Run, load_run
 from xrdt.types import Prediction
 
@@ -55,7 +56,13 @@ class _Frame:
 class ATLASPredictor:
     """Implements `Predictor` with a trained ATLAS run (see the module docstring)."""
 
-    def __init__(self, run: Run, device: str = "cpu", max_age: float = 1.0) -> None:
+    def __init__(
+        self, run: Run, device: str = "cpu", max_age: float = 1.0, int8: bool = False
+    ) -> None:
+        """max_age: s after which an unseen track is dropped; int8: run a dynamically int8-
+        quantised copy of the model (CPU only; ≈ 3× faster, positions within a few cm)."""
+        if int8 and torch.device(device).type != "cpu":
+            raise ValueError(f"int8 inference runs on the CPU only, not on {device!r}")
         self.run = run
         self.device = device
         self.max_age = max_age
@@ -69,10 +76,14 @@ class ATLASPredictor:
         self.tracks: dict[int, deque[_Frame]] = {}
         self.stamp = 0.0
         run.model.to(device).eval()
+        self.model = quantize_int8(run.model) if int8 else run.model
 
     @classmethod
-    def load(cls, run: str | Path, device: str = "cpu", max_age: float = 1.0) -> ATLASPredictor:
-        return cls(load_run(run, device), device, max_age)
+    def load(
+        cls, run: str | Path, device: str = "cpu", max_age: float = 1.0, int8: bool = False
+    ) -> ATLASPredictor:
+        """A predictor from a run folder written by `xrdt train` (see `__init__`)."""
+        return cls(load_run(run, device), device, max_age, int8)
 
     def reset(self) -> None:
         self.tracks.clear()
@@ -194,7 +205,7 @@ class ATLASPredictor:
         full = [i for i, t in enumerate(ids) if len(self.tracks[t]) == self.cfg.obs + 1]
         if full:
             hists = [list(self.tracks[ids[i]]) for i in full]
-            out = self.run.model.generate(self._inputs(hists), steps=horizon)
+            out = self.model.generate(self._inputs(hists), steps=horizon)
             rel = self.run.normaliser.invert("target", out.cpu().numpy().astype(np.float64))
             for j, i in enumerate(full):
                 x, y, th = hists[j][-1].pose

@@ -36,7 +36,7 @@ from safetensors.torch import load_file, save_file
 
 from xrdt.data.splits import read_manifest
 from xrdt.data.windows import Normaliser, WindowSet
-from xrdt.prediction.atlas import ATLAS, ATLASConfig, SceneAutoencoder
+from xrdt.prediction.atlas import ATLAS, ATLASConfig, SceneAutoencoder, quantize_int8
 from xrdt.prediction.atlas_data import (
     SessionData,
     WindowTensors,
@@ -622,8 +622,11 @@ def load_run(run: str | Path, device: str = "cpu") -> Run:
     return Run(cfg, model, ae, norm, sigma)
 
 
-def evaluate_run(run: str | Path, data: str | Path, split: str = "test") -> dict[str, Any]:
-    """ADE/FDE and per-second error of a run on one split of a data folder."""
+def evaluate_run(
+    run: str | Path, data: str | Path, split: str = "test", int8: bool = False
+) -> dict[str, Any]:
+    """ADE/FDE and per-second error of a run on one split of a data folder (int8: of its
+    dynamically int8-quantised copy, `quantize_int8`)."""
     r = load_run(run)
     cfg = r.config
     folder = Path(data)
@@ -657,7 +660,8 @@ def evaluate_run(run: str | Path, data: str | Path, split: str = "test") -> dict
         if not parts:
             raise ValueError(f"the {split} split of {folder} has no complete window")
         windows = WindowTensors.concat(parts)
-    pred = predict(r.model, windows, r.normaliser, cfg.eval_batch_size)
+    model = quantize_int8(r.model) if int8 else r.model
+    pred = predict(model, windows, r.normaliser, cfg.eval_batch_size)
     return summary(errors(pred, windows, r.normaliser), cfg.model.dt)
 
 
