@@ -191,6 +191,16 @@ def test_int8_copy_quantises_every_linear_and_stays_close():
     assert float((out - ref).abs().max()) < 0.05 * float(ref.abs().max())
 
 
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA GPU")
+def test_generate_on_cuda_matches_the_cpu():
+    torch.manual_seed(0)
+    m = model(tiny())
+    b = batch(6)
+    ref = m.generate(b)
+    out = m.to("cuda").generate({k: v.cuda() for k, v in b.items()})
+    torch.testing.assert_close(out.cpu(), ref, atol=1e-4, rtol=1e-4)
+
+
 def test_teacher_forcing_matches_generation_on_its_own_outputs():
     torch.manual_seed(0)
     m = model(tiny())
