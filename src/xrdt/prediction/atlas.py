@@ -143,7 +143,8 @@ class Attention(nn.Module):
     nn.MultiheadAttention's in_proj — so a token costs one matrix product; cross-attention has q
     (d → d) for the queries and kv (d → 2d) for the memory, which is projected once per sequence.
     Hand-written (not nn.MultiheadAttention) because its packed in_proj is a bare parameter that
-    dynamic int8 quantisation cannot reach, and it has no bias, cache or pre-split keys.
+    dynamic int8 quantisation cannot reach, and it cannot take keys and values already projected
+    (the KV cache, the decoder's memory projected once).
     """
 
     def __init__(self, d: int, heads: int, dropout: float, fused: bool) -> None:
