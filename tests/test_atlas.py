@@ -189,6 +189,8 @@ def test_int8_copy_quantises_every_linear_and_stays_close():
     ref, out = m.generate(b), q.generate(b)
     assert not torch.equal(out, ref)
     assert float((out - ref).abs().max()) < 0.05 * float(ref.abs().max())
+    with pytest.raises(ValueError, match="CPU only"):  # e.g. a model already on a GPU
+        quantize_int8(ATLAS(tiny()).to("meta"))
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA GPU")
