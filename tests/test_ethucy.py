@@ -62,7 +62,7 @@ def test_malformed_files_are_clear_errors(tmp_path):
 
 
 def test_sequences_require_full_presence():
-    data = np.array([[f * 10, 1, f, 0] for f in range(19)], dtype=float)  # one frame short
+    data = np.array([[f, 1, f, 0] for f in range(19)], dtype=float)  # one frame short
     obs, _, _ = sequences(data)
     assert len(obs) == 0
 

@@ -187,22 +187,27 @@ def train(
     data: Path = typer.Option(..., help="Session folder (with splits.json) or ETH/UCY tree."),
     config: Path | None = typer.Option(None, help="Training config (YAML, TOML or JSON)."),
     out: Path = typer.Option(Path("out/atlas"), help="Run folder (the model artifact)."),
-    resume: bool = typer.Option(False, help="Continue from OUT/checkpoint.pt."),
+    resume: bool = typer.Option(
+        False, help="Continue from OUT/checkpoint.pt (the config must be the saved one)."
+    ),
+    overwrite: bool = typer.Option(False, help="Replace a run already in OUT."),
     seed: int | None = typer.Option(None, help="Override the config's seed."),
 ) -> None:
-    """Train ATLAS; writes the run artifact (weights, config, normalisation, Σ_h(t), logs)."""
+    """Train ATLAS; writes the run artifact (weights, config, normalisation, Σ_h(t), logs,
+    checksum manifest). An OUT that holds a run needs --resume or --overwrite."""
     import json
 
-    from xrdt.prediction.atlas_train import load_train_config, prepare
+    from xrdt.prediction.atlas_train import check_output, load_train_config, prepare
     from xrdt.prediction.atlas_train import train as run_train
 
     try:
         cfg = load_train_config(config)
         if seed is not None:
             cfg = cfg.model_copy(update={"seed": seed})
+        check_output(out, cfg, resume=resume, overwrite=overwrite)  # before preparing data
         prepared = prepare(data, cfg, log=console.print)
         console.print(f"windows: {prepared.info['windows_used']}")
-        result = run_train(cfg, prepared, out, resume=resume, console=console)
+        result = run_train(cfg, prepared, out, resume=resume, overwrite=overwrite, console=console)
     except (ValueError, FileNotFoundError) as exc:
         console.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(code=2) from exc
@@ -348,23 +353,57 @@ def features(
     console.print(f"{info['frames']} frames, {info['people']} person detections → {out}")
 
 
+ETHUCY_DEFAULT = Path("../shared/data/ethucy")
+
+
 @app.command("eval")
 def evaluate(
     dataset: str = typer.Option("ethucy", help="Dataset: ethucy."),
     predictor: list[str] = typer.Option(["cv", "kf"], help="Predictors: cv, kf (repeatable)."),
-    data: Path = typer.Option(
-        Path("../shared/data/ethucy"), help="Folder in the ETH/UCY split layout or sessions."
+    data: Path | None = typer.Option(
+        None,
+        help="ETH/UCY split tree (default ../shared/data/ethucy), or with --run the data to "
+        "evaluate the run on (default: the data it was trained on).",
+    ),
+    trajectories: Path | None = typer.Option(
+        None,
+        help="Your own trajectories: a file or folder of ETH/UCY-style 'frame id x y' text or "
+        "CSV with columns t (s) or frame, id, x, y (m).",
+    ),
+    dt: float | None = typer.Option(
+        None,
+        help="With --trajectories: seconds per step (text files: per frame step, default 0.4; "
+        "CSV with t: inferred, and checked when given).",
+    ),
+    obs: int = typer.Option(8, help="With --trajectories: observed frames per window."),
+    pred: int = typer.Option(12, help="With --trajectories: predicted frames per window."),
+    scene_name: str | None = typer.Option(
+        None, help="With --trajectories: the name of the row (a file) or of the total (a folder)."
     ),
     out: Path | None = typer.Option(None, help="Also write eval.json here."),
     run: Path | None = typer.Option(
-        None, help="An ATLAS run: evaluate it on DATA's test split instead."
+        None, help="An ATLAS run: evaluate it on a split of DATA instead."
     ),
     split: str = typer.Option("test", help="Split to evaluate a run on."),
     int8: bool = typer.Option(False, help="Evaluate the run's int8-quantised copy (CPU)."),
 ) -> None:
-    """Prediction accuracy. Without --run: CV/KF per ETH/UCY scene (8 observed / 12 predicted
-    frames at 2.5 Hz). With --run: ADE/FDE and the error at each second of an ATLAS run."""
+    """Prediction accuracy. Without --run: CV/KF on your own trajectories (--trajectories) or per
+    ETH/UCY scene (8 observed / 12 predicted frames at 2.5 Hz). With --run: ADE/FDE and the error
+    at each second of an ATLAS run."""
     import json
+    import warnings
+
+    from xrdt.prediction.evaluation import check_predictors
+
+    def fail(exc: Exception) -> None:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(code=2) from exc
+
+    def write(payload: dict) -> None:
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "eval.json").write_text(json.dumps(payload, indent=2))
+            console.print(f"wrote {out / 'eval.json'}")
 
     if run is not None:
         from xrdt.prediction.atlas_train import evaluate_run
@@ -372,51 +411,77 @@ def evaluate(
         try:
             res = evaluate_run(run, data, split, int8=int8)
         except (ValueError, FileNotFoundError, KeyError) as exc:
-            console.print(f"[red]error:[/red] {exc}")
-            raise typer.Exit(code=2) from exc
-        _print_errors(f"ATLAS {run}{' (int8)' if int8 else ''} on {data}", {split: res})
-        if out is not None:
-            out.mkdir(parents=True, exist_ok=True)
-            (out / "eval.json").write_text(json.dumps(res, indent=2))
+            fail(exc)
+        _print_errors(f"ATLAS {run}{' (int8)' if int8 else ''} on {res['data']}", {split: res})
+        write(res)
+        return
+    try:
+        predictor = check_predictors(predictor)
+        if trajectories is None and dataset != "ethucy":
+            raise ValueError(f"unknown dataset {dataset!r}; available: ethucy")
+    except ValueError as exc:
+        fail(exc)
+
+    if trajectories is not None:
+        from xrdt.prediction.evaluation import evaluate_trajectories
+
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                res = evaluate_trajectories(
+                    trajectories, predictor, dt=dt, obs=obs, pred=pred, scene_name=scene_name
+                )
+        except (ValueError, FileNotFoundError) as exc:
+            fail(exc)
+        for msg in res["warnings"]:
+            console.print(f"[yellow]warning:[/yellow] {msg}")
+        title = (
+            f"{trajectories}: {obs} observed / {pred} predicted frames at {res['dt']:g} s, "
+            "ADE / FDE (m)"
+        )
+        _print_prediction_table(title, res["rows"], predictor)
+        write(res)
         return
 
     from xrdt.data.ethucy import SCENES, load_split
     from xrdt.prediction.evaluation import evaluate as run_eval
 
-    if dataset != "ethucy":
-        console.print(f"[red]error:[/red] unknown dataset {dataset!r}; available: ethucy")
-        raise typer.Exit(code=2)
-    results: dict[str, dict[str, dict[str, float]]] = {}
+    root = data if data is not None else ETHUCY_DEFAULT
+    results: dict[str, dict] = {}
     try:
         for scene in SCENES:
-            w = load_split(data, scene, "test")
-            results[scene] = {p: run_eval(p, w.obs, w.future, w.dt) for p in predictor}
+            w = load_split(root, scene, "test")
+            results[scene] = {
+                "windows": len(w),
+                **{p: run_eval(p, w.obs, w.future, w.dt) for p in predictor},
+            }
     except (ValueError, FileNotFoundError) as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(code=2) from exc
-    table = Table(title="ETH/UCY, leave-one-scene-out test splits, ADE / FDE (m)")
-    table.add_column("scene")
-    for p in predictor:
-        table.add_column(p, justify="right")
-    for scene, row in results.items():
-        table.add_row(scene, *[f"{row[p]['ade']:.2f} / {row[p]['fde']:.2f}" for p in predictor])
+        fail(exc)
     avg = {
-        p: (
-            sum(r[p]["ade"] for r in results.values()) / len(results),
-            sum(r[p]["fde"] for r in results.values()) / len(results),
-        )
+        p: {
+            "ade": sum(r[p]["ade"] for r in results.values()) / len(results),
+            "fde": sum(r[p]["fde"] for r in results.values()) / len(results),
+        }
         for p in predictor
     }
-    table.add_row("avg", *[f"{avg[p][0]:.2f} / {avg[p][1]:.2f}" for p in predictor])
+    rows = {**results, "avg (of scenes)": {"windows": "", **avg}}
+    title = "ETH/UCY, leave-one-scene-out test splits, ADE / FDE (m)"
+    _print_prediction_table(title, rows, predictor)
+    write({"scenes": results, "average": avg})
+
+
+def _print_prediction_table(title: str, rows: dict[str, dict], predictors: list[str]) -> None:
+    table = Table(title=title)
+    table.add_column("scene")
+    table.add_column("windows", justify="right")
+    for p in predictors:
+        table.add_column(p, justify="right")
+    for name, row in rows.items():
+        cells = [
+            f"{row[p]['ade']:.2f} / {row[p]['fde']:.2f}" if p in row else "–" for p in predictors
+        ]
+        table.add_row(name, str(row["windows"]), *cells)
     console.print(table)
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        payload = {
-            "scenes": results,
-            "average": {p: {"ade": a, "fde": f} for p, (a, f) in avg.items()},
-        }
-        (out / "eval.json").write_text(json.dumps(payload, indent=2))
-        console.print(f"wrote {out / 'eval.json'}")
 
 
 if __name__ == "__main__":

@@ -5,83 +5,28 @@ tab-separated table of `frame_id ped_id x y` (metres) with a frame step of 10 = 
 The standard protocol cuts sequences of 8 observed + 12 predicted frames with stride one frame and
 keeps the agents present in all 20 frames of a sequence (`min_agents=1`: a sequence with a single
 such agent counts too, which is what reproduces the constant-velocity reference of PAPER.md).
+Reading and windowing are `xrdt.data.trajectories` (the user's own files go through the same
+code); a window never spans a gap in time.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from xrdt.data.trajectories import Windows, read_table, sequences, windows_of
+
+__all__ = ["FRAME_DT", "SCENES", "Windows", "load_split", "read_file", "resample", "sequences"]
 
 SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 FRAME_DT = 0.4  # s between annotated frames
 
 
-@dataclass
-class Windows:
-    """obs (A, T_obs, 2), future (A, T_pred, 2) in metres; neighbours (A, M, T_obs, 2): the
-    positions of the other agents of the same sequence relative to the agent (NaN-padded to the
-    largest M); files (A,) the source file of each window; dt the frame step in s."""
-
-    obs: np.ndarray
-    future: np.ndarray
-    neighbours: np.ndarray
-    files: np.ndarray
-    dt: float
-
-    def __len__(self) -> int:
-        return int(self.obs.shape[0])
-
-
 def read_file(path: str | Path) -> np.ndarray:
-    """(R, 4) float array of frame, ped, x, y. Raises ValueError naming the file when malformed."""
-    path = Path(path)
-    try:
-        data = np.loadtxt(path, dtype=np.float64, ndmin=2)
-    except ValueError as exc:
-        raise ValueError(f"{path}: not a table of 'frame ped x y' numbers ({exc})") from exc
-    if data.size == 0:
-        return np.zeros((0, 4))
-    if data.shape[1] != 4:
-        raise ValueError(f"{path}: expected 4 columns (frame ped x y), got {data.shape[1]}")
-    if not np.isfinite(data).all():
-        raise ValueError(f"{path}: contains NaN or inf")
-    return data
-
-
-def sequences(
-    data: np.ndarray, obs_len: int = 8, pred_len: int = 12, min_agents: int = 1
-) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-    """Standard windows of one file: obs (A, obs_len, 2), future (A, pred_len, 2) and, per window,
-    the other qualifying agents' observed positions (M, obs_len, 2)."""
-    seq_len = obs_len + pred_len
-    frames = np.unique(data[:, 0])
-    index = {f: i for i, f in enumerate(frames)}
-    by_frame = [data[data[:, 0] == f] for f in frames]
-    obs, fut, neigh = [], [], []
-    for start in range(0, len(frames) - seq_len + 1):
-        chunk = np.concatenate(by_frame[start : start + seq_len])
-        tracks = []
-        for pid in np.unique(chunk[:, 1]):
-            rows = chunk[chunk[:, 1] == pid]
-            if len(rows) != seq_len:
-                continue
-            first, last = index[rows[0, 0]] - start, index[rows[-1, 0]] - start
-            if first != 0 or last != seq_len - 1:
-                continue
-            tracks.append(rows[np.argsort(rows[:, 0]), 2:4])
-        if len(tracks) < min_agents:
-            continue
-        arr = np.stack(tracks)  # (n, seq_len, 2)
-        for a in range(len(arr)):
-            obs.append(arr[a, :obs_len])
-            fut.append(arr[a, obs_len:])
-            others = np.delete(arr, a, axis=0)[:, :obs_len] - arr[a, None, :obs_len]
-            neigh.append(others)
-    if not obs:
-        return np.zeros((0, obs_len, 2)), np.zeros((0, pred_len, 2)), []
-    return np.stack(obs), np.stack(fut), neigh
+    """(R, 4) float array of [step, ped, x, y] (step: frame number / 10). Raises ValueError
+    naming the file when malformed (see `xrdt.data.trajectories.read_table`)."""
+    return read_table(path, FRAME_DT).as_frames()
 
 
 def load_split(
@@ -100,19 +45,7 @@ def load_split(
     files = sorted(folder.glob("*.txt"))
     if not files:
         raise ValueError(f"{folder} has no .txt files")
-    o, f, n, src = [], [], [], []
-    for path in files:
-        obs, fut, neigh = sequences(read_file(path), obs_len, pred_len)
-        o.append(obs)
-        f.append(fut)
-        n.extend(neigh)
-        src.extend([path.name] * len(obs))
-    obs, fut = np.concatenate(o), np.concatenate(f)
-    M = max((len(x) for x in n), default=0)
-    neighbours = np.full((len(obs), M, obs_len, 2), np.nan)
-    for i, x in enumerate(n):
-        neighbours[i, : len(x)] = x
-    w = Windows(obs, fut, neighbours, np.asarray(src), FRAME_DT)
+    w = windows_of([read_table(p, FRAME_DT) for p in files], obs_len, pred_len)
     return resample(w, resample_hz) if resample_hz else w
 
 

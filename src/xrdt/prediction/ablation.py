@@ -81,7 +81,7 @@ def run_ablation(
         c = cfg.model_copy(update={"model": ablation_config(name, **_sizes(cfg))})
         run = out / "runs" / _slug(name)
         console.rule(f"{name} → {run}")
-        result = train(c, prepared, run, console=console)
+        result = train(c, prepared, run, overwrite=True, console=console)
         r = load_run(run)
         p = predict(r.model, prepared.test, prepared.normaliser, c.eval_batch_size)
         rows[name] = {

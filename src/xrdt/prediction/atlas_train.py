@@ -9,6 +9,8 @@ A run folder holds everything a planner needs to use the model:
     RUN/residuals.json              Σ_h(t) (T_pred, 2, 2) m², measured on the validation split
     RUN/metrics.csv, metrics.json   per-epoch log; loss.png the loss curves
     RUN/checkpoint.pt               last epoch's full state (`--resume` continues from it)
+    RUN/manifest.json               SHA-256 of the artifact files and the data kind/folder,
+                                    written last; loading checks it (`atlas_run.py`)
 
 Σ_h(t) is the second moment E[e_t e_tᵀ] of the position error at horizon step t in the last
 observed pose's heading frame (the mean error is kept in it, which only makes the chance
@@ -23,7 +25,7 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -45,6 +47,7 @@ from xrdt.prediction.atlas_data import (
     load_sessions,
     session_tensors,
 )
+from xrdt.prediction.atlas_run import RUN_MARKERS, existing_run, verify_run, write_manifest
 
 
 class AutoencoderConfig(BaseModel):
@@ -283,6 +286,7 @@ def prepare_ethucy(root: str | Path, cfg: TrainConfig) -> Prepared:
         )
     info = {
         "data": "ethucy",
+        "folder": str(root),
         "scene": cfg.ethucy_scene,
         "windows": {k: len(v) for k, v in tens.items()},
         "prepare_s": time.perf_counter() - t0,
@@ -413,13 +417,21 @@ def train(
     out: str | Path,
     *,
     resume: bool = False,
+    overwrite: bool = False,
     console: Console | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Train on data.train with early stopping on data.val ADE; writes the run artifact to out
-    and returns {"history", "best", "val", "test", "sigma_h"}."""
+    and returns {"history", "best", "val", "test", "sigma_h"}.
+
+    OUT holding a run is an error unless `resume` (continue it: the config must equal the
+    saved one) or `overwrite` (replace it); on any such error nothing in OUT is changed."""
     out = Path(out)
+    check_output(out, cfg, resume=resume, overwrite=overwrite)
     out.mkdir(parents=True, exist_ok=True)
+    if overwrite and not resume:
+        for name in RUN_MARKERS:
+            (out / name).unlink(missing_ok=True)
     console = console or Console()
     device = cfg.device
     if device.startswith("cuda") and not torch.cuda.is_available():
@@ -581,6 +593,7 @@ def train(
         "data": data.info,
     }
     (out / "metrics.json").write_text(json.dumps(result, indent=1))
+    write_manifest(out, cfg.model.use_scene, data.info)
     loss_figure(
         history,
         out / "loss.png",
@@ -590,6 +603,44 @@ def train(
 
 
 # ------------------------------------------------------------------------------------ runs
+def check_output(out: Path, cfg: TrainConfig, *, resume: bool, overwrite: bool) -> None:
+    """Refuse to clobber a run (see `train`); checks only, writes nothing."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a run folder")
+    found = existing_run(out)
+    if resume and overwrite:
+        raise ValueError("--resume and --overwrite exclude each other")
+    if resume:
+        if not (out / "checkpoint.pt").exists():
+            raise FileNotFoundError(f"--resume: {out} has no checkpoint.pt to continue from")
+        if (out / "config.json").exists():
+            saved = json.loads((out / "config.json").read_text())
+            new = json.loads(cfg.model_dump_json())
+            diff = _config_diff(saved, new)
+            if diff:
+                raise ValueError(
+                    f"--resume: the config differs from the one {out} was trained with ("
+                    + "; ".join(diff[:6])
+                    + (f"; {len(diff) - 6} more" if len(diff) > 6 else "")
+                    + "); nothing was changed"
+                )
+    elif found and not overwrite:
+        raise ValueError(
+            f"{out} already holds a run ({', '.join(found)}): pass --resume to continue it or "
+            "--overwrite to replace it, or choose another --out"
+        )
+
+
+def _config_diff(a: Any, b: Any, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two JSON trees, as 'key: old → new'."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out: list[str] = []
+        for k in sorted(set(a) | set(b)):
+            out += _config_diff(a.get(k), b.get(k), f"{prefix}{k}.")
+        return out
+    return [] if a == b else [f"{prefix.rstrip('.')}: {a!r} → {b!r}"]
+
+
 @dataclass
 class Run:
     """A loaded run artifact."""
@@ -599,38 +650,75 @@ class Run:
     autoencoder: SceneAutoencoder | None
     normaliser: Normaliser
     sigma_h: np.ndarray  # (T_pred, 2, 2) m², heading frame of the last observed pose
+    data: dict[str, Any] = field(default_factory=dict)  # kind and folder it was trained on
 
 
 def load_run(run: str | Path, device: str = "cpu") -> Run:
-    """Load RUN (see the module docstring); raises FileNotFoundError naming a missing file."""
+    """Load RUN (see the module docstring). Raises FileNotFoundError naming a missing file and
+    ValueError naming a damaged one (checked against RUN/manifest.json)."""
     run = Path(run)
-    for name in ("config.json", "model.safetensors", "normaliser.json", "residuals.json"):
-        if not (run / name).exists():
-            raise FileNotFoundError(f"{run} is not a complete ATLAS run: {name} is missing")
-    cfg = TrainConfig.model_validate_json((run / "config.json").read_text())
+    if not run.is_dir():
+        raise FileNotFoundError(f"ATLAS run folder not found: {run}")
+    if not (run / "config.json").is_file():
+        raise FileNotFoundError(f"{run} is not a complete ATLAS run: config.json is missing")
+    try:
+        cfg = TrainConfig.model_validate_json((run / "config.json").read_text())
+    except ValueError as exc:
+        raise ValueError(f"{run}/config.json is not a valid training config: {exc}") from exc
+    manifest = verify_run(run, cfg.model.use_scene)
     model = ATLAS(cfg.model)
-    model.load_state_dict(load_file(str(run / "model.safetensors")))
+    model.load_state_dict(_load_weights(run / "model.safetensors"))
     model.to(device).eval()
     ae = None
-    if cfg.model.use_scene and (run / "scene_autoencoder.safetensors").exists():
+    if cfg.model.use_scene:
         a = cfg.autoencoder
         ae = SceneAutoencoder(a.classes, a.height, a.width, cfg.model.scene_features)
-        ae.load_state_dict(load_file(str(run / "scene_autoencoder.safetensors")))
+        ae.load_state_dict(_load_weights(run / "scene_autoencoder.safetensors"))
         ae.eval()
-    norm = Normaliser.from_json(json.loads((run / "normaliser.json").read_text()))
-    sigma = np.asarray(json.loads((run / "residuals.json").read_text())["sigma_h"])
-    return Run(cfg, model, ae, norm, sigma)
+    try:
+        norm = Normaliser.from_json(json.loads((run / "normaliser.json").read_text()))
+        sigma = np.asarray(json.loads((run / "residuals.json").read_text())["sigma_h"])
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{run}: normaliser.json or residuals.json is damaged ({exc})") from exc
+    return Run(cfg, model, ae, norm, sigma, (manifest or {}).get("data", {}))
+
+
+def _load_weights(path: Path) -> dict[str, torch.Tensor]:
+    try:
+        return load_file(str(path))
+    except Exception as exc:  # safetensors raises its own SafetensorError (and OSError)
+        raise ValueError(f"{path} is not a readable safetensors file ({exc})") from exc
 
 
 def evaluate_run(
-    run: str | Path, data: str | Path, split: str = "test", int8: bool = False
+    run: str | Path, data: str | Path | None = None, split: str = "test", int8: bool = False
 ) -> dict[str, Any]:
     """ADE/FDE and per-second error of a run on one split of a data folder (int8: of its
-    dynamically int8-quantised copy, `quantize_int8`)."""
+    dynamically int8-quantised copy, `quantize_int8`). Without `data`, the folder the run was
+    trained on (from its manifest). The data must be of the kind the run was trained on."""
     r = load_run(run)
     cfg = r.config
+    trained_kind = r.data.get("data") or (cfg.data if cfg.data != "auto" else None)
+    if data is None:
+        if "folder" not in r.data:
+            raise ValueError(
+                f"give the data to evaluate {run} on (--data): its manifest does not "
+                "record the training data"
+            )
+        data = Path(r.data["folder"])
+        if not data.exists():
+            raise FileNotFoundError(
+                f"{run} was trained on {data}, which does not exist from here: give --data"
+            )
     folder = Path(data)
-    if data_kind(folder, cfg) == "ethucy":
+    if not folder.is_dir():
+        raise FileNotFoundError(f"data folder not found: {folder}")
+    kind = data_kind(folder, cfg.model_copy(update={"data": "auto"}))
+    if trained_kind and kind != trained_kind:
+        raise ValueError(
+            f"{run} was trained on {trained_kind} data, but {folder} holds {kind} data"
+        )
+    if kind == "ethucy":
         raw = ethucy_windows_raw(folder, cfg, split)
         empty = np.zeros((0, 1, 1), np.uint8)
         # The run's normalisation statistics, not ones fitted here.
@@ -662,7 +750,7 @@ def evaluate_run(
         windows = WindowTensors.concat(parts)
     model = quantize_int8(r.model) if int8 else r.model
     pred = predict(model, windows, r.normaliser, cfg.eval_batch_size)
-    return summary(errors(pred, windows, r.normaliser), cfg.model.dt)
+    return {**summary(errors(pred, windows, r.normaliser), cfg.model.dt), "data": str(folder)}
 
 
 def ethucy_windows_raw(root: Path, cfg: TrainConfig, split: str) -> WindowSet:

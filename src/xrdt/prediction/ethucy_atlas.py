@@ -51,7 +51,7 @@ def run_ethucy(
         c = cfg.model_copy(update={"ethucy_scene": scene, "data": "ethucy"})
         prepared = prepare_ethucy(root, c)
         console.rule(f"{scene}: windows {prepared.info['windows_used']}")
-        result = train(c, prepared, out / "runs" / scene, console=console)
+        result = train(c, prepared, out / "runs" / scene, overwrite=True, console=console)
         run = load_run(out / "runs" / scene)
         w = load_split(root, scene, "test", obs_len=c.model.obs, pred_len=c.model.pred)
         # The test split is used whole (max_eval_windows only thins validation during training).
