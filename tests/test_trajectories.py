@@ -92,7 +92,7 @@ def test_dt_is_checked_against_the_time_stamps_and_the_grid(tmp_path):
         read_table(f, dt=0.4)
     times = (0.0, 0.1, 0.2, 0.3, 0.35, 0.4, 0.5, 0.6)
     f.write_text("t,id,x,y\n" + "".join(f"{t},1,{t},0\n" for t in times))
-    with pytest.raises(ValueError, match="line 6: t = 0.35 s is not on the grid"):
+    with pytest.raises(ValueError, match=r"line 6: t = 0\.35 s is not on the grid"):
         read_table(f)
     bad = tmp_path / "cols.csv"
     bad.write_text("time,pid,x,y\n0,1,0,0\n")
