@@ -114,3 +114,143 @@ def test_negative_receive_stamp_is_a_clear_error(tmp_path):
             HeadsetPose(stamp=0, receive_stamp=-1.0, x=0, y=0, z=0, yaw=0, pitch=0, roll=0),
         )
     assert read_session(tmp_path / "n.mcap").problems == []  # the file written so far stays valid
+
+
+# ------------------------------------------------------------------ damaged and killed files
+def _session_bytes(tmp_path, n: int = 120, chunk_size: int = 600) -> tuple[bytes, list]:
+    path = tmp_path / "src.mcap"
+    poses = [_pose(0.1 * k) for k in range(n)]
+    with SessionWriter(path, META, chunk_size=chunk_size, flush_interval=None) as w:
+        for p in poses:
+            w.write("/headset/pose", p)
+    return path.read_bytes(), poses
+
+
+def _chunk_offsets(data: bytes) -> list[int]:
+    import struct
+
+    offs, pos = [], 8
+    while pos + 9 <= len(data):
+        op, length = struct.unpack_from("<BQ", data, pos)
+        if op == 0x06:
+            offs.append(pos)
+        if op == 0x0F:  # data end
+            break
+        pos += 9 + length
+    return offs
+
+
+def test_byte_flips_never_raise_and_never_return_unwritten_data(tmp_path):
+    """Every byte of a small multi-chunk file flipped in turn: read_session never raises, every
+    message it returns was written, and the metadata is the written one or none."""
+    data, poses = _session_bytes(tmp_path, n=40, chunk_size=400)
+    written = {p.model_dump_json() for p in poses}
+    bad = tmp_path / "flip.mcap"
+    variants = 0
+    for i in range(len(data)):
+        b = bytearray(data)
+        b[i] ^= 0x5A
+        bad.write_bytes(bytes(b))
+        s = read_session(bad)
+        variants += 1
+        got = s.messages.get("/headset/pose", [])
+        assert all(m.model_dump_json() in written for m in got), f"byte {i}: unwritten message"
+        assert s.metadata in (None, META), f"byte {i}: metadata changed"
+        if len(got) < len(poses):
+            assert s.problems, f"byte {i}: messages lost without a problem reported"
+    assert variants == len(data) > 1000
+
+
+def test_a_flipped_byte_in_a_chunk_loses_that_chunk_only(tmp_path):
+    data, poses = _session_bytes(tmp_path)
+    chunks = _chunk_offsets(data)
+    assert len(chunks) >= 5
+    b = bytearray(data)
+    b[chunks[2] + 75] ^= 0x01  # inside the compressed data of the third chunk (from +53)
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(b))
+    s = read_session(bad)
+    got = s.messages["/headset/pose"]
+    assert any(f"damaged record at byte {chunks[2]}" in p for p in s.problems), s.problems
+    assert 0 < len(poses) - len(got) < len(poses) // 3  # one chunk's worth
+    assert got[-1] == poses[-1]  # later chunks were read
+    assert [m for m in got if m not in poses] == []
+
+
+def test_bogus_length_fields_do_not_allocate(tmp_path):
+    import struct
+
+    data, poses = _session_bytes(tmp_path)
+    chunks = _chunk_offsets(data)
+    bad = tmp_path / "len.mcap"
+    b = bytearray(data)
+    struct.pack_into("<I", b, chunks[1] + 9 + 28, 0xFFFFFFF0)  # compression string length
+    struct.pack_into("<Q", b, chunks[3] + 9 + 16, 1 << 60)  # uncompressed size
+    bad.write_bytes(bytes(b))
+    s = read_session(bad)
+    assert len(s.problems) >= 2 and s.messages["/headset/pose"][-1] == poses[-1]
+    b = bytearray(data)
+    struct.pack_into("<Q", b, chunks[1] + 1, 1 << 62)  # record length past the end of the file
+    bad.write_bytes(bytes(b))
+    s = read_session(bad)
+    assert any("runs past the end" in p or "damaged record" in p for p in s.problems)
+    assert s.messages["/headset/pose"][-1] == poses[-1]
+
+
+def test_a_file_that_is_not_mcap_says_so(tmp_path):
+    f = tmp_path / "notes.mcap"
+    f.write_text("just some text, long enough to hold a header\n" * 3)
+    s = read_session(f)
+    assert s.count() == 0 and any("not an MCAP file" in p for p in s.problems)
+    f.write_bytes(b"")
+    assert any("not an MCAP file (empty)" in p for p in read_session(f).problems)
+
+
+_KILL_CHILD = """
+import sys, time
+from xrdt.data.recording import SessionWriter
+from xrdt.data.schema import HeadsetPose, SessionMetadata
+w = SessionWriter(sys.argv[1], SessionMetadata(session_id="kill"), flush_interval=1.0)
+t0 = time.monotonic()
+k = 0
+while True:
+    t = k / 30.0
+    while time.monotonic() - t0 < t:
+        time.sleep(0.002)
+    w.write("/headset/pose", HeadsetPose(stamp=t, receive_stamp=t, x=t, y=0, z=1.7, yaw=0,
+                                         pitch=0, roll=0))
+    print(f"{t:.6f}", flush=True)
+    k += 1
+"""
+
+
+def test_sigkill_loses_at_most_one_second_of_data(tmp_path):
+    """Writers at 30 messages/s killed with SIGKILL at several phases of the flush timer."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    kills = (2.3, 2.65, 3.0, 3.35)
+    procs = []
+    for i, _ in enumerate(kills):
+        path = tmp_path / f"kill{i}.mcap"
+        out = open(tmp_path / f"kill{i}.log", "w")  # noqa: SIM115 - closed below
+        p = subprocess.Popen([sys.executable, "-c", _KILL_CHILD, str(path)], stdout=out)
+        procs.append((p, path, out))
+    t0 = time.monotonic()
+    for (p, _, _), at in sorted(zip(procs, kills, strict=True), key=lambda x: x[1]):
+        time.sleep(max(0.0, at + 1.0 - (time.monotonic() - t0)))  # ~1 s of interpreter start
+        p.send_signal(signal.SIGKILL)
+    losses = []
+    for p, path, out in procs:
+        p.wait(timeout=10)
+        out.close()
+        written = [float(x) for x in (tmp_path / f"{path.stem}.log").read_text().split()]
+        assert len(written) > 30, "the writer did not get going"
+        s = read_session(path)
+        got = s.messages["/headset/pose"]
+        assert s.truncated and got, s.problems
+        # One more message may have been written but not yet printed when the kill came.
+        losses.append(written[-1] + 1 / 30 - got[-1].stamp)
+    assert max(losses) <= 1.0, losses
