@@ -1,5 +1,6 @@
 """Planner API, input validation, limits, determinism and fallbacks."""
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -85,6 +86,81 @@ def test_bad_predictions_are_clear_errors():
         p.step(s, g, Prediction(mean=nan))
     with pytest.raises(ValueError, match=r"must be an xrdt\.types\.Prediction"):
         p.step(s, g, np.zeros((1, 20, 2)))
+
+
+def test_covariances_are_checked_per_person():
+    """[[0, 0], [0, -1]] is invalid, and a large Σ of one person must not hide it."""
+    p = HAMPPI(SMALL, seed=0)
+    s, g, mean = np.zeros(3), np.array([5.0, 0.0]), np.zeros((2, 20, 2))
+    cov = np.tile(np.eye(2) * 0.01, (2, 20, 1, 1))
+    cov[1, 7] = [[0.0, 0.0], [0.0, -1.0]]
+    with pytest.raises(ValueError, match=r"prediction\.cov\[1, 7\] must be positive semi-definite"):
+        p.step(s, g, Prediction(mean=mean, cov=cov))
+    cov[1, 7] = [[1e-4, 0.0], [0.0, -5e-5]]
+    cov[0] = np.eye(2) * 100.0  # one person's large Σ
+    with pytest.raises(ValueError, match=r"prediction\.cov\[1, 7\]"):
+        p.step(s, g, Prediction(mean=mean, cov=cov))
+    cov[1, 7] = [[1e-4, 0.0], [1e-6, 1e-4]]
+    with pytest.raises(ValueError, match=r"prediction\.cov\[1, 7\] must be symmetric"):
+        p.step(s, g, Prediction(mean=mean, cov=cov))
+
+
+def test_complex_inputs_are_rejected():
+    p = HAMPPI(SMALL, seed=0)
+    with pytest.raises(ValueError, match="state must be real"):
+        p.step(np.array([0.0, 0.0, 1j]), [5.0, 0.0])
+    with pytest.raises(ValueError, match=r"prediction\.mean must be real"):
+        p.step(np.zeros(3), [5.0, 0.0], Prediction(mean=np.zeros((1, 20, 2)) + 0j))
+
+
+def test_goal_yaw_is_honoured():
+    """A (3,) goal's yaw matters: ±π/2 end with opposite headings, 0 and π differ."""
+
+    def run(goal: list[float]) -> np.ndarray:
+        p = HAMPPI(MPPIConfig(num_samples=256), seed=0)
+        s = np.zeros(3)
+        for _ in range(80):
+            s = p.step(s, np.array(goal)).trajectory[1].numpy().astype(float)
+        return s
+
+    up, down = run([2.0, 0.0, np.pi / 2]), run([2.0, 0.0, -np.pi / 2])
+    assert up[2] > 0.5 and down[2] < -0.5
+    assert np.linalg.norm(up[:2] - [2.0, 0.0]) < 0.2
+    a = HAMPPI(SMALL, seed=0).step(np.zeros(3), [2.0, 0.0, 0.0])
+    b = HAMPPI(SMALL, seed=0).step(np.zeros(3), [2.0, 0.0, np.pi])
+    assert not torch.equal(a.controls, b.controls)
+
+
+@pytest.mark.parametrize(
+    ("update", "field"),
+    [
+        ({"noise_std": (float("nan"), 0.6)}, "noise_std"),
+        ({"u_init": (0.0, float("inf"))}, "u_init"),
+        ({"dt": float("nan")}, "dt"),
+        ({"temperature": float("inf")}, "temperature"),
+        ({"robot_radius": float("nan")}, "robot_radius"),
+        ({"risk": {"penalty": float("inf")}}, "risk.penalty"),
+        ({"weights": {"collision": float("nan")}}, "weights.collision"),
+        ({"dt": 0.1 + 1j}, "dt"),
+    ],
+)
+def test_non_finite_config_values_are_errors_naming_the_field(update, field):
+    with pytest.raises(ValueError, match=re.escape(field)):
+        MPPIConfig(**update)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"world": [[0, 0], [1, 0], [1, 1]]}, "world must be an xrdt.geometry.World"),
+        ({"device": "foo"}, "device must be 'cpu', 'cuda'"),
+        ({"seed": "abc"}, "seed must be an integer"),
+        ({"robot": "husky"}, "robot must be an xrdt.robot.Unicycle"),
+    ],
+)
+def test_bad_constructor_arguments_name_the_argument(kwargs, match):
+    with pytest.raises(ValueError, match=re.escape(match)):
+        HAMPPI(SMALL, **kwargs)
 
 
 def test_longer_predictions_are_truncated():

@@ -13,6 +13,7 @@ from xrdt.planning.risk import (
     DensityMCRisk,
     MonteCarloRisk,
     _cov_factor,
+    disc_probability_reference,
     gaussian_disc_probability,
     isotropic_collision_probability,
     make_risk_evaluator,
@@ -79,6 +80,86 @@ def test_anisotropic_quadrature_against_adaptive_integration():
     got = gaussian_disc_probability(torch.tensor(rel), torch.tensor(covs), R).numpy()
     ref = np.array([_disc_integral(rel[i], covs[i], R) for i in range(40)])
     assert np.abs(got - ref).max() < 1e-4
+
+
+def _rot(t: float) -> np.ndarray:
+    return np.array([[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]])
+
+
+def _hard_covs(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Very anisotropic to near-singular Σ (std ratio 1 to 1e5, variance ratio to 1e-10) and
+    offsets, a fifth of them at d = 0."""
+    ang = rng.uniform(0, np.pi, n)
+    major = rng.uniform(0.02, 1.5, n)
+    minor = major / 10 ** rng.uniform(0, 5, n)
+    covs = np.stack(
+        [
+            _rot(t) @ np.diag([M * M, m * m]) @ _rot(t).T
+            for t, M, m in zip(ang, major, minor, strict=True)
+        ]
+    )
+    d = rng.uniform(0, 2.5, n)
+    d[: n // 5] = 0.0
+    ph = rng.uniform(0, 2 * np.pi, n)
+    return np.stack([d * np.cos(ph), d * np.sin(ph)], -1), covs
+
+
+def test_reference_agrees_with_polar_integration_and_monte_carlo():
+    rng = np.random.default_rng(12)
+    covs = _random_covs(10, rng)
+    rel = rng.uniform(-1.5, 1.5, (10, 2))
+    polar = np.array([_disc_integral(rel[i], covs[i], R) for i in range(10)])
+    # (dblquad misses a 3e-5 tail of a narrow Gaussian that the 1-D integral resolves.)
+    assert np.abs(disc_probability_reference(rel, covs, R) - polar).max() < 1e-4
+    S = _rot(0.7) @ np.diag([0.05, 5e-12]) @ _rot(0.7).T
+    mc = monte_carlo_reference(torch.tensor([[0.2, 0.1]]), torch.tensor(S[None]), R)
+    assert disc_probability_reference([[0.2, 0.1]], S, R)[0] == pytest.approx(
+        float(mc[0]), abs=2e-3
+    )
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_near_singular_covariance_is_a_near_certain_collision_in_both_dtypes(dtype):
+    """Σ = R(0.7)·diag(0.05, 5e-12)·Rᵀ at (0.2, 0.1): P ≈ 0.995 (float32 used to give 0.005)."""
+    S = _rot(0.7) @ np.diag([0.05, 5e-12]) @ _rot(0.7).T
+    exact = disc_probability_reference([[0.2, 0.1]], S, R)[0]
+    assert exact == pytest.approx(0.9953, abs=1e-4)
+    pos = torch.tensor([[[0.2, 0.1]]], dtype=dtype)
+    res = AnalyticRisk().evaluate(
+        pos, torch.zeros(1, 1, 2, dtype=dtype), torch.tensor(S[None, None], dtype=dtype), R, SIGMA
+    )
+    assert float(res.probability[0, 0, 0]) == pytest.approx(exact, abs=1e-4)
+    assert bool(res.violation[0, 0, 0])
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_quadrature_error_bound_holds_at_zero_distance(dtype):
+    """diag(0.5, 0.01) at d = 0: exact 0.7383 (the 3-piece rule gave 0.685)."""
+    S = np.diag([0.5, 0.01])
+    exact = disc_probability_reference([[0.0, 0.0]], S, R)[0]
+    got = gaussian_disc_probability(
+        torch.zeros(1, 2, dtype=dtype), torch.tensor(S[None], dtype=dtype), R
+    )
+    assert exact == pytest.approx(0.7383, abs=1e-4)
+    assert float(got[0]) == pytest.approx(exact, abs=1e-4)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_analytic_risk_on_very_anisotropic_and_near_singular_covariances(dtype):
+    rng = np.random.default_rng(11)
+    rel, covs = _hard_covs(400, rng)
+    ref = disc_probability_reference(rel, covs, R)
+    positions = torch.tensor(rel[None], dtype=dtype)
+    mean = torch.zeros(1, len(rel), 2, dtype=dtype)
+    res = AnalyticRisk().evaluate(positions, mean, torch.tensor(covs[None], dtype=dtype), R, SIGMA)
+    got = res.probability[0, :, 0].double().numpy()
+    assert np.abs(got - ref).max() < 1e-4
+    clear = np.abs(ref - SIGMA) > 1e-4
+    assert np.all(res.violation[0, :, 0].numpy()[clear] == (ref > SIGMA)[clear])
+    dec = AnalyticRisk().evaluate(
+        positions, mean, torch.tensor(covs[None], dtype=dtype), R, SIGMA, need_probability=False
+    )
+    assert np.all(dec.violation[0, :, 0].numpy()[clear] == (ref > SIGMA)[clear])
 
 
 def test_anisotropic_quadrature_reduces_to_isotropic():

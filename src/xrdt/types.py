@@ -29,6 +29,11 @@ def as_tensor(
     """
     if value is None:
         raise ValueError(f"{name} is required, got None")
+    if isinstance(value, torch.Tensor):
+        if value.is_complex():
+            raise ValueError(f"{name} must be real, got a complex tensor")
+    elif np.iscomplexobj(value):
+        raise ValueError(f"{name} must be real, got complex values")
     try:
         t = torch.as_tensor(value, dtype=dtype, device=device)
     except (TypeError, ValueError, RuntimeError) as exc:
@@ -136,15 +141,27 @@ class Prediction:
             )
         cov = cov[:, :horizon]
         if H > 0:
-            asym = (cov[..., 0, 1] - cov[..., 1, 0]).abs().max()
-            scale = cov.diagonal(dim1=-2, dim2=-1).abs().max().clamp_min(1e-12)
-            if float(asym) > 1e-5 * float(scale) + 1e-9:
-                raise ValueError("prediction.cov must be symmetric")
-            det = cov[..., 0, 0] * cov[..., 1, 1] - cov[..., 0, 1] * cov[..., 1, 0]
-            tol = 1e-6 * float(scale) ** 2
-            if bool((cov[..., 0, 0] < 0).any()) or bool((det < -tol).any()):
-                raise ValueError("prediction.cov must be positive semi-definite")
+            check_covariances(cov, "prediction.cov")
         return mean.contiguous(), cov.contiguous()
+
+
+def check_covariances(cov: torch.Tensor, name: str) -> None:
+    """Raise ValueError unless every 2×2 matrix of cov (..., 2, 2) is symmetric positive
+    semi-definite, each to a tolerance scaled by its own size (so one person's large Σ cannot
+    hide another's invalid one). Names the first offending index."""
+    sxx, syy = cov[..., 0, 0], cov[..., 1, 1]
+    sxy, syx = cov[..., 0, 1], cov[..., 1, 0]
+    scale = torch.maximum(sxx.abs(), syy.abs()).clamp_min(1e-12)  # per matrix
+    tol = 1e-6 * scale
+    bad_sym = (sxy - syx).abs() > 1e-5 * scale + 1e-12
+    det = sxx * syy - sxy * syx
+    bad_psd = (sxx < -tol) | (syy < -tol) | (det < -1e-6 * scale * scale)
+    for bad, what in ((bad_sym, "symmetric"), (bad_psd, "positive semi-definite")):
+        if bool(bad.any()):
+            idx = tuple(int(i) for i in bad.nonzero()[0])
+            m = cov[idx].tolist()
+            where = f"[{', '.join(map(str, idx))}]"
+            raise ValueError(f"{name}{where} must be {what}, got {m}")
 
 
 @dataclass

@@ -22,12 +22,14 @@ class CostWeights(BaseModel):
     differences between typical samples in the 1–100 range.
     """
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     goal: float = Field(1.0, ge=0, description="stage cost per metre to the goal, per step")
     goal_terminal: float = Field(10.0, ge=0, description="terminal cost per metre to the goal")
     goal_yaw_terminal: float = Field(
-        2.0, ge=0, description="terminal cost × (1 − cos Δyaw) when the goal has a yaw"
+        20.0,
+        ge=0,
+        description="terminal cost × (1 − cos Δyaw) when the goal has a yaw (a (3,) goal)",
     )
     effort_v: float = Field(0.0, ge=0, description="stage cost per (m/s)² of forward speed")
     effort_omega: float = Field(0.05, ge=0, description="stage cost per (rad/s)² of yaw rate")
@@ -47,7 +49,7 @@ class CostWeights(BaseModel):
 class RiskConfig(BaseModel):
     """Chance-constraint settings (used by HA-MPPI and DRA-MPPI, ignored by Vanilla MPPI)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     evaluator: Literal["analytic", "mc", "density"] = Field(
         "analytic",
@@ -85,7 +87,7 @@ class RiskConfig(BaseModel):
 class MPPIConfig(BaseModel):
     """Configuration of the MPPI core and the planners built on it."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     num_samples: int = Field(1024, ge=2, description="K, sampled control sequences")
     horizon: int = Field(40, ge=1, description="N, steps (ours: 40)")

@@ -93,9 +93,27 @@ class MPPIPlanner:
     ) -> None:
         chance = self.default_chance if chance == "default" else chance
         evaluator = evaluator if evaluator is not None else self.default_evaluator
+        if config is not None and not isinstance(config, MPPIConfig):
+            raise ValueError(f"config must be an MPPIConfig, got {type(config).__name__}")
+        if world is not None and not isinstance(world, World):
+            raise ValueError(
+                f"world must be an xrdt.geometry.World or None, got {type(world).__name__}"
+            )
+        if robot is not None and not isinstance(robot, Unicycle):
+            raise ValueError(
+                f"robot must be an xrdt.robot.Unicycle or None, got {type(robot).__name__}"
+            )
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
+            raise ValueError(f"seed must be an integer or None, got {seed!r}")
         self.config = config if config is not None else MPPIConfig()
         cfg = self.config
-        self.device = torch.device(device)
+        self._goal_has_yaw = False
+        try:
+            self.device = torch.device(device)
+        except (RuntimeError, TypeError) as exc:
+            raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}") from exc
+        if self.device.type not in ("cpu", "cuda"):
+            raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}")
         if self.device.type == "cuda" and not torch.cuda.is_available():
             raise ValueError("device='cuda' was requested but no CUDA GPU is available")
         self.dtype = torch.float64 if cfg.dtype == "float64" else torch.float32
@@ -178,6 +196,7 @@ class MPPIPlanner:
         g = as_tensor(goal, "goal", **kw)
         if g.shape not in ((2,), (3,)):
             raise ValueError(f"goal must have shape (2,) or (3,), got {tuple(g.shape)}")
+        self._goal_has_yaw = g.shape == (3,)
         if g.shape == (2,):
             g = torch.cat((g, torch.tensor([float("nan")], **kw)))
         if prediction is None:
@@ -196,7 +215,16 @@ class MPPIPlanner:
         cov: torch.Tensor | None,
     ) -> RolloutBatch:
         states = self.robot.rollout(state, controls, self.config.dt)
-        return RolloutBatch(states, controls, self.last_control, goal, mean, cov, self.config.dt)
+        return RolloutBatch(
+            states,
+            controls,
+            self.last_control,
+            goal,
+            mean,
+            cov,
+            self.config.dt,
+            has_goal_yaw=self._goal_has_yaw,
+        )
 
     # ------------------------------------------------------------------ the step
     def step(self, state: Any, goal: Any, prediction: Prediction | None = None) -> Plan:

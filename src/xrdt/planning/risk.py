@@ -35,6 +35,7 @@ __all__ = [
     "MonteCarloRisk",
     "RiskEvaluator",
     "RiskResult",
+    "disc_probability_reference",
     "gaussian_disc_probability",
     "make_risk_evaluator",
     "monte_carlo_reference",
@@ -264,7 +265,7 @@ def _critical_table(sigma: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def gaussian_disc_probability(
-    rel: torch.Tensor, cov: torch.Tensor, radius: float, nodes: int = 16
+    rel: torch.Tensor, cov: torch.Tensor, radius: float, nodes: int = 10
 ) -> torch.Tensor:
     """P(‖rel − e‖ < r) for e ~ N(0, Σ), any PSD Σ. rel (A, 2), cov (A, 2, 2) -> (A,).
 
@@ -275,40 +276,53 @@ def gaussian_disc_probability(
         P = ∫ N(x; 0, b²) [Φ((c_u + h(x))/a) − Φ((c_u − h(x))/a)] dx   over |x − c_w| < r.
 
     With x = c_w + r sin φ the chord's square-root ends become smooth. The range is cut to
-    |x| ≤ 9b (the Gaussian factor is below 1e-17 beyond) and split where h(x) = |c_u| (the kinks
-    of the bracket), and each of the three pieces gets `nodes` Gauss–Legendre nodes. The error
-    measured against scipy's adaptive quadrature is in tests/test_risk.py (below 1e-4).
+    |x| ≤ 9b (the Gaussian factor is below 1e-17 beyond) and split at x = ±1.5b, ±4b (so a
+    Gaussian much narrower than the disc is resolved, e.g. at d = 0) and where h(x) = |c_u| (the
+    kinks of the bracket); each of the seven pieces gets `nodes` Gauss–Legendre nodes.
+
+    Near-singular Σ: the minor variance is det Σ / λ_major (no cancellation of tr/2 − rad) and
+    is floored at (1e-4 r)² in float32 (1e-9 r in float64), a tenth of a millimetre for the
+    Husky's r: in float32 the minor variance of Σ ≈ diag(0.05, 5e-12) is rounding noise, and
+    without the floor the φ-range of the narrow Gaussian fell below float32 resolution and a
+    near-certain collision came out as P ≈ 0. The error against an adaptive quadrature is in
+    tests/test_risk.py and benchmarks/risk_agreement.py: below 1e-4 in float32, 1e-5 in
+    float64, including d = 0 and minor/major variance ratios down to 1e-10.
     """
     dtype = rel.dtype
     sxx, syy, sxy = cov[:, 0, 0], cov[:, 1, 1], cov[:, 0, 1]
     half_tr = 0.5 * (sxx + syy)
     rad = torch.sqrt((0.5 * (sxx - syy)) ** 2 + sxy**2)
     lam_major = (half_tr + rad).clamp_min(1e-18)
-    lam_minor = (half_tr - rad).clamp_min(1e-18)
+    det = (sxx * syy - sxy * sxy).clamp_min(0.0)
+    lam_minor = torch.minimum(det / lam_major, lam_major)
     ang = 0.5 * torch.atan2(2 * sxy, sxx - syy)  # major axis direction
     u = torch.stack((torch.cos(ang), torch.sin(ang)), -1)
     w = torch.stack((-torch.sin(ang), torch.cos(ang)), -1)
     c_u = (rel * u).sum(-1)
     c_w = (rel * w).sum(-1)
-    a = lam_major.sqrt()
-    b = lam_minor.sqrt()
     r = float(radius)
+    a = lam_major.sqrt()
+    b = lam_minor.sqrt().clamp_min((1e-9 if dtype == torch.float64 else 1e-4) * r)
+
+    def phi_of(x: torch.Tensor) -> torch.Tensor:
+        return torch.asin(((x - c_w) / r).clamp(-1.0, 1.0))
 
     # Range in phi where x = c_w + r sin(phi) lies within |x| <= 9 b.
-    lo = torch.asin(((-9.0 * b - c_w) / r).clamp(-1.0, 1.0))
-    hi = torch.asin(((9.0 * b - c_w) / r).clamp(-1.0, 1.0))
+    lo = phi_of(-9.0 * b)
+    hi = phi_of(9.0 * b)
     # Kinks at |x - c_w| = sqrt(r² - c_u²), i.e. cos(phi) = |c_u| / r.
     kink = torch.acos((c_u.abs() / r).clamp(0.0, 1.0))
-    k1 = torch.maximum(torch.minimum(-kink, hi), lo)
-    k2 = torch.maximum(torch.minimum(kink, hi), lo)
-    bounds = torch.stack((lo, k1, k2, hi), -1)  # (A, 4), non-decreasing
+    inner = [phi_of(k * b) for k in (-4.0, -1.5, 1.5, 4.0)]
+    cuts = torch.stack([-kink, kink, *inner], -1)
+    cuts = torch.maximum(torch.minimum(cuts, hi[:, None]), lo[:, None])
+    bounds = torch.cat((lo[:, None], cuts, hi[:, None]), -1).sort(-1).values  # (A, 8)
 
     xg, wg = np.polynomial.legendre.leggauss(nodes)
     xg = torch.as_tensor(xg, dtype=dtype, device=rel.device)
     wg = torch.as_tensor(wg, dtype=dtype, device=rel.device)
-    left = bounds[:, :-1, None]  # (A, 3, 1)
+    left = bounds[:, :-1, None]  # (A, P, 1)
     width = (bounds[:, 1:] - bounds[:, :-1])[..., None]
-    phi = left + 0.5 * width * (xg + 1.0)  # (A, 3, M)
+    phi = left + 0.5 * width * (xg + 1.0)  # (A, P, M)
     weight = 0.5 * width * wg
     cphi = torch.cos(phi)
     x = c_w[:, None, None] + r * torch.sin(phi)
@@ -335,7 +349,7 @@ class AnalyticRisk(RiskEvaluator):
 
     name = "analytic"
 
-    def __init__(self, nodes: int = 16) -> None:
+    def __init__(self, nodes: int = 10) -> None:
         self.nodes = nodes
         self._tables: dict[tuple[torch.device, torch.dtype], torch.Tensor] = {}
         self._critical: dict[tuple[float, torch.device, torch.dtype], tuple] = {}
@@ -451,14 +465,34 @@ class AnalyticRisk(RiskEvaluator):
         need_probability: bool,
     ) -> tuple[torch.Tensor | None, torch.Tensor]:
         sxx, syy, sxy = cov[..., 0, 0], cov[..., 1, 1], cov[..., 0, 1]
-        a = (0.5 * (sxx + syy) + torch.sqrt((0.5 * (sxx - syy)) ** 2 + sxy**2)).clamp_min(0)
-        a = a.sqrt().transpose(0, 1)[None]  # (1, N, H) major std
+        lam = (0.5 * (sxx + syy) + torch.sqrt((0.5 * (sxx - syy)) ** 2 + sxy**2)).clamp_min(0)
+        lam_minor = torch.minimum((sxx * syy - sxy * sxy).clamp_min(0) / lam.clamp_min(1e-30), lam)
+        a = lam.sqrt().transpose(0, 1)[None]  # (1, N, H) major std
+        b = lam_minor.sqrt().transpose(0, 1)[None]  # minor std
         aniso = (~iso).transpose(0, 1)[None].expand_as(d)
         # Bounds from ‖e‖ <= a ‖z‖ with z standard normal in 2D (P(‖z‖ >= q) = exp(-q²/2)).
         a_c = a.clamp_min(1e-12)
         gap = d - radius
         upper = torch.where(gap > 0, torch.exp(-0.5 * (gap / a_c) ** 2), torch.ones_like(d))
         lower = torch.where(gap < 0, 1.0 - torch.exp(-0.5 * (gap / a_c) ** 2), torch.zeros_like(d))
+        # Tighter for elongated Σ, in its eigenframe where the two coordinates are independent:
+        # the disc lies in the strips |c_u − y| < r and |c_w − x| < r (upper bounds) and holds
+        # the square of half-side r/√2 (lower bound).
+        ang = (0.5 * torch.atan2(2 * sxy, sxx - syy)).transpose(0, 1)[None]
+        cos, sin = torch.cos(ang), torch.sin(ang)
+        c_u = rel[..., 0] * cos + rel[..., 1] * sin
+        c_w = -rel[..., 0] * sin + rel[..., 1] * cos
+        inv_a = 1.0 / (math.sqrt(2.0) * a_c)
+        inv_b = 1.0 / (math.sqrt(2.0) * b.clamp_min(1e-12))
+
+        def mass(c: torch.Tensor, half: float, inv: torch.Tensor) -> torch.Tensor:
+            return 0.5 * (torch.erf((c + half) * inv) - torch.erf((c - half) * inv))
+
+        h = radius / math.sqrt(2.0)
+        upper = torch.minimum(
+            upper, torch.minimum(mass(c_u, radius, inv_a), mass(c_w, radius, inv_b))
+        )
+        lower = torch.maximum(lower, mass(c_u, h, inv_a) * mass(c_w, h, inv_b))
         if need_probability:
             open_ = aniso & (upper > 1e-7) & (lower < 1.0 - 1e-7)
         else:
@@ -642,4 +676,54 @@ def monte_carlo_reference(
         e = torch.einsum("aij,mj->ami", L[s : s + chunk], z)  # (a, M, 2)
         diff = rel[s : s + chunk, None, :] - e
         out[s : s + chunk] = ((diff * diff).sum(-1) < r2).to(torch.float64).mean(-1)
+    return out
+
+
+def disc_probability_reference(rel: np.ndarray, cov: np.ndarray, radius: float) -> np.ndarray:
+    """Reference P(‖rel − e‖ < r), e ~ N(0, Σ), by scipy's adaptive quadrature (float64, slow).
+
+    rel (A, 2), cov (A, 2, 2) -> (A,). The same one-dimensional integral as
+    `gaussian_disc_probability` (minor axis, major axis in closed form) but written in the
+    standardised minor coordinate z = x / b and integrated adaptively, so it stays exact for
+    near-singular Σ; for b < 1e-9 r it takes the limit b → 0. For checking evaluators."""
+    from scipy import integrate
+
+    rel = np.asarray(rel, dtype=np.float64).reshape(-1, 2)
+    cov = np.asarray(cov, dtype=np.float64).reshape(-1, 2, 2)
+    r = float(radius)
+    out = np.empty(len(rel))
+    for i, (c, S) in enumerate(zip(rel, cov, strict=True)):
+        lam, vec = np.linalg.eigh(0.5 * (S + S.T))  # ascending: minor, major
+        b, a = math.sqrt(max(lam[0], 0.0)), math.sqrt(max(lam[1], 1e-300))
+        cw, cu = float(c @ vec[:, 0]), float(c @ vec[:, 1])
+
+        def bracket(x: float, cu: float = cu, cw: float = cw, a: float = a) -> float:
+            h2 = r * r - (x - cw) ** 2
+            if h2 <= 0:
+                return 0.0
+            h = math.sqrt(h2)
+            return 0.5 * (
+                math.erf((cu + h) / (math.sqrt(2) * a)) - math.erf((cu - h) / (math.sqrt(2) * a))
+            )
+
+        if b < 1e-9 * r:
+            out[i] = bracket(0.0)
+            continue
+        lo, hi = max(-12.0, (cw - r) / b), min(12.0, (cw + r) / b)
+        if lo >= hi:
+            out[i] = 0.0
+            continue
+        half = math.sqrt(max(r * r - cu * cu, 0.0))
+        pts = [p for p in ((cw - half) / b, (cw + half) / b, 0.0) if lo < p < hi]
+        out[i] = integrate.quad(
+            lambda z, b=b, bracket=bracket: (
+                math.exp(-0.5 * z * z) / math.sqrt(2 * math.pi) * bracket(b * z)
+            ),
+            lo,
+            hi,
+            points=pts or None,
+            epsabs=1e-12,
+            epsrel=1e-10,
+            limit=500,
+        )[0]
     return out

@@ -21,7 +21,7 @@ SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 
 
 class CorridorSpec(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     length: float = Field(gt=0)
     width: float = Field(gt=0)
     x0: float = 0.0
@@ -29,7 +29,7 @@ class CorridorSpec(BaseModel):
 
 
 class WorldSpec(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     corridor: CorridorSpec | None = None
     polygons: list[list[tuple[float, float]]] = Field(default_factory=list)
     doors: list[tuple[tuple[float, float], tuple[float, float]]] = Field(
@@ -56,13 +56,13 @@ class WorldSpec(BaseModel):
 
 
 class RobotSpec(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     start: tuple[float, float, float]
     goal: tuple[float, float]
 
 
 class PedestrianSpec(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     start: tuple[float, float]
     goals: list[tuple[float, float]] = Field(min_length=1)
     speed: float = Field(1.3, gt=0, le=3.0)
@@ -75,7 +75,7 @@ class PedestrianSpec(BaseModel):
 class Randomisation(BaseModel):
     """Uniform ± ranges applied per trial."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     ped_start: tuple[float, float] = (0.0, 0.0)
     ped_speed: float = Field(0.0, ge=0)
     ped_start_time: float = Field(0.0, ge=0)
@@ -83,7 +83,7 @@ class Randomisation(BaseModel):
 
 
 class ScenarioSpec(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     name: str
     description: str = ""
     world: WorldSpec
