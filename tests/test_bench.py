@@ -68,3 +68,55 @@ def test_bench_rejects_bad_arguments(tmp_path):
     assert r.exit_code == 2 and "asked for 9" in r.output
     r = runner.invoke(app, ["bench", "--scenario", "nowhere", "--out", str(tmp_path)])
     assert r.exit_code == 2 and "unknown scenario" in r.output
+
+
+def test_bench_checks_its_output_and_workers_before_any_trial(tmp_path):
+    f = tmp_path / "results.txt"
+    f.write_text("not a folder")
+    r = runner.invoke(app, ["bench", "--trials", "1", "--out", str(f)])
+    assert r.exit_code == 2 and "exists and is not a folder" in " ".join(r.output.split())
+    r = runner.invoke(app, ["bench", "--trials", "1", "--out", str(f / "sub")])
+    assert r.exit_code == 2 and "is not writable" in " ".join(r.output.split())
+    r = runner.invoke(app, ["bench", "--workers", "-1", "--out", str(tmp_path)])
+    assert r.exit_code == 2 and "greater than or equal to 0" in r.output
+
+
+def _row(method: str, seed: int, success: bool, duration: float) -> dict:
+    from xrdt.sim.bench import PAPER_METRICS
+
+    row = {k: 1.0 for k, _ in PAPER_METRICS}
+    row.update(
+        {
+            "method": method,
+            "peds": 1,
+            "seed": seed,
+            "success": success,
+            "collision": not success,
+            "timeout": False,
+            "robot_duration_s": duration,
+            "min_clearance_m": 0.2,
+            "spl": 0.9 if success else 0.0,
+            "path_irregularity_rad": 0.1,
+            "jerk_mps3": 1.0,
+            "min_ttc_s": 2.0,
+            "intrusion_1.2_share": 0.0,
+        }
+    )
+    return row
+
+
+def test_time_metrics_are_over_successful_trials_and_p_values_name_a_method_that_ran():
+    from xrdt.sim.bench import summarise, table_markdown
+
+    rows = [_row("vanilla", k, True, 20.0 + k) for k in range(4)]
+    # A planner that crashes after 2 s in half its trials must not look fast.
+    rows += [_row("dra-mppi", k, k % 2 == 0, 30.0 + k if k % 2 == 0 else 2.0) for k in range(4)]
+    s = summarise(rows)
+    e = s["1"]["dra-mppi"]
+    assert e["robot_duration_s"]["mean"] == pytest.approx(31.0)
+    assert e["robot_duration_s"]["n"] == 2 and e["successes"] == 2
+    assert e["human_duration_s"]["n"] == 4  # people's metrics over every trial
+    assert e["reference"] == "dra-mppi"  # HA-MPPI w/ XR-DT did not run
+    md = table_markdown(s)
+    assert "against DRA-MPPI" in md and "HA-MPPI w/ XR-DT" not in md
+    assert "over successful trials only" in md and "| 2/4 |" in md

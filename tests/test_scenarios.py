@@ -63,3 +63,67 @@ def test_unknown_and_missing_scenarios():
         load_scenario("nowhere")
     with pytest.raises(FileNotFoundError):
         load_scenario("/tmp/definitely-missing.yaml")
+
+
+BASE = """
+name: t
+world: {corridor: {length: 20.0, width: 2.5, x0: -2.0}}
+robot: {start: [0.0, 0.0, 0.0], goal: [12.0, 0.0]}
+pedestrians:
+  - {start: [10.0, 0.5], goals: [[-3.0, 0.5]], speed: 1.3}
+"""
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        ("start: [0.0, 0.0, 0.0]", "start: [.nan, 0.0, 0.0]", r"robot\.start\.0"),
+        ("speed: 1.3", "speed: .inf", r"pedestrians\.0\.speed"),
+        (
+            "speed: 1.3}",
+            "speed: 1.3}\nrandomise: {ped_speed: 1.5}",
+            r"pedestrians\.0\.speed 1\.3 ±",
+        ),
+        ("speed: 1.3}", "speed: 2.9}\nrandomise: {ped_speed: 0.2}", r"allowed range"),
+    ],
+)
+def test_non_finite_values_and_speed_ranges_fail_at_load(tmp_path, old, new, match):
+    f = tmp_path / "s.yaml"
+    f.write_text(BASE.replace(old, new))
+    with pytest.raises(ValueError, match=match):
+        load_scenario(f)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        ("start: [0.0, 0.0, 0.0]", "start: [0.0, 1.3, 0.0]", r"robot\.start .*inside a wall"),
+        ("goal: [12.0, 0.0]", "goal: [12.0, -1.2]", r"robot\.goal .* cannot be reached"),
+        ("start: [10.0, 0.5]", "start: [10.0, 1.4]", r"pedestrians\.0\.start .* obstacle"),
+        ("start: [10.0, 0.5]", "start: [0.3, 0.2]", r"pedestrians\.0\.start .* overlaps the robot"),
+    ],
+)
+def test_impossible_trials_are_errors_naming_field_and_seed(tmp_path, old, new, match):
+    f = tmp_path / "s.yaml"
+    f.write_text(BASE.replace(old, new))
+    spec = load_scenario(f)
+    with pytest.raises(ValueError, match=match) as exc:
+        spec.sample(7)
+    assert "trial seed 7" in str(exc.value)
+
+
+def test_randomised_draws_are_checked_per_trial(tmp_path):
+    """A start 0.45 m from the wall is fine, ± 0.2 m of randomisation is not for every seed."""
+    f = tmp_path / "s.yaml"
+    f.write_text(
+        BASE.replace("start: [10.0, 0.5]", "start: [10.0, 0.8]")
+        + "randomise: {ped_start: [0.0, 0.2]}\n"
+    )
+    spec = load_scenario(f)
+    errors = []
+    for seed in range(20):
+        try:
+            spec.sample(seed)
+        except ValueError as exc:
+            errors.append(str(exc))
+    assert 0 < len(errors) < 20 and all("pedestrians.0.start" in e for e in errors)

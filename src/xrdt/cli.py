@@ -90,7 +90,7 @@ def bench(
     ),
     out: Path = typer.Option(Path("out/bench"), help="Output folder."),
     human_model: str = typer.Option("social_force", help="social_force or orca."),
-    workers: int = typer.Option(0, help="Processes (0: one per core)."),
+    workers: int = typer.Option(0, min=0, help="Processes (0: one per core)."),
     seed: int = typer.Option(0, help="First trial seed."),
     animations: bool = typer.Option(True, help="Write one GIF per method."),
     predictor: str = typer.Option(

@@ -21,6 +21,6 @@ robot:
 pedestrians:
   - {start: [-1.5, 0.0], goals: [[1.5, 0.0], [2.5, 1.8], [7.0, 2.2]], speed: 1.2}
   - {start: [7.0, -2.2], goals: [[5.0, -1.5], [1.0, 0.2], [-2.0, 0.0]], speed: 1.1, start_time: 1.0}
-  - {start: [6.5, 2.3], goals: [[5.0, 1.0], [2.0, -1.5], [1.0, -2.3]], speed: 1.0, start_time: 2.0}
+  - {start: [6.9, 2.35], goals: [[5.0, 1.0], [2.0, -1.5], [1.0, -2.3]], speed: 1.0, start_time: 2.0}
 randomise: {ped_start: [0.3, 0.3], ped_speed: 0.15, ped_start_time: 0.5}
 max_time: 30.0

@@ -186,22 +186,39 @@ def _stats(values: np.ndarray) -> tuple[float, float, float, int]:
     return m, s, hw, n
 
 
-def summarise(rows: list[dict[str, Any]], reference: str = "ha-mppi-xr") -> dict[str, Any]:
+# The robot's time metrics mean something only for trials it finished: averaged over
+# collisions and timeouts too, a planner that crashes early would look fast.
+SUCCESS_ONLY = ("robot_duration_s", "robot_speed_mps", "spl")
+
+
+def reference_method(rows: list[dict[str, Any]], preferred: str = "ha-mppi-xr") -> str | None:
+    """The method p-values compare against: `preferred` if it ran, else the last that ran in
+    METHODS order (None for no rows)."""
+    ran = [m for m in METHODS if any(r["method"] == m for r in rows)]
+    if not ran:
+        return None
+    return preferred if preferred in ran else ran[-1]
+
+
+def summarise(rows: list[dict[str, Any]], reference: str | None = None) -> dict[str, Any]:
     """Per (peds, method): mean/std/CI of the paper's metrics and outcome rates, and Welch's
-    t-test p-value of each metric against `reference`."""
+    t-test p-value of each metric against `reference` (default: `reference_method`). The robot's
+    time metrics (SUCCESS_ONLY) are over successful trials only; `n` says how many."""
     from scipy import stats
 
+    reference = reference or reference_method(rows)
     out: dict[str, Any] = {}
     for peds in sorted({r["peds"] for r in rows}):
         block: dict[str, Any] = {}
-        ref = [r for r in rows if r["peds"] == peds and r["method"] == reference]
+        ref_all = [r for r in rows if r["peds"] == peds and r["method"] == reference]
         for method in [m for m in METHODS if any(r["method"] == m for r in rows)]:
             sel = [r for r in rows if r["peds"] == peds and r["method"] == method]
-            entry: dict[str, Any] = {"trials": len(sel)}
+            entry: dict[str, Any] = {"trials": len(sel), "reference": reference}
             for key in ("success", "collision", "timeout"):
                 entry[f"{key}_rate"] = (
                     float(np.mean([r[key] for r in sel])) if sel else float("nan")
                 )
+            entry["successes"] = int(sum(bool(r["success"]) for r in sel))
             for key, _ in (
                 *PAPER_METRICS,
                 ("min_clearance_m", ""),
@@ -211,7 +228,10 @@ def summarise(rows: list[dict[str, Any]], reference: str = "ha-mppi-xr") -> dict
                 ("min_ttc_s", ""),
                 ("intrusion_1.2_share", ""),
             ):
-                vals = np.array([r[key] for r in sel], dtype=float)
+                only = key in SUCCESS_ONLY
+                use = [r for r in sel if r["success"]] if only else sel
+                ref = [r for r in ref_all if r["success"]] if only else ref_all
+                vals = np.array([r[key] for r in use], dtype=float)
                 m, s, hw, n = _stats(vals)
                 p = float("nan")
                 if ref and method != reference:
@@ -224,24 +244,51 @@ def summarise(rows: list[dict[str, Any]], reference: str = "ha-mppi-xr") -> dict
                     # Welch's test is meaningless (and numerically unstable) for constant samples.
                     if len(a) > 1 and len(b) > 1 and spread > 1e-6 * scale:
                         p = float(stats.ttest_ind(a, b, equal_var=False).pvalue)
-                entry[key] = {"mean": m, "std": s, "ci95": hw, "n": n, "p_vs_ref": p}
+                entry[key] = {
+                    "mean": m,
+                    "std": s,
+                    "ci95": hw,
+                    "n": n,
+                    "p_vs_ref": p,
+                    "successful_trials_only": only,
+                }
             block[method] = entry
         out[str(peds)] = block
     return out
 
 
-def table_markdown(summary: dict[str, Any], reference: str = "ha-mppi-xr") -> str:
-    """Table II layout: mean ± std per metric; then CI, outcomes and p-values."""
-    head = "| # peds | Method | " + " | ".join(lab for _, lab in PAPER_METRICS) + " |"
-    lines = [head, "|---|---|" + "---|" * len(PAPER_METRICS)]
+def _cell(c: dict[str, Any], spread: str = "std") -> str:
+    if c["n"] == 0:
+        return "–"
+    return f"{c['mean']:.2f} ± {c[spread]:.2f}"
+
+
+def table_markdown(summary: dict[str, Any]) -> str:
+    """Table II layout: mean ± std per metric; then CI, outcomes and p-values against the
+    reference method recorded in the summary."""
+    first = next((e for block in summary.values() for e in block.values()), None)
+    reference = first["reference"] if first else None
+    only = ", ".join(lab for k, lab in PAPER_METRICS if k in SUCCESS_ONLY)
+    head = "| # peds | Method | successes | " + " | ".join(lab for _, lab in PAPER_METRICS) + " |"
+    lines = [
+        f"{only}: over successful trials only (their count in 'successes'); the other metrics "
+        "over all trials.",
+        "",
+        head,
+        "|---|---|---|" + "---|" * len(PAPER_METRICS),
+    ]
     for peds, block in summary.items():
         for method, e in block.items():
-            cells = [f"{e[k]['mean']:.2f} ± {e[k]['std']:.2f}" for k, _ in PAPER_METRICS]
-            lines.append(f"| {peds} | {LABELS[method]} | " + " | ".join(cells) + " |")
+            cells = [_cell(e[k]) for k, _ in PAPER_METRICS]
+            lines.append(
+                f"| {peds} | {LABELS[method]} | {e['successes']}/{e['trials']} | "
+                + " | ".join(cells)
+                + " |"
+            )
     lines += [
         "",
         "95% confidence intervals (mean ± half-width), outcome rates and Welch's t-test "
-        f"p-values against {LABELS[reference]}:",
+        f"p-values against {LABELS.get(reference, reference)} (the reference method of this run):",
         "",
     ]
     lines.append(
@@ -257,7 +304,7 @@ def table_markdown(summary: dict[str, Any], reference: str = "ha-mppi-xr") -> st
             for k, _ in PAPER_METRICS:
                 c = e[k]
                 p = "" if not np.isfinite(c["p_vs_ref"]) else f" (p={c['p_vs_ref']:.3f})"
-                cells.append(f"{c['mean']:.2f} ± {c['ci95']:.2f}{p}")
+                cells.append(f"{_cell(c, 'ci95')}{p}")
             lines.append(f"| {peds} | {LABELS[method]} | {out} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -23,6 +23,19 @@ from xrdt.sim.bench import (
 from xrdt.sim.scenario import load_scenario
 
 
+def check_output_folder(out: Path) -> None:
+    """Raise ValueError unless `out` is (or can be made) a writable folder."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".xrdt-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ValueError(f"--out {out} is not writable: {exc.strerror or exc}") from exc
+
+
 def run_benchmark(
     *,
     scenario: str,
@@ -39,13 +52,17 @@ def run_benchmark(
     atlas_run: Path | None = None,
 ) -> dict[str, Any]:
     console = console or Console()
+    check_output_folder(out)  # before any trial runs
+    if workers < 0:
+        raise ValueError(f"--workers must be 0 (one per core) or a positive count, got {workers}")
     spec = load_scenario(scenario)  # fails early on a bad name or file
     chosen = list(METHODS) if methods in (["all"], ("all",)) else methods
     for m in chosen:
         if m not in METHODS:
             raise ValueError(f"unknown method {m!r}; choose from {', '.join(METHODS)} or all")
     for n in peds:
-        spec.sample(0, n)  # validates the pedestrian count
+        for k in range(trials):
+            spec.sample(seed + k, n)  # the pedestrian count, and every trial's geometry
     if human_model not in ("social_force", "orca"):
         raise ValueError(f"unknown human model {human_model!r}; choose social_force or orca")
     if predictor not in ("kf", "atlas"):
@@ -123,19 +140,26 @@ def run_benchmark(
                 )
             )
     suffix = " (ATLAS)" if predictor == "atlas" else ""
-    table = Table(title=f"xrdt bench — {scenario}, {trials} trials, {human_model}")
-    table.add_column("peds")
-    table.add_column("method")
-    table.add_column("succ/coll/time")
-    for _, lab in PAPER_METRICS:
-        table.add_column(lab, justify="right")
+    table = Table(
+        title=f"xrdt bench — {scenario}, {trials} trials, {human_model} (robot duration and "
+        "speed over successful trials)"
+    )
+    for head in ("peds", "method", "succ/coll/time", "n ok"):
+        table.add_column(head, overflow="fold")
+    short = ("robot dur. (s)", "robot v (m/s)", "human dur. (s)", "human v (m/s)", "min dist (m)")
+    for lab in short:
+        table.add_column(lab, justify="right", overflow="fold")
     for pk, block in summary.items():
         for m, e in block.items():
             table.add_row(
                 pk,
                 LABELS[m] + (suffix if m.startswith("ha-mppi") else ""),
                 f"{e['success_rate']:.2f}/{e['collision_rate']:.2f}/{e['timeout_rate']:.2f}",
-                *[f"{e[k]['mean']:.2f} ± {e[k]['std']:.2f}" for k, _ in PAPER_METRICS],
+                f"{e['successes']}/{e['trials']}",
+                *[
+                    "–" if e[k]["n"] == 0 else f"{e[k]['mean']:.2f} ± {e[k]['std']:.2f}"
+                    for k, _ in PAPER_METRICS
+                ],
             )
     console.print(table)
     console.print(f"wall time: {wall:.1f} s for {len(jobs)} trials")

@@ -12,12 +12,14 @@ from typing import Any
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from xrdt.geometry import World
 from xrdt.sim.pedestrians import Walker
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+MAX_SPEED = 3.0  # m/s, the fastest a scenario's person may walk
+ROBOT_RADIUS = 0.5  # m, the Husky's footprint (xrdt.robot.HUSKY)
 
 
 class CorridorSpec(BaseModel):
@@ -65,7 +67,7 @@ class PedestrianSpec(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     start: tuple[float, float]
     goals: list[tuple[float, float]] = Field(min_length=1)
-    speed: float = Field(1.3, gt=0, le=3.0)
+    speed: float = Field(1.3, gt=0, le=MAX_SPEED)
     start_time: float = Field(0.0, ge=0)
     radius: float = Field(0.3, gt=0)
     stop_time: float | None = Field(None, ge=0)
@@ -92,8 +94,30 @@ class ScenarioSpec(BaseModel):
     randomise: Randomisation = Field(default_factory=Randomisation)
     max_time: float = Field(40.0, gt=0)
 
-    def sample(self, seed: int, peds: int | None = None, plan_aware: bool = False) -> Trial:
-        """One trial: the first `peds` people of the file (all when None), randomised by seed."""
+    @model_validator(mode="after")
+    def _speed_ranges(self) -> ScenarioSpec:
+        """Every randomised speed must stay in PedestrianSpec's range (0, 3] m/s."""
+        dv = self.randomise.ped_speed
+        for i, p in enumerate(self.pedestrians):
+            if p.speed - dv <= 0 or p.speed + dv > MAX_SPEED:
+                raise ValueError(
+                    f"pedestrians.{i}.speed {p.speed:g} ± randomise.ped_speed {dv:g} m/s leaves "
+                    f"the allowed range (0, {MAX_SPEED:g}] m/s"
+                )
+        return self
+
+    def sample(
+        self,
+        seed: int,
+        peds: int | None = None,
+        plan_aware: bool = False,
+        robot_radius: float = ROBOT_RADIUS,
+    ) -> Trial:
+        """One trial: the first `peds` people of the file (all when None), randomised by seed.
+
+        Raises ValueError naming the field and the trial seed when the drawn trial is impossible
+        (the robot, its goal or a person inside or touching an obstacle, people overlapping the
+        robot or each other at the start)."""
         if peds is not None and not 0 <= peds <= len(self.pedestrians):
             raise ValueError(
                 f"scenario {self.name!r} defines {len(self.pedestrians)} pedestrians, "
@@ -120,7 +144,69 @@ class ScenarioSpec(BaseModel):
             )
         start = np.array(self.robot.start, dtype=float)
         start[1] += rng.uniform(-1, 1) * rz.robot_start_y
-        return Trial(self, self.world.build(), start, np.array(self.robot.goal), walkers, seed)
+        trial = Trial(self, self.world.build(), start, np.array(self.robot.goal), walkers, seed)
+        check_trial(trial, robot_radius)
+        return trial
+
+
+def _xy(p: np.ndarray) -> str:
+    return "(" + ", ".join(f"{float(v):.2f}" for v in np.asarray(p).ravel()) + ")"
+
+
+def check_trial(trial: Trial, robot_radius: float = 0.5) -> None:
+    """Raise ValueError naming the field and the trial seed if the trial cannot be run as
+    intended (see `ScenarioSpec.sample`)."""
+    import torch
+
+    where = f"scenario {trial.spec.name!r}, trial seed {trial.seed}"
+    world = trial.world
+
+    def clearance(p: np.ndarray) -> float:
+        if not world.polygons:
+            return float("inf")
+        return float(world.sdf(torch.as_tensor(np.asarray(p, dtype=float)[:2])))
+
+    for w in trial.walkers:
+        if not (0 < w.speed <= MAX_SPEED):  # the load-time check makes this unreachable
+            raise ValueError(f"{where}: a pedestrian speed of {w.speed:.2f} m/s was drawn")
+    c = clearance(trial.start)
+    if c < robot_radius:
+        raise ValueError(
+            f"{where}: robot.start {_xy(trial.start)} is {c:.2f} m from an "
+            f"obstacle, less than the robot radius {robot_radius:g} m (inside a wall?)"
+        )
+    c = clearance(trial.goal)
+    if c < robot_radius:
+        raise ValueError(
+            f"{where}: robot.goal {_xy(trial.goal)} is {c:.2f} m from an "
+            f"obstacle, less than the robot radius {robot_radius:g} m: it cannot be reached"
+        )
+    for i, w in enumerate(trial.walkers):
+        c = clearance(w.start)
+        if c < w.radius:
+            raise ValueError(
+                f"{where}: pedestrians.{i}.start {_xy(w.start)} is {c:.2f} m "
+                f"from an obstacle, less than its radius {w.radius:g} m"
+            )
+        for k, g in enumerate(w.waypoints):
+            if clearance(g) < 0:
+                raise ValueError(
+                    f"{where}: pedestrians.{i}.goals.{k} {_xy(g)} is inside an obstacle"
+                )
+        gap = float(np.linalg.norm(w.start - trial.start[:2])) - w.radius - robot_radius
+        if w.start_time == 0 and gap < 0:
+            raise ValueError(
+                f"{where}: pedestrians.{i}.start {_xy(w.start)} overlaps the "
+                f"robot at the start ({-gap:.2f} m of overlap)"
+            )
+        for j in range(i):
+            o = trial.walkers[j]
+            gap = float(np.linalg.norm(w.start - o.start)) - w.radius - o.radius
+            if gap < 0 and w.start_time == o.start_time:
+                raise ValueError(
+                    f"{where}: pedestrians.{j} and pedestrians.{i} overlap at the start "
+                    f"({-gap:.2f} m)"
+                )
 
 
 class Trial:
