@@ -603,6 +603,10 @@ def train(
 
 
 # ------------------------------------------------------------------------------------ runs
+# What a resumed run may change: how long and where it trains, not what it is.
+RESUME_MAY_CHANGE = {"epochs", "patience", "device", "threads", "eval_batch_size"}
+
+
 def check_output(out: Path, cfg: TrainConfig, *, resume: bool, overwrite: bool) -> None:
     """Refuse to clobber a run (see `train`); checks only, writes nothing."""
     if out.exists() and not out.is_dir():
@@ -616,7 +620,7 @@ def check_output(out: Path, cfg: TrainConfig, *, resume: bool, overwrite: bool) 
         if (out / "config.json").exists():
             saved = json.loads((out / "config.json").read_text())
             new = json.loads(cfg.model_dump_json())
-            diff = _config_diff(saved, new)
+            diff = [d for d in _config_diff(saved, new) if d.split(":")[0] not in RESUME_MAY_CHANGE]
             if diff:
                 raise ValueError(
                     f"--resume: the config differs from the one {out} was trained with ("
