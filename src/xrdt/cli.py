@@ -42,9 +42,15 @@ def demo(
     device: str = typer.Option("cpu", help="Torch device: cpu or cuda."),
     plan_aware: bool = typer.Option(True, help="People see the robot's plan (w/ XR-DT)."),
     animate: bool = typer.Option(True, help="Also write demo.gif."),
+    seeds: int = typer.Option(
+        10, min=1, help="Seeds to run (median and range are reported; the figure is the first)."
+    ),
+    workers: int = typer.Option(0, min=0, help="Processes for the seeds (0: one per core)."),
 ) -> None:
-    """Closed-loop corridor run: HA-MPPI passes two people who see its plan (w/ XR-DT)."""
-    from xrdt.demo import run_demo
+    """Closed-loop corridor run: HA-MPPI passes two people who see its plan (w/ XR-DT), over
+    several seeds (one run is an anecdote: the closed loop amplifies floating-point
+    differences between CPUs and thread counts)."""
+    from xrdt.demo import DISTRIBUTION_METRICS, run_demo
 
     try:
         _, summary = run_demo(
@@ -55,11 +61,13 @@ def demo(
             device=device,
             plan_aware=plan_aware,
             animate=animate,
+            seeds=seeds,
+            workers=workers,
         )
     except ValueError as exc:
         console.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(code=2) from exc
-    table = Table(title=f"xrdt demo — {method}")
+    table = Table(title=f"xrdt demo — {method}, seed {seed} (the figure)")
     table.add_column("metric")
     table.add_column("value", justify="right")
     rows = [
@@ -73,6 +81,24 @@ def demo(
     for k, v in rows:
         table.add_row(k, v)
     console.print(table)
+    dist = summary.get("distribution")
+    if isinstance(dist, dict):
+        labels = {
+            "robot_duration_s": "robot duration (s)",
+            "robot_speed_mps": "robot speed (m/s)",
+            "human_duration_s": "human duration (s)",
+            "min_distance_m": "min distance (centres) (m)",
+            "min_clearance_m": "min clearance (surfaces) (m)",
+            "plan_ms_median": "planner step, median (ms)",
+        }
+        d = Table(title=f"over {len(dist['seeds'])} seeds ({seed}–{seed + len(dist['seeds']) - 1})")
+        for col in ("metric", "median", "min", "max"):
+            d.add_column(col, justify="left" if col == "metric" else "right")
+        d.add_row("outcomes", ", ".join(f"{k} {v}" for k, v in dist["outcomes"].items()), "", "")
+        for key in DISTRIBUTION_METRICS:
+            m = dist[key]
+            d.add_row(labels[key], *(f"{m[q]:.2f}" for q in ("median", "min", "max")))
+        console.print(d)
     console.print(f"figure: {summary['figure']}")
     if "animation" in summary:
         console.print(f"animation: {summary['animation']}")
