@@ -93,31 +93,13 @@ def write_cost(folder: Path, seconds: float, repeats: int) -> list[dict]:
     return rows
 
 
-_CHILD = """
-import sys, time
-from xrdt.data.recording import SessionWriter
-from xrdt.data.schema import HeadsetPose, SessionMetadata
-interval = None if sys.argv[2] == "none" else float(sys.argv[2])
-w = SessionWriter(sys.argv[1], SessionMetadata(session_id="kill"), flush_interval=interval)
-t0 = time.monotonic()
-k = 0
-while True:
-    t = k / 30.0
-    while time.monotonic() - t0 < t:
-        time.sleep(0.002)
-    w.write("/headset/pose", HeadsetPose(stamp=t, receive_stamp=t, x=t, y=0, z=1.7, yaw=0,
-                                         pitch=0, roll=0))
-    print(f"{t:.6f}", flush=True)
-    k += 1
-"""
-
-
 def kill_loss(folder: Path, interval: str, phases: list[float]) -> dict:
     procs = []
     for i in range(len(phases)):
         path = folder / f"kill_{interval}_{i}.mcap"
         log = open(folder / f"kill_{interval}_{i}.log", "w")  # noqa: SIM115 - closed below
-        p = subprocess.Popen([sys.executable, "-c", _CHILD, str(path), interval], stdout=log)
+        cmd = [sys.executable, "-m", "xrdt.data.paced_writer", str(path)]
+        p = subprocess.Popen([*cmd, "--flush-interval", interval], stdout=log)
         procs.append((p, path, log))
     t0 = time.monotonic()
     for (p, _, _), at in sorted(zip(procs, phases, strict=True), key=lambda x: x[1]):

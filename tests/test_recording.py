@@ -206,24 +206,6 @@ def test_a_file_that_is_not_mcap_says_so(tmp_path):
     assert any("not an MCAP file (empty)" in p for p in read_session(f).problems)
 
 
-_KILL_CHILD = """
-import sys, time
-from xrdt.data.recording import SessionWriter
-from xrdt.data.schema import HeadsetPose, SessionMetadata
-w = SessionWriter(sys.argv[1], SessionMetadata(session_id="kill"), flush_interval=1.0)
-t0 = time.monotonic()
-k = 0
-while True:
-    t = k / 30.0
-    while time.monotonic() - t0 < t:
-        time.sleep(0.002)
-    w.write("/headset/pose", HeadsetPose(stamp=t, receive_stamp=t, x=t, y=0, z=1.7, yaw=0,
-                                         pitch=0, roll=0))
-    print(f"{t:.6f}", flush=True)
-    k += 1
-"""
-
-
 def test_sigkill_loses_at_most_one_second_of_data(tmp_path):
     """Writers at 30 messages/s killed with SIGKILL at several phases of the flush timer."""
     import signal
@@ -236,7 +218,8 @@ def test_sigkill_loses_at_most_one_second_of_data(tmp_path):
     for i, _ in enumerate(kills):
         path = tmp_path / f"kill{i}.mcap"
         out = open(tmp_path / f"kill{i}.log", "w")  # noqa: SIM115 - closed below
-        p = subprocess.Popen([sys.executable, "-c", _KILL_CHILD, str(path)], stdout=out)
+        cmd = [sys.executable, "-m", "xrdt.data.paced_writer", str(path), "--flush-interval", "1"]
+        p = subprocess.Popen(cmd, stdout=out)
         procs.append((p, path, out))
     t0 = time.monotonic()
     for (p, _, _), at in sorted(zip(procs, kills, strict=True), key=lambda x: x[1]):
