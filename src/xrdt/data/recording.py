@@ -274,7 +274,6 @@ class _McapScan:
         self.buf, self.s = buf, session
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
-        self.metadata_damaged = False
 
     def run(self) -> None:
         buf, n, s = self.buf, len(self.buf), self.s
@@ -318,10 +317,13 @@ class _McapScan:
             # A damaged record's own length cannot be trusted: go on at the next intact chunk.
             chunk_failures += 1
             nxt = self._resync(pos + 1)
-            lost = f"skipped {nxt - pos} bytes to the next intact chunk" if nxt else "no intact "
+            after = (
+                f"skipped {nxt - pos} bytes to the next intact chunk"
+                if nxt is not None
+                else "no intact chunk follows, so the rest of the file is lost"
+            )
             s.problems.append(
-                f"damaged record at byte {pos}: {why}; its messages were skipped, "
-                + (lost if nxt else "chunk follows, so the rest of the file is lost")
+                f"damaged record at byte {pos}: {why}; its messages were skipped, {after}"
             )
             if nxt is None:
                 s.truncated = True
