@@ -24,8 +24,8 @@ from xrdt.prediction.residuals import CalibratedPredictor
 from xrdt.sim.calibration import kalman_residual_covariance
 from xrdt.sim.episode import EpisodeResult, run_episode
 from xrdt.sim.pedestrians import SocialForceCrowd
-from xrdt.sim.plotting import plot_episode
 from xrdt.sim.scenario import load_scenario
+from xrdt.viz.episode import plot_episode
 
 DISTRIBUTION_METRICS = (
     "robot_duration_s",
@@ -85,7 +85,7 @@ def run_demo(
         "figure": str(figure),
     }
     if animate:
-        from xrdt.sim.figures import animation
+        from xrdt.viz.episode import animation
 
         traj = {"times": result.times, "robot": result.robot, "people": result.people}
         summary["animation"] = str(animation(traj, trial.world, out / "demo.gif", title))

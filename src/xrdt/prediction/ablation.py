@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 from rich.console import Console
 
-from xrdt.prediction.ablation_figure import turning_figure
 from xrdt.prediction.atlas import ABLATIONS, ablation_config
 from xrdt.prediction.atlas_train import (
     Prepared,
@@ -32,6 +31,7 @@ from xrdt.prediction.atlas_train import (
     train,
 )
 from xrdt.prediction.evaluation import kalman
+from xrdt.viz.atlas import turning_figure
 
 
 def observed_positions(prepared: Prepared, split: str = "test") -> np.ndarray:

@@ -48,6 +48,7 @@ from xrdt.prediction.atlas_data import (
     session_tensors,
 )
 from xrdt.prediction.atlas_run import RUN_MARKERS, existing_run, verify_run, write_manifest
+from xrdt.viz.atlas import loss_figure
 
 
 class AutoencoderConfig(BaseModel):
@@ -383,32 +384,6 @@ def _write_log(out: Path, history: list[dict[str, float]]) -> None:
         w = csv.DictWriter(fh, fieldnames=list(history[0]))
         w.writeheader()
         w.writerows(history)
-
-
-def loss_figure(history: list[dict[str, float]], path: Path, title: str = "") -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ep = [h["epoch"] for h in history]
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    ax.plot(ep, [h["train_loss"] for h in history], label="train loss")
-    ax.plot(ep, [h["val_loss"] for h in history], label="val loss")
-    ax.set_yscale("log")
-    ax.set_xlabel("epoch")
-    ax.set_ylabel("loss")
-    ax2 = ax.twinx()
-    ax2.plot(ep, [h["val_ade"] for h in history], "k--", label="val ADE (autoregressive)")
-    ax2.set_ylabel("val ADE (m)")
-    h1, l1 = ax.get_legend_handles_labels()
-    h2, l2 = ax2.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, fontsize=8, loc="upper right")
-    ax.set_title(title or "ATLAS training")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
 
 
 def train(

@@ -117,7 +117,8 @@ def run_benchmark(
         "platform": platform.platform(),
     }
     summary = write_results(out, rows, meta)
-    from xrdt.sim.figures import animation, box_plots, overlaid_paths
+    from xrdt.viz.bench import box_plots, overlaid_paths
+    from xrdt.viz.episode import animation
 
     figs = [box_plots(rows, out)]
     world = spec.sample(seed).world

@@ -1,10 +1,33 @@
-"""The ablation's figure: predictions on turning test windows (like the paper's Fig. 5)."""
+"""ATLAS figures: training curves, predictions on the sharpest turns."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib
 import numpy as np
+
+from xrdt.viz import subplots
+
+
+def loss_figure(history: list[dict[str, float]], path: Path, title: str = "") -> Path:
+    ep = [h["epoch"] for h in history]
+    fig, ax = subplots(figsize=(6, 3.6))
+    ax.plot(ep, [h["train_loss"] for h in history], label="train loss")
+    ax.plot(ep, [h["val_loss"] for h in history], label="val loss")
+    ax.set_yscale("log")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("loss")
+    ax2 = ax.twinx()
+    ax2.plot(ep, [h["val_ade"] for h in history], "k--", label="val ADE (autoregressive)")
+    ax2.set_ylabel("val ADE (m)")
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, fontsize=8, loc="upper right")
+    ax.set_title(title or "ATLAS training")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    return path
 
 
 def turning_windows(truth: np.ndarray, count: int = 3, min_path: float = 2.0) -> list[int]:
@@ -25,15 +48,10 @@ def turning_figure(
 ) -> Path:
     """obs (W, T_obs+1, 2), truth (W, T_pred, 2), preds name → (W, T_pred, 2), all in the last
     observed pose's frame (x forward, y left). Draws the three sharpest turns."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     idx = turning_windows(truth)
-    fig, axes = plt.subplots(1, len(idx), figsize=(4.2 * len(idx), 4.2))
+    fig, axes = subplots(1, len(idx), figsize=(4.2 * len(idx), 4.2))
     axes = np.atleast_1d(axes)
-    colours = plt.cm.tab10(np.linspace(0, 1, 10))
+    colours = matplotlib.colormaps["tab10"](np.linspace(0, 1, 10))
     for ax, i in zip(axes, idx, strict=True):
         ax.plot(obs[i, :, 0], obs[i, :, 1], "k.-", ms=3, label="observed (2 s)")
         ax.plot(truth[i, :, 0], truth[i, :, 1], "k--", lw=2, label="ground truth (4 s)")
@@ -57,5 +75,4 @@ def turning_figure(
     fig.suptitle("Predictions on turning test windows (last observed pose's frame; ADE in legend)")
     fig.tight_layout()
     fig.savefig(path, dpi=130)
-    plt.close(fig)
     return path

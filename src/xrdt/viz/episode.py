@@ -1,17 +1,19 @@
-"""Figures of episodes (matplotlib, no display needed)."""
+"""Episode figures: the top-down snapshot figure and the animation."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.patches import Circle, Ellipse, Polygon
 
+from xrdt.geometry import World
 from xrdt.sim.episode import EpisodeResult
+from xrdt.viz import subplots
+from xrdt.viz.world import draw_world
 
 
 def _cov_ellipse(mean: np.ndarray, cov: np.ndarray, nstd: float, **kw: object) -> Ellipse:
@@ -29,8 +31,8 @@ def plot_episode(result: EpisodeResult, path: str | Path, title: str = "") -> Pa
     path.parent.mkdir(parents=True, exist_ok=True)
     snaps = result.snapshots or []
     n = max(1, len(snaps))
-    fig, axes = plt.subplots(n, 1, figsize=(11, 2.3 * n + 0.6), squeeze=False)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig, axes = subplots(n, 1, figsize=(11, 2.3 * n + 0.6), squeeze=False)
+    colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     world = result.world
     xs = np.concatenate([result.robot[:, 0], result.people[..., 0].ravel(), [result.goal[0]]])
     if world is not None and world.polygons:
@@ -127,5 +129,44 @@ def plot_episode(result: EpisodeResult, path: str | Path, title: str = "") -> Pa
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
-    plt.close(fig)
+    return path
+
+
+def animation(
+    tr: dict[str, Any],
+    world: World,
+    path: Path,
+    title: str,
+    robot_radius: float = 0.5,
+    human_radius: float = 0.3,
+    stride: int = 2,
+) -> Path:
+    """GIF of one trial (every `stride`-th frame at 10 Hz)."""
+    t = np.asarray(tr["times"])
+    robot = np.asarray(tr["robot"])
+    people = np.asarray(tr["people"])
+    fig, ax = subplots(figsize=(8, 2.2))
+    draw_world(ax, world)
+    ax.set_title(title, fontsize=9, loc="left")
+    (trail,) = ax.plot([], [], "-", color="k", lw=1)
+    body = Circle((0, 0), robot_radius, fill=False, color="k", lw=1.5)
+    ax.add_patch(body)
+    heads = [
+        Circle((0, 0), human_radius, color="tab:orange", alpha=0.7) for _ in range(people.shape[1])
+    ]
+    for c in heads:
+        ax.add_patch(c)
+    label = ax.text(0.01, 0.05, "", transform=ax.transAxes, fontsize=8)
+
+    def draw(k: int) -> list[Any]:
+        trail.set_data(robot[: k + 1, 0], robot[: k + 1, 1])
+        body.center = (robot[k, 0], robot[k, 1])
+        for h, c in enumerate(heads):
+            c.center = (people[k, h, 0], people[k, h, 1])
+        label.set_text(f"t = {t[k]:.1f} s")
+        return [trail, body, *heads, label]
+
+    frames = list(range(0, len(t), stride))
+    anim = FuncAnimation(fig, draw, frames=frames, blit=False)
+    anim.save(path, writer=PillowWriter(fps=max(1, round(10 / stride))), dpi=70)
     return path
