@@ -119,3 +119,16 @@ def test_eval_cli_errors(tmp_path):
     assert r.exit_code == 2 and "no ETH/UCY split folder" in r.output
     r = CliRunner().invoke(app, ["eval", "--dataset", "kitti"])
     assert r.exit_code == 2 and "unknown dataset" in r.output
+
+
+def test_eval_without_data_says_how_to_give_it(monkeypatch):
+    monkeypatch.delenv("XRDT_ETHUCY", raising=False)
+    r = CliRunner().invoke(app, ["eval", "--predictor", "cv"])
+    assert r.exit_code == 2 and "XRDT_ETHUCY" in " ".join(r.output.split())
+
+
+@pytest.mark.skipif(not SHARED.exists(), reason="shared ETH/UCY data not available")
+def test_eval_takes_the_data_from_the_environment(monkeypatch):
+    monkeypatch.setenv("XRDT_ETHUCY", str(SHARED))
+    r = CliRunner().invoke(app, ["eval", "--predictor", "cv"])
+    assert r.exit_code == 0 and "0.53 / 1.15" in r.output

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.console import Console
@@ -16,6 +19,24 @@ app = typer.Typer(
     add_completion=False,
 )
 console = Console()
+# What a user can cause (bad arguments, files or data): one red line and exit code 2. Anything
+# else is a bug and keeps its traceback.
+USER_ERRORS = (ValueError, FileNotFoundError, ImportError, KeyError)
+
+
+def clean_errors(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Decorator of every command: USER_ERRORS become `error: ...` and exit code 2."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except USER_ERRORS as exc:
+            msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+            console.print(f"[red]error:[/red] {msg}")
+            raise typer.Exit(code=2) from exc
+
+    return wrapper
 
 
 def _version(value: bool) -> None:
@@ -34,6 +55,7 @@ def main(
 
 
 @app.command()
+@clean_errors
 def demo(
     out: Path = typer.Option(Path("out"), help="Output folder for the figure and metrics."),
     method: str = typer.Option("ha-mppi", help="Planner: ha-mppi, vanilla or dra-mppi."),
@@ -52,21 +74,17 @@ def demo(
     differences between CPUs and thread counts)."""
     from xrdt.demo import DISTRIBUTION_METRICS, run_demo
 
-    try:
-        _, summary = run_demo(
-            out,
-            method=method,
-            seed=seed,
-            samples=samples,
-            device=device,
-            plan_aware=plan_aware,
-            animate=animate,
-            seeds=seeds,
-            workers=workers,
-        )
-    except ValueError as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(code=2) from exc
+    _, summary = run_demo(
+        out,
+        method=method,
+        seed=seed,
+        samples=samples,
+        device=device,
+        plan_aware=plan_aware,
+        animate=animate,
+        seeds=seeds,
+        workers=workers,
+    )
     table = Table(title=f"xrdt demo — {method}, seed {seed} (the figure)")
     table.add_column("metric")
     table.add_column("value", justify="right")
@@ -106,6 +124,7 @@ def demo(
 
 
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": False})
+@clean_errors
 def bench(
     ctx: typer.Context,
     scenario: str = typer.Option("corridor", help="Shipped scenario name or a scenario file."),
@@ -146,27 +165,24 @@ def bench(
         methods = [m for m in methods if m != "all"]
     peds = sorted(set(peds))
 
-    try:
-        run_benchmark(
-            scenario=scenario,
-            peds=peds,
-            trials=trials,
-            methods=methods,
-            out=out,
-            human_model=human_model,
-            workers=workers,
-            seed=seed,
-            animations=animations,
-            console=console,
-            predictor=predictor,
-            atlas_run=atlas_run,
-        )
-    except (ValueError, FileNotFoundError) as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(code=2) from exc
+    run_benchmark(
+        scenario=scenario,
+        peds=peds,
+        trials=trials,
+        methods=methods,
+        out=out,
+        human_model=human_model,
+        workers=workers,
+        seed=seed,
+        animations=animations,
+        console=console,
+        predictor=predictor,
+        atlas_run=atlas_run,
+    )
 
 
 @app.command()
+@clean_errors
 def synth(
     hours: float = typer.Option(0.1, min=0.0, help="Hours of sessions to generate."),
     seed: int = typer.Option(0, help="Seed (sessions use seed, seed+1, ...)."),
@@ -209,6 +225,7 @@ def _synthesise(out: Path, hours: float, seed: int, session_minutes: float) -> d
 
 
 @app.command()
+@clean_errors
 def train(
     data: Path = typer.Option(..., help="Session folder (with splits.json) or ETH/UCY tree."),
     config: Path | None = typer.Option(None, help="Training config (YAML, TOML or JSON)."),
@@ -226,17 +243,13 @@ def train(
     from xrdt.prediction.atlas_train import check_output, load_train_config, prepare
     from xrdt.prediction.atlas_train import train as run_train
 
-    try:
-        cfg = load_train_config(config)
-        if seed is not None:
-            cfg = cfg.model_copy(update={"seed": seed})
-        check_output(out, cfg, resume=resume, overwrite=overwrite)  # before preparing data
-        prepared = prepare(data, cfg, log=console.print)
-        console.print(f"windows: {prepared.info['windows_used']}")
-        result = run_train(cfg, prepared, out, resume=resume, overwrite=overwrite, console=console)
-    except (ValueError, FileNotFoundError) as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(code=2) from exc
+    cfg = load_train_config(config)
+    if seed is not None:
+        cfg = cfg.model_copy(update={"seed": seed})
+    check_output(out, cfg, resume=resume, overwrite=overwrite)  # before preparing data
+    prepared = prepare(data, cfg, log=console.print)
+    console.print(f"windows: {prepared.info['windows_used']}")
+    result = run_train(cfg, prepared, out, resume=resume, overwrite=overwrite, console=console)
     _print_errors(f"ATLAS run {out}", {"val": result["val"], "test": result["test"]})
     console.print(f"best epoch {result['best_epoch']}, {result['train_s']:.0f} s; wrote {out}")
     console.print(json.dumps({k: result["test"][k] for k in ("ade", "fde")}))
@@ -263,6 +276,7 @@ def _print_errors(title: str, rows: dict[str, dict]) -> None:
 
 
 @app.command()
+@clean_errors
 def ablation(
     data: Path = typer.Option(Path("out/ablation/sessions"), help="Session folder."),
     out: Path = typer.Option(Path("out/ablation"), help="Output folder."),
@@ -276,20 +290,16 @@ def ablation(
     from xrdt.prediction.ablation import run_ablation
     from xrdt.prediction.atlas_train import load_train_config
 
-    try:
-        cfg = load_train_config(config)
-        model = cfg.model.model_copy(update={"d_model": d_model})
-        upd: dict = {"model": model, "seed": seed}
-        if epochs is not None:
-            upd["epochs"] = epochs
-        cfg = cfg.model_copy(update=upd)
-        if not (data / "splits.json").exists():
-            console.print(f"synthesising {hours:g} h of sessions into {data}")
-            _synthesise(data, hours, seed, 2.0)
-        payload = run_ablation(data, out, cfg, console=console)
-    except (ValueError, FileNotFoundError) as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(code=2) from exc
+    cfg = load_train_config(config)
+    model = cfg.model.model_copy(update={"d_model": d_model})
+    upd: dict = {"model": model, "seed": seed}
+    if epochs is not None:
+        upd["epochs"] = epochs
+    cfg = cfg.model_copy(update=upd)
+    if not (data / "splits.json").exists():
+        console.print(f"synthesising {hours:g} h of sessions into {data}")
+        _synthesise(data, hours, seed, 2.0)
+    payload = run_ablation(data, out, cfg, console=console)
     table = Table(title=f"ATLAS ablation (d = {d_model}), test split")
     for col in ("model", "ADE / FDE (m)", "ADE gain vs H", "FDE gain vs H"):
         table.add_column(col, justify="right" if col != "model" else "left")
@@ -305,8 +315,9 @@ def ablation(
 
 
 @app.command()
+@clean_errors
 def ethucy(
-    data: Path = typer.Option(Path("../shared/data/ethucy"), help="ETH/UCY split tree."),
+    data: Path | None = typer.Option(None, help="ETH/UCY split tree (default: $XRDT_ETHUCY)."),
     config: Path = typer.Option(
         Path("configs/atlas_ethucy.yaml"), help="Training config of the H+P variant."
     ),
@@ -319,12 +330,8 @@ def ethucy(
     from xrdt.prediction.atlas_train import load_train_config
     from xrdt.prediction.ethucy_atlas import run_ethucy
 
-    try:
-        cfg = load_train_config(config)
-        payload = run_ethucy(data, out, cfg, tuple(scenes), console=console)
-    except (ValueError, FileNotFoundError) as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(code=2) from exc
+    cfg = load_train_config(config)
+    payload = run_ethucy(data, out, cfg, tuple(scenes), console=console)
     table = Table(title="ETH/UCY leave-one-scene-out, ADE / FDE (m)")
     for col in ("scene", "windows", "constant velocity", "ATLAS (H+P)"):
         table.add_column(col, justify="right")
@@ -347,6 +354,7 @@ def ethucy(
 
 
 @app.command()
+@clean_errors
 def features(
     session: Path = typer.Option(..., help="Recorded session (.mcap) with a video topic."),
     out: Path = typer.Option(..., help="Output session with segmentation and keypoints."),
@@ -360,36 +368,30 @@ def features(
 
     from xrdt.prediction.vision import PoseAdapter, SegmentationAdapter, video_to_streams
 
-    try:
-        seg = SegmentationAdapter.from_pretrained(seg_model, device)
-        pose = PoseAdapter.from_pretrained(pose_model, device) if pose_model else None
-        with Progress(console=console) as prog:
-            task = prog.add_task("frames", total=None)
-            info = video_to_streams(
-                session,
-                out,
-                seg,
-                pose,
-                video_topic,
-                lambda i, n: prog.update(task, completed=i, total=n),
-            )
-    except (ValueError, FileNotFoundError, ImportError) as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(code=2) from exc
+    seg = SegmentationAdapter.from_pretrained(seg_model, device)
+    pose = PoseAdapter.from_pretrained(pose_model, device) if pose_model else None
+    with Progress(console=console) as prog:
+        task = prog.add_task("frames", total=None)
+        info = video_to_streams(
+            session,
+            out,
+            seg,
+            pose,
+            video_topic,
+            lambda i, n: prog.update(task, completed=i, total=n),
+        )
     console.print(f"{info['frames']} frames, {info['people']} person detections → {out}")
 
 
-ETHUCY_DEFAULT = Path("../shared/data/ethucy")
-
-
 @app.command("eval")
+@clean_errors
 def evaluate(
     dataset: str = typer.Option("ethucy", help="Dataset: ethucy."),
     predictor: list[str] = typer.Option(["cv", "kf"], help="Predictors: cv, kf (repeatable)."),
     data: Path | None = typer.Option(
         None,
-        help="ETH/UCY split tree (default ../shared/data/ethucy), or with --run the data to "
-        "evaluate the run on (default: the data it was trained on).",
+        help="ETH/UCY split tree (default: $XRDT_ETHUCY), or with --run the data to evaluate the "
+        "run on (default: the data it was trained on).",
     ),
     trajectories: Path | None = typer.Option(
         None,
@@ -421,10 +423,6 @@ def evaluate(
 
     from xrdt.prediction.evaluation import check_predictors
 
-    def fail(exc: Exception) -> None:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(code=2) from exc
-
     def write(payload: dict) -> None:
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
@@ -434,31 +432,22 @@ def evaluate(
     if run is not None:
         from xrdt.prediction.atlas_train import evaluate_run
 
-        try:
-            res = evaluate_run(run, data, split, int8=int8)
-        except (ValueError, FileNotFoundError, KeyError) as exc:
-            fail(exc)
+        res = evaluate_run(run, data, split, int8=int8)
         _print_errors(f"ATLAS {run}{' (int8)' if int8 else ''} on {res['data']}", {split: res})
         write(res)
         return
-    try:
-        predictor = check_predictors(predictor)
-        if trajectories is None and dataset != "ethucy":
-            raise ValueError(f"unknown dataset {dataset!r}; available: ethucy")
-    except ValueError as exc:
-        fail(exc)
+    predictor = check_predictors(predictor)
+    if trajectories is None and dataset != "ethucy":
+        raise ValueError(f"unknown dataset {dataset!r}; available: ethucy")
 
     if trajectories is not None:
         from xrdt.prediction.evaluation import evaluate_trajectories
 
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                res = evaluate_trajectories(
-                    trajectories, predictor, dt=dt, obs=obs, pred=pred, scene_name=scene_name
-                )
-        except (ValueError, FileNotFoundError) as exc:
-            fail(exc)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = evaluate_trajectories(
+                trajectories, predictor, dt=dt, obs=obs, pred=pred, scene_name=scene_name
+            )
         for msg in res["warnings"]:
             console.print(f"[yellow]warning:[/yellow] {msg}")
         title = (
@@ -469,31 +458,13 @@ def evaluate(
         write(res)
         return
 
-    from xrdt.data.ethucy import SCENES, load_split
-    from xrdt.prediction.evaluation import evaluate as run_eval
+    from xrdt.prediction.evaluation import evaluate_ethucy
 
-    root = data if data is not None else ETHUCY_DEFAULT
-    results: dict[str, dict] = {}
-    try:
-        for scene in SCENES:
-            w = load_split(root, scene, "test")
-            results[scene] = {
-                "windows": len(w),
-                **{p: run_eval(p, w.obs, w.future, w.dt) for p in predictor},
-            }
-    except (ValueError, FileNotFoundError) as exc:
-        fail(exc)
-    avg = {
-        p: {
-            "ade": sum(r[p]["ade"] for r in results.values()) / len(results),
-            "fde": sum(r[p]["fde"] for r in results.values()) / len(results),
-        }
-        for p in predictor
-    }
-    rows = {**results, "avg (of scenes)": {"windows": "", **avg}}
+    res = evaluate_ethucy(data, predictor)
+    rows = {**res["scenes"], "avg (of scenes)": {"windows": "", **res["average"]}}
     title = "ETH/UCY, leave-one-scene-out test splits, ADE / FDE (m)"
     _print_prediction_table(title, rows, predictor)
-    write({"scenes": results, "average": avg})
+    write(res)
 
 
 def _print_prediction_table(title: str, rows: dict[str, dict], predictors: list[str]) -> None:

@@ -17,10 +17,35 @@ import numpy as np
 
 from xrdt.data.trajectories import Windows, read_table, sequences, windows_of
 
-__all__ = ["FRAME_DT", "SCENES", "Windows", "load_split", "read_file", "resample", "sequences"]
+__all__ = [
+    "ENV",
+    "FRAME_DT",
+    "SCENES",
+    "Windows",
+    "ethucy_root",
+    "load_split",
+    "read_file",
+    "resample",
+    "sequences",
+]
 
 SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 FRAME_DT = 0.4  # s between annotated frames
+ENV = "XRDT_ETHUCY"  # where the split tree is when no folder is given
+
+
+def ethucy_root(root: str | Path | None = None) -> Path:
+    """`root`, else $XRDT_ETHUCY; FileNotFoundError saying how to give one when neither is."""
+    import os
+
+    if root is not None:
+        return Path(root)
+    if os.environ.get(ENV):
+        return Path(os.environ[ENV])
+    raise FileNotFoundError(
+        f"no ETH/UCY data given: pass --data DIR (the split tree <scene>/<split>/*.txt) or "
+        f"set {ENV}"
+    )
 
 
 def read_file(path: str | Path) -> np.ndarray:
@@ -30,7 +55,7 @@ def read_file(path: str | Path) -> np.ndarray:
 
 
 def load_split(
-    root: str | Path,
+    root: str | Path | None,
     scene: str,
     split: str = "test",
     obs_len: int = 8,
@@ -39,7 +64,7 @@ def load_split(
 ) -> Windows:
     """Windows of one scene's split. `resample_hz` (e.g. 10) interpolates every window linearly
     onto a finer grid (obs_len and pred_len then count frames of the new rate)."""
-    folder = Path(root) / scene / split
+    folder = ethucy_root(root) / scene / split
     if not folder.is_dir():
         raise FileNotFoundError(f"no ETH/UCY split folder {folder}")
     files = sorted(folder.glob("*.txt"))

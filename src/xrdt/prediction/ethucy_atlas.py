@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from rich.console import Console
 
-from xrdt.data.ethucy import SCENES, load_split
+from xrdt.data.ethucy import SCENES, ethucy_root, load_split
 from xrdt.prediction.atlas_data import (
     SessionData,
     ethucy_to_world,
@@ -36,13 +36,14 @@ from xrdt.prediction.metrics import ade, fde
 
 
 def run_ethucy(
-    root: str | Path,
+    root: str | Path | None,
     out: str | Path,
     cfg: TrainConfig,
     scenes: tuple[str, ...] = SCENES,
     console: Console | None = None,
 ) -> dict[str, Any]:
     console = console or Console()
+    root = ethucy_root(root)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

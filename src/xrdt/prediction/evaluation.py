@@ -119,3 +119,25 @@ def evaluate_trajectories(
         "rows": rows,
         "warnings": [m for t in tables for m in t.warnings],
     }
+
+
+def evaluate_ethucy(root: str | Path | None, predictors: Sequence[str]) -> dict[str, Any]:
+    """Predictors on the five ETH/UCY leave-one-scene-out test splits: {"scenes": {scene:
+    {"windows", predictor: {...}}}, "average": {predictor: {"ade", "fde"}}} (mean of scenes).
+    `root` None: $XRDT_ETHUCY."""
+    from xrdt.data.ethucy import SCENES, ethucy_root, load_split
+
+    names = check_predictors(predictors)
+    root = ethucy_root(root)
+    scenes: dict[str, dict[str, Any]] = {}
+    for scene in SCENES:
+        w = load_split(root, scene, "test")
+        scenes[scene] = {
+            "windows": len(w),
+            **{p: evaluate(p, w.obs, w.future, w.dt) for p in names},
+        }
+    average = {
+        p: {k: float(np.mean([r[p][k] for r in scenes.values()])) for k in ("ade", "fde")}
+        for p in names
+    }
+    return {"root": str(root), "scenes": scenes, "average": average}
