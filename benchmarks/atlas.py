@@ -30,7 +30,7 @@ from rich.console import Console
 from rich.table import Table
 
 from machine import cpu_name  # benchmarks/machine.py, next to this script
-from xrdt.prediction.atlas import ATLAS, ATLASConfig, quantize_int8
+from xrdt.prediction.atlas.model import ATLAS, ATLASConfig, quantize_int8
 
 console = Console()
 TARGET_MS_PER_PERSON = 15.0  # at batch 4 on this CPU (the paper: < 5 ms per person on a GPU)
@@ -74,7 +74,7 @@ def main() -> None:
     torch.manual_seed(0)
     norm = None
     if args.run is not None:
-        from xrdt.prediction.atlas_train import load_run
+        from xrdt.prediction.atlas.run import load_run
 
         run = load_run(args.run)
         model, cfg, norm = run.model, run.config.model, run.normaliser
@@ -86,7 +86,7 @@ def main() -> None:
         console.print(f"[yellow]note:[/yellow] this run has d = {cfg.d_model}, not 512")
     pool = None
     if args.run is not None and args.data is not None:
-        from xrdt.prediction.atlas_train import prepare_sessions
+        from xrdt.prediction.atlas.data import prepare_sessions
 
         p = prepare_sessions(
             args.data,

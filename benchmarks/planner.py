@@ -24,11 +24,11 @@ from rich.console import Console
 from rich.table import Table
 
 from machine import cpu_name  # benchmarks/machine.py, next to this script
+from xrdt.experiments.encounters import Encounter, oncoming_encounter
 from xrdt.planning import DRAMPPI, HAMPPI, MPPIConfig, MPPIPlanner, VanillaMPPI
 from xrdt.planning.costs import RolloutBatch
 from xrdt.planning.risk import make_risk_evaluator, monte_carlo_reference
 from xrdt.robot import Unicycle
-from xrdt.sim.encounters import Encounter, oncoming_encounter
 
 console = Console()
 TARGET_MS = 4.0

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from xrdt.planning import HAMPPI, MPPIConfig
-from xrdt.prediction.atlas_predictor import ATLASPredictor
+from xrdt.prediction.atlas.predictor import ATLASPredictor
 from xrdt.sim.egocentric import EgocentricRig
 from xrdt.sim.pedestrians import SocialForceCrowd
 from xrdt.sim.scenario import load_scenario
@@ -23,8 +23,10 @@ from xrdt.sim.scenario import load_scenario
 def tiny_run(out: Path) -> Path:
     """Six one-minute synthetic sessions and a d = 32 model trained for two epochs."""
     from xrdt.data.splits import split_sessions, write_manifest
-    from xrdt.prediction.atlas import ablation_config
-    from xrdt.prediction.atlas_train import AutoencoderConfig, TrainConfig, prepare, train
+    from xrdt.prediction.atlas.config import AutoencoderConfig, TrainConfig
+    from xrdt.prediction.atlas.data import prepare
+    from xrdt.prediction.atlas.model import ablation_config
+    from xrdt.prediction.atlas.train import train
     from xrdt.sim.synthetic import SynthConfig, generate_session
 
     sessions = out / "sessions"

@@ -28,9 +28,9 @@ def plan_case(name: str) -> dict[str, list[float]]:
 
 
 def _steps(name: str) -> dict[str, list[float]]:
+    from xrdt.experiments.encounters import oncoming_encounter
     from xrdt.planning import DRAMPPI, HAMPPI, MPPIConfig, VanillaMPPI
     from xrdt.planning.shmpc import SHMPC
-    from xrdt.sim.encounters import oncoming_encounter
     from xrdt.types import Prediction
 
     enc = oncoming_encounter(horizon=20)

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from xrdt.prediction.atlas import (
+from xrdt.prediction.atlas.data import WindowTensors, ethucy_to_world, ethucy_windows
+from xrdt.prediction.atlas.model import (
     ABLATIONS,
     ATLAS,
     ATLASConfig,
@@ -20,7 +21,6 @@ from xrdt.prediction.atlas import (
     tgxa_bias_init,
     upgrade_state_dict,
 )
-from xrdt.prediction.atlas_data import WindowTensors, ethucy_to_world, ethucy_windows
 
 B, T, M = 3, 20, 4
 
@@ -297,7 +297,9 @@ def sessions(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def trained(sessions, tmp_path_factory):
-    from xrdt.prediction.atlas_train import AutoencoderConfig, TrainConfig, prepare, train
+    from xrdt.prediction.atlas.config import AutoencoderConfig, TrainConfig
+    from xrdt.prediction.atlas.data import prepare
+    from xrdt.prediction.atlas.train import train
 
     cfg = TrainConfig(
         model=ablation_config("ATLAS (TGXA)", d_model=16, heads=2, dropout=0.0),
@@ -334,7 +336,8 @@ def test_training_writes_a_complete_artifact(trained):
 
 
 def test_save_load_round_trip_gives_identical_outputs(trained):
-    from xrdt.prediction.atlas_train import load_run, predict
+    from xrdt.prediction.atlas.evaluate import predict
+    from xrdt.prediction.atlas.run import load_run
 
     run, data, _, _ = trained
     r = load_run(run)
@@ -349,7 +352,7 @@ def test_save_load_round_trip_gives_identical_outputs(trained):
 
 
 def test_sigma_h_is_positive_definite_and_grows(trained):
-    from xrdt.prediction.atlas_train import load_run
+    from xrdt.prediction.atlas.run import load_run
 
     sigma = load_run(trained[0]).sigma_h
     assert sigma.shape == (40, 2, 2)
@@ -361,7 +364,7 @@ def test_sigma_h_is_positive_definite_and_grows(trained):
 def test_resume_continues_after_the_last_epoch(trained, tmp_path):
     import shutil
 
-    from xrdt.prediction.atlas_train import train
+    from xrdt.prediction.atlas.train import train
 
     run, data, _, cfg = trained
     copy = tmp_path / "run"
@@ -372,7 +375,7 @@ def test_resume_continues_after_the_last_epoch(trained, tmp_path):
 
 
 def test_load_run_names_what_is_missing(tmp_path):
-    from xrdt.prediction.atlas_train import load_run
+    from xrdt.prediction.atlas.run import load_run
 
     with pytest.raises(FileNotFoundError, match=r"config\.json"):
         load_run(tmp_path)
@@ -383,7 +386,7 @@ def test_incomplete_or_damaged_runs_are_clear_errors(trained, tmp_path):
     model.safetensors gave a raw SafetensorError."""
     import shutil
 
-    from xrdt.prediction.atlas_train import load_run
+    from xrdt.prediction.atlas.run import load_run
 
     run = trained[0]
     assert (run / "manifest.json").exists()
@@ -416,7 +419,7 @@ def test_incomplete_or_damaged_runs_are_clear_errors(trained, tmp_path):
 def test_train_refuses_to_clobber_a_run(trained, tmp_path):
     import shutil
 
-    from xrdt.prediction.atlas_train import train
+    from xrdt.prediction.atlas.train import train
 
     run, data, _, cfg = trained
     copy = tmp_path / "run"
@@ -456,9 +459,10 @@ def test_predictor_reproduces_the_model_on_a_recorded_window(trained, sessions):
     from xrdt.data.splits import read_manifest
     from xrdt.data.sync import synchronise
     from xrdt.data.windows import make_windows
-    from xrdt.prediction.atlas_data import SessionData, session_tensors
-    from xrdt.prediction.atlas_predictor import ATLASPredictor, EgoObservation
-    from xrdt.prediction.atlas_train import load_run, predict, scene_codes
+    from xrdt.prediction.atlas.data import SessionData, scene_codes, session_tensors
+    from xrdt.prediction.atlas.evaluate import predict
+    from xrdt.prediction.atlas.predictor import ATLASPredictor, EgoObservation
+    from xrdt.prediction.atlas.run import load_run
 
     run = load_run(trained[0])
     sid = read_manifest(sessions / "splits.json")["test"][0]
@@ -505,7 +509,7 @@ def test_predictor_reproduces_the_model_on_a_recorded_window(trained, sessions):
 
 
 def test_predictor_from_positions_only_and_its_errors(trained):
-    from xrdt.prediction.atlas_predictor import ATLASPredictor
+    from xrdt.prediction.atlas.predictor import ATLASPredictor
 
     pred = ATLASPredictor.load(trained[0])
     for k in range(3):  # warm-up: constant velocity
@@ -525,7 +529,7 @@ def test_predictor_from_positions_only_and_its_errors(trained):
         pred.observe(3.0, {1: np.array([np.nan, 0.0])})
     with pytest.raises(ValueError, match="older"):
         pred.observe(0.5, {1: np.array([0.0, 0.0])})
-    from xrdt.prediction.atlas_predictor import EgoObservation
+    from xrdt.prediction.atlas.predictor import EgoObservation
 
     with pytest.raises(ValueError, match=r"\(M, 17, 2\)"):
         pred.observe(3.0, {}, ego={1: EgoObservation(np.zeros(3), keypoints=np.zeros((2, 5, 2)))})
@@ -537,7 +541,7 @@ def test_predictor_from_positions_only_and_its_errors(trained):
 
 def test_closed_loop_episode_with_atlas_and_simulated_headsets(trained):
     from xrdt.planning import HAMPPI, MPPIConfig
-    from xrdt.prediction.atlas_predictor import ATLASPredictor
+    from xrdt.prediction.atlas.predictor import ATLASPredictor
     from xrdt.sim.egocentric import EgocentricRig
     from xrdt.sim.episode import run_episode
     from xrdt.sim.pedestrians import SocialForceCrowd
@@ -634,7 +638,7 @@ def test_untrained_velocity_residual_extrapolates_the_last_displacement():
 
 
 def test_bench_with_atlas_needs_a_run(tmp_path):
-    from xrdt.sim.benchrun import run_benchmark
+    from xrdt.experiments.benchrun import run_benchmark
 
     with pytest.raises(ValueError, match="atlas-run"):
         run_benchmark(

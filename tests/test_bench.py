@@ -82,7 +82,7 @@ def test_bench_checks_its_output_and_workers_before_any_trial(tmp_path):
 
 
 def _row(method: str, seed: int, success: bool, duration: float) -> dict:
-    from xrdt.sim.bench import PAPER_METRICS
+    from xrdt.experiments.bench import PAPER_METRICS
 
     row = {k: 1.0 for k, _ in PAPER_METRICS}
     row.update(
@@ -106,7 +106,7 @@ def _row(method: str, seed: int, success: bool, duration: float) -> dict:
 
 
 def test_time_metrics_are_over_successful_trials_and_p_values_name_a_method_that_ran():
-    from xrdt.sim.bench import summarise, table_markdown
+    from xrdt.experiments.bench import summarise, table_markdown
 
     rows = [_row("vanilla", k, True, 20.0 + k) for k in range(4)]
     # A planner that crashes after 2 s in half its trials must not look fast.

@@ -34,4 +34,4 @@ def test_demo_writes_figure_and_metrics(tmp_path):
 def test_demo_unknown_method_is_a_clear_error(tmp_path):
     r = runner.invoke(app, ["demo", "--out", str(tmp_path), "--method", "teleport"])
     assert r.exit_code == 2
-    assert "unknown method" in r.output
+    assert "unknown planner 'teleport'" in r.output

@@ -9,10 +9,10 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from xrdt.experiments.encounters import oncoming_encounter
 from xrdt.geometry import World
 from xrdt.planning import DRAMPPI, HAMPPI, MPPIConfig, VanillaMPPI
 from xrdt.robot import HUSKY
-from xrdt.sim.encounters import oncoming_encounter
 from xrdt.types import Prediction
 
 SMALL = MPPIConfig(num_samples=64, horizon=20)

@@ -7,6 +7,7 @@ import pytest
 import torch
 from scipy import integrate
 
+from xrdt.experiments.encounters import oncoming_encounter
 from xrdt.planning import HAMPPI, MPPIConfig
 from xrdt.planning.risk import (
     AnalyticRisk,
@@ -19,7 +20,6 @@ from xrdt.planning.risk import (
     make_risk_evaluator,
     monte_carlo_reference,
 )
-from xrdt.sim.encounters import oncoming_encounter
 
 R = 0.8  # robot 0.5 + human 0.3
 SIGMA = 0.05

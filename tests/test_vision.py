@@ -7,7 +7,7 @@ import pytest
 
 transformers = pytest.importorskip("transformers")
 
-from xrdt.prediction.vision import (  # noqa: E402
+from xrdt.prediction.atlas.vision import (  # noqa: E402
     CEILING,
     DOOR,
     FLOOR,

@@ -12,6 +12,10 @@ from rich.console import Console
 from rich.table import Table
 
 from xrdt import __version__
+from xrdt.experiments.bench import BENCH_METHODS
+from xrdt.planning.planners import PLANNERS
+from xrdt.prediction.evaluation import PREDICTORS
+from xrdt.sim.crowds import CROWDS
 
 app = typer.Typer(
     help="xrdt: safe, human-aware robot navigation with an extended-reality digital twin.",
@@ -58,7 +62,7 @@ def main(
 @clean_errors
 def demo(
     out: Path = typer.Option(Path("out"), help="Output folder for the figure and metrics."),
-    method: str = typer.Option("ha-mppi", help="Planner: ha-mppi, vanilla or dra-mppi."),
+    method: str = typer.Option("ha-mppi", help=f"Planner: {PLANNERS.describe()}."),
     seed: int = typer.Option(0, help="Random seed of the planner."),
     samples: int = typer.Option(1024, min=2, help="MPPI samples K."),
     device: str = typer.Option("cpu", help="Torch device: cpu or cuda."),
@@ -130,11 +134,9 @@ def bench(
     scenario: str = typer.Option("corridor", help="Shipped scenario name or a scenario file."),
     peds: list[int] = typer.Option([1, 2], help="Pedestrian counts (repeat the option or list)."),
     trials: int = typer.Option(30, min=1, help="Trials per (method, pedestrian count)."),
-    methods: list[str] = typer.Option(
-        ["all"], help="sh-mpc, vanilla, dra-mppi, ha-mppi, ha-mppi-xr or all."
-    ),
+    methods: list[str] = typer.Option(["all"], help=f"{BENCH_METHODS.describe()}; or all."),
     out: Path = typer.Option(Path("out/bench"), help="Output folder."),
-    human_model: str = typer.Option("social_force", help="social_force or orca."),
+    human_model: str = typer.Option("social_force", help=f"{CROWDS.describe()}."),
     workers: int = typer.Option(0, min=0, help="Processes (0: one per core)."),
     seed: int = typer.Option(0, help="First trial seed."),
     animations: bool = typer.Option(True, help="Write one GIF per method."),
@@ -147,8 +149,9 @@ def bench(
     table.md, box plots, overlaid paths and one animation per method.
 
     `--peds 1 2 --methods vanilla ha-mppi` works as well as repeating the options."""
-    from xrdt.sim.bench import METHODS
-    from xrdt.sim.benchrun import run_benchmark
+    from xrdt.experiments.benchrun import run_benchmark
+
+    METHODS = BENCH_METHODS.names()
 
     # Click options take one value each; values after the first (`--peds 1 2`) arrive as extra
     # arguments: integers are pedestrian counts, method names are methods.
@@ -240,8 +243,10 @@ def train(
     checksum manifest). An OUT that holds a run needs --resume or --overwrite."""
     import json
 
-    from xrdt.prediction.atlas_train import check_output, load_train_config, prepare
-    from xrdt.prediction.atlas_train import train as run_train
+    from xrdt.prediction.atlas.config import load_train_config
+    from xrdt.prediction.atlas.data import prepare
+    from xrdt.prediction.atlas.train import check_output
+    from xrdt.prediction.atlas.train import train as run_train
 
     cfg = load_train_config(config)
     if seed is not None:
@@ -287,8 +292,8 @@ def ablation(
     seed: int = typer.Option(0, help="Seed of the synthetic sessions and of training."),
 ) -> None:
     """Table I analogue: the five ATLAS configurations + CV and Kalman baselines."""
-    from xrdt.prediction.ablation import run_ablation
-    from xrdt.prediction.atlas_train import load_train_config
+    from xrdt.experiments.ablation import run_ablation
+    from xrdt.prediction.atlas.config import load_train_config
 
     cfg = load_train_config(config)
     model = cfg.model.model_copy(update={"d_model": d_model})
@@ -327,8 +332,8 @@ def ethucy(
     ),
 ) -> None:
     """ATLAS H+P on ETH/UCY, leave-one-scene-out, beside constant velocity."""
-    from xrdt.prediction.atlas_train import load_train_config
-    from xrdt.prediction.ethucy_atlas import run_ethucy
+    from xrdt.experiments.ethucy import run_ethucy
+    from xrdt.prediction.atlas.config import load_train_config
 
     cfg = load_train_config(config)
     payload = run_ethucy(data, out, cfg, tuple(scenes), console=console)
@@ -366,7 +371,7 @@ def features(
     """Video → ATLAS's P and C streams (Mask2Former + ViTPose, extra `vision`)."""
     from rich.progress import Progress
 
-    from xrdt.prediction.vision import PoseAdapter, SegmentationAdapter, video_to_streams
+    from xrdt.prediction.atlas.vision import PoseAdapter, SegmentationAdapter, video_to_streams
 
     seg = SegmentationAdapter.from_pretrained(seg_model, device)
     pose = PoseAdapter.from_pretrained(pose_model, device) if pose_model else None
@@ -387,7 +392,9 @@ def features(
 @clean_errors
 def evaluate(
     dataset: str = typer.Option("ethucy", help="Dataset: ethucy."),
-    predictor: list[str] = typer.Option(["cv", "kf"], help="Predictors: cv, kf (repeatable)."),
+    predictor: list[str] = typer.Option(
+        ["cv", "kf"], help=f"Predictors (repeatable): {PREDICTORS.describe()}."
+    ),
     data: Path | None = typer.Option(
         None,
         help="ETH/UCY split tree (default: $XRDT_ETHUCY), or with --run the data to evaluate the "
@@ -430,7 +437,7 @@ def evaluate(
             console.print(f"wrote {out / 'eval.json'}")
 
     if run is not None:
-        from xrdt.prediction.atlas_train import evaluate_run
+        from xrdt.prediction.atlas.evaluate import evaluate_run
 
         res = evaluate_run(run, data, split, int8=int8)
         _print_errors(f"ATLAS {run}{' (int8)' if int8 else ''} on {res['data']}", {split: res})

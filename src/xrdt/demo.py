@@ -55,8 +55,7 @@ def run_demo(
     `seeds` > 1 the episode also runs with seeds seed+1 .. seed+seeds−1 (on `workers`
     processes, 0: one per core) and summary["distribution"] holds, per metric, the median, min,
     max and values over all seeds, and the outcome counts."""
-    if method not in PLANNERS:
-        raise ValueError(f"unknown method {method!r}; choose one of {sorted(PLANNERS)}")
+    PLANNERS.check(method)
     if seeds < 1:
         raise ValueError(f"seeds must be at least 1, got {seeds}")
     out = Path(out)
@@ -147,7 +146,7 @@ def _episode(
     """One demo episode (the same set-up for the figure run and the seed sweep)."""
     spec = load_scenario(scenario)
     trial = spec.sample(seed, peds, plan_aware=plan_aware)
-    planner = PLANNERS[method](
+    planner = PLANNERS.get(method)(
         MPPIConfig(num_samples=samples), world=trial.world, seed=seed, device=device
     )
     predictor = CalibratedPredictor(KalmanPredictor(), kalman_residual_covariance(scenario))

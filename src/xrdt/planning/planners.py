@@ -14,6 +14,7 @@ Each takes `(config=None, *, world=None, robot=None, seed=None, device="cpu")`.
 from __future__ import annotations
 
 from xrdt.planning.mppi import MPPIPlanner
+from xrdt.registry import Registry
 
 
 class VanillaMPPI(MPPIPlanner):
@@ -38,8 +39,7 @@ class DRAMPPI(MPPIPlanner):
     default_evaluator = "density"
 
 
-PLANNERS: dict[str, type[MPPIPlanner]] = {
-    "vanilla": VanillaMPPI,
-    "ha-mppi": HAMPPI,
-    "dra-mppi": DRAMPPI,
-}
+PLANNERS: Registry[type[MPPIPlanner]] = Registry("planner")
+PLANNERS.register("vanilla", VanillaMPPI, "MPPI with mean predictions")
+PLANNERS.register("ha-mppi", HAMPPI, "the paper's chance-constrained MPPI")
+PLANNERS.register("dra-mppi", DRAMPPI, "DRA-MPPI's joint risk by spatial Monte Carlo")

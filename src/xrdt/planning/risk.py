@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -29,7 +30,10 @@ import torch
 import torch.nn.functional as F
 from scipy import optimize, special, stats
 
+from xrdt.registry import Registry
+
 __all__ = [
+    "RISK_EVALUATORS",
     "AnalyticRisk",
     "DensityMCRisk",
     "MonteCarloRisk",
@@ -636,6 +640,23 @@ class DensityMCRisk(RiskEvaluator):
         return RiskResult(prob, prob > sigma, joint)
 
 
+# Each factory takes (mc_samples, density_samples, generator) and uses what it needs.
+RISK_EVALUATORS: Registry[Callable[[int, int, torch.Generator | None], RiskEvaluator]] = Registry(
+    "risk evaluator"
+)
+RISK_EVALUATORS.register(
+    "analytic", lambda mc, dens, gen: AnalyticRisk(), "exact, no sampling noise (default)"
+)
+RISK_EVALUATORS.register(
+    "mc", lambda mc, dens, gen: MonteCarloRisk(mc, generator=gen), "the paper's N_mc residuals"
+)
+RISK_EVALUATORS.register(
+    "density",
+    lambda mc, dens, gen: DensityMCRisk(dens, generator=gen),
+    "DRA-MPPI's spatial Monte Carlo",
+)
+
+
 def make_risk_evaluator(
     name: str,
     *,
@@ -643,14 +664,8 @@ def make_risk_evaluator(
     density_samples: int = 20_000,
     generator: torch.Generator | None = None,
 ) -> RiskEvaluator:
-    """Evaluator by name: "analytic", "mc" or "density"."""
-    if name == "analytic":
-        return AnalyticRisk()
-    if name == "mc":
-        return MonteCarloRisk(mc_samples, generator=generator)
-    if name == "density":
-        return DensityMCRisk(density_samples, generator=generator)
-    raise ValueError(f"unknown risk evaluator {name!r}; expected 'analytic', 'mc' or 'density'")
+    """Evaluator by name (`RISK_EVALUATORS`: "analytic", "mc" or "density")."""
+    return RISK_EVALUATORS.get(name)(mc_samples, density_samples, generator)
 
 
 def monte_carlo_reference(

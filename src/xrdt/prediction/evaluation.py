@@ -10,6 +10,7 @@ import numpy as np
 
 from xrdt.prediction.kalman import KalmanPredictor
 from xrdt.prediction.metrics import ade, fde, heading_error
+from xrdt.registry import Registry
 
 
 def constant_velocity(obs: np.ndarray, pred_len: int) -> np.ndarray:
@@ -29,10 +30,10 @@ def kalman(obs: np.ndarray, pred_len: int, dt: float) -> np.ndarray:
     return out
 
 
-PREDICTORS: dict[str, Callable[[np.ndarray, int, float], np.ndarray]] = {
-    "cv": lambda obs, n, dt: constant_velocity(obs, n),
-    "kf": kalman,
-}
+# Offline predictors for windows: obs (A, T_obs, 2), pred_len, dt -> (A, pred_len, 2).
+PREDICTORS: Registry[Callable[[np.ndarray, int, float], np.ndarray]] = Registry("predictor")
+PREDICTORS.register("cv", lambda obs, n, dt: constant_velocity(obs, n), "constant velocity")
+PREDICTORS.register("kf", kalman, "constant-velocity Kalman filter")
 
 
 def evaluate(name: str, obs: np.ndarray, future: np.ndarray, dt: float) -> dict[str, float]:
@@ -40,7 +41,7 @@ def evaluate(name: str, obs: np.ndarray, future: np.ndarray, dt: float) -> dict[
     check_predictors([name])
     if len(obs) == 0:
         raise ValueError("no windows to evaluate")
-    pred = PREDICTORS[name](obs, future.shape[1], dt)
+    pred = PREDICTORS.get(name)(obs, future.shape[1], dt)
     return {
         "ade": ade(pred, future),
         "fde": fde(pred, future),
@@ -53,10 +54,9 @@ def check_predictors(names: Sequence[str]) -> list[str]:
     """The names, or ValueError naming the first unknown one (checked before loading data)."""
     names = list(names)
     if not names:
-        raise ValueError(f"no predictor given; choose from {', '.join(PREDICTORS)}")
+        raise ValueError(f"no predictor given; choose from {PREDICTORS.choices()}")
     for n in names:
-        if n not in PREDICTORS:
-            raise ValueError(f"unknown predictor {n!r}; choose from {', '.join(PREDICTORS)}")
+        PREDICTORS.check(n)
     return names
 
 

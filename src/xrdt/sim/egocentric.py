@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from xrdt.geometry import World
-from xrdt.prediction.atlas_predictor import EgoObservation
+from xrdt.prediction.atlas.predictor import EgoObservation
 from xrdt.sim.synthetic import Camera, SynthConfig, _segments, sense
 
 

@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from xrdt.experiments.bench import LABELS, METHODS, PAPER_METRICS
 from xrdt.geometry import World
-from xrdt.sim.bench import LABELS, METHODS, PAPER_METRICS
 from xrdt.viz import subplots
 from xrdt.viz.world import draw_world
 

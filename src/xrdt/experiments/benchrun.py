@@ -11,7 +11,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 from rich.table import Table
 
-from xrdt.sim.bench import (
+from xrdt.experiments.bench import (
+    BENCH_METHODS,
     LABELS,
     METHODS,
     PAPER_METRICS,
@@ -20,6 +21,7 @@ from xrdt.sim.bench import (
     run_jobs,
     write_results,
 )
+from xrdt.sim.crowds import CROWDS
 from xrdt.sim.scenario import load_scenario
 
 
@@ -58,17 +60,15 @@ def run_benchmark(
     spec = load_scenario(scenario)  # fails early on a bad name or file
     chosen = list(METHODS) if methods in (["all"], ("all",)) else methods
     for m in chosen:
-        if m not in METHODS:
-            raise ValueError(f"unknown method {m!r}; choose from {', '.join(METHODS)} or all")
+        BENCH_METHODS.check(m)
     for n in peds:
         for k in range(trials):
             spec.sample(seed + k, n)  # the pedestrian count, and every trial's geometry
-    if human_model not in ("social_force", "orca"):
-        raise ValueError(f"unknown human model {human_model!r}; choose social_force or orca")
+    CROWDS.check(human_model)
     if predictor not in ("kf", "atlas"):
         raise ValueError(f"unknown predictor {predictor!r}; choose kf or atlas")
     if predictor == "atlas":
-        from xrdt.prediction.atlas_train import load_run
+        from xrdt.prediction.atlas.run import load_run
 
         if atlas_run is None:
             raise ValueError("--predictor atlas needs --atlas-run RUN (a trained ATLAS run)")

@@ -18,19 +18,17 @@ import numpy as np
 from rich.console import Console
 
 from xrdt.data.ethucy import SCENES, ethucy_root, load_split
-from xrdt.prediction.atlas_data import (
+from xrdt.prediction.atlas.config import TrainConfig
+from xrdt.prediction.atlas.data import (
     SessionData,
     ethucy_to_world,
     ethucy_windows,
+    prepare_ethucy,
     session_tensors,
 )
-from xrdt.prediction.atlas_train import (
-    TrainConfig,
-    load_run,
-    predict,
-    prepare_ethucy,
-    train,
-)
+from xrdt.prediction.atlas.evaluate import predict
+from xrdt.prediction.atlas.run import load_run
+from xrdt.prediction.atlas.train import train
 from xrdt.prediction.evaluation import constant_velocity
 from xrdt.prediction.metrics import ade, fde
 

@@ -34,14 +34,58 @@ from typing import Any
 
 import numpy as np
 
-METHODS = ("sh-mpc", "vanilla", "dra-mppi", "ha-mppi", "ha-mppi-xr")
-LABELS = {
-    "sh-mpc": "SH-MPC",
-    "vanilla": "Vanilla MPPI",
-    "dra-mppi": "DRA-MPPI",
-    "ha-mppi": "HA-MPPI w/o XR-DT",
-    "ha-mppi-xr": "HA-MPPI w/ XR-DT",
-}
+from xrdt.registry import Registry
+
+
+@dataclass(frozen=True)
+class Method:
+    """A benchmark condition: a planner factory (world, seed, samples) -> planner, whether the
+    people see its plan (w/ XR-DT), and whether it gets HA-MPPI's predictor (Σ_h(t) or ATLAS;
+    otherwise the Kalman filter with its own covariance, as the paper's baselines)."""
+
+    label: str
+    planner: Callable[[Any, int, int], Any]
+    plan_aware: bool = False
+    human_aware: bool = False
+
+
+def _sh_mpc(world: Any, seed: int, samples: int) -> Any:
+    from xrdt.planning.shmpc import SHMPC
+
+    return SHMPC(world=world, seed=seed)
+
+
+def _mppi(name: str, **cfg: Any) -> Callable[[Any, int, int], Any]:
+    def make(world: Any, seed: int, samples: int) -> Any:
+        from xrdt.planning import PLANNERS, MPPIConfig
+
+        c = MPPIConfig.model_validate({"num_samples": samples, **cfg})
+        return PLANNERS.get(name)(c, world=world, seed=seed)
+
+    return make
+
+
+BENCH_METHODS: Registry[Method] = Registry("method")
+BENCH_METHODS.register("sh-mpc", Method("SH-MPC", _sh_mpc), "scenario MPC, CasADi + IPOPT")
+BENCH_METHODS.register("vanilla", Method("Vanilla MPPI", _mppi("vanilla")), "mean predictions")
+# DRA-MPPI with its authors' K = 400 and, for this CPU's budget, 4000 points per step.
+BENCH_METHODS.register(
+    "dra-mppi",
+    Method("DRA-MPPI", _mppi("dra-mppi", num_samples=400, risk={"density_samples": 4000})),
+    "K = 400, 4000 Monte Carlo points",
+)
+BENCH_METHODS.register(
+    "ha-mppi",
+    Method("HA-MPPI w/o XR-DT", _mppi("ha-mppi"), human_aware=True),
+    "people do not see the plan",
+)
+BENCH_METHODS.register(
+    "ha-mppi-xr",
+    Method("HA-MPPI w/ XR-DT", _mppi("ha-mppi"), plan_aware=True, human_aware=True),
+    "people see the plan",
+)
+METHODS = tuple(BENCH_METHODS.names())
+LABELS = {n: BENCH_METHODS.get(n).label for n in METHODS}
 PAPER_METRICS = (
     ("robot_duration_s", "Robot duration (s)"),
     ("robot_speed_mps", "Robot speed (m/s)"),
@@ -64,23 +108,6 @@ class Job:
     atlas_run: str | None = None
 
 
-def _planner(method: str, world: Any, seed: int, samples: int) -> Any:
-    from xrdt.planning import DRAMPPI, HAMPPI, MPPIConfig, VanillaMPPI
-    from xrdt.planning.shmpc import SHMPC
-
-    if method == "sh-mpc":
-        return SHMPC(world=world, seed=seed)
-    if method == "vanilla":
-        return VanillaMPPI(MPPIConfig(num_samples=samples), world=world, seed=seed)
-    if method == "dra-mppi":
-        cfg = MPPIConfig(num_samples=400)
-        cfg.risk.density_samples = 4000
-        return DRAMPPI(cfg, world=world, seed=seed)
-    if method in ("ha-mppi", "ha-mppi-xr"):
-        return HAMPPI(MPPIConfig(num_samples=samples), world=world, seed=seed)
-    raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
-
-
 def run_job(job: Job) -> dict[str, Any]:
     """One closed-loop trial; returns a row of metrics (and the trajectories if asked)."""
     import torch
@@ -89,34 +116,29 @@ def run_job(job: Job) -> dict[str, Any]:
     from xrdt.prediction import KalmanPredictor
     from xrdt.prediction.residuals import CalibratedPredictor
     from xrdt.sim.calibration import kalman_residual_covariance
+    from xrdt.sim.crowds import CROWDS
     from xrdt.sim.episode import run_episode
-    from xrdt.sim.orca import OrcaCrowd
-    from xrdt.sim.pedestrians import SocialForceCrowd
     from xrdt.sim.scenario import load_scenario
 
+    method = BENCH_METHODS.get(job.method)
     spec = load_scenario(job.scenario)
-    trial = spec.sample(job.seed, job.peds, plan_aware=job.method == "ha-mppi-xr")
-    if job.human_model == "social_force":
-        crowd: Any = SocialForceCrowd(trial.walkers, trial.world)
-    elif job.human_model == "orca":
-        crowd = OrcaCrowd(trial.walkers, trial.world)
-    else:
-        raise ValueError(f"unknown human model {job.human_model!r}; choose social_force or orca")
+    trial = spec.sample(job.seed, job.peds, plan_aware=method.plan_aware)
+    crowd = CROWDS.get(job.human_model)(trial.walkers, trial.world)
     predictor: Any = KalmanPredictor()
     sensors = None
-    if job.method.startswith("ha-mppi") and job.predictor == "atlas":
-        from xrdt.prediction.atlas_predictor import ATLASPredictor
+    if method.human_aware and job.predictor == "atlas":
+        from xrdt.prediction.atlas.predictor import ATLASPredictor
         from xrdt.sim.egocentric import EgocentricRig
 
         if job.atlas_run is None:
             raise ValueError("--predictor atlas needs the run folder of a trained ATLAS model")
         predictor = ATLASPredictor.load(job.atlas_run)
         sensors = EgocentricRig(trial.world, seed=job.seed).observe
-    elif job.method.startswith("ha-mppi"):
+    elif method.human_aware:
         predictor = CalibratedPredictor(predictor, kalman_residual_covariance(job.scenario))
     elif job.predictor not in ("kf", "atlas"):
         raise ValueError(f"unknown predictor {job.predictor!r}; choose kf or atlas")
-    planner = _planner(job.method, trial.world, job.seed, job.samples)
+    planner = method.planner(trial.world, job.seed, job.samples)
     t0 = time.perf_counter()
     res = run_episode(
         planner,
@@ -139,7 +161,7 @@ def run_job(job: Job) -> dict[str, Any]:
         "peds": job.peds,
         "seed": job.seed,
         "human_model": job.human_model,
-        "predictor": job.predictor if job.method.startswith("ha-mppi") else "kf",
+        "predictor": job.predictor if method.human_aware else "kf",
         **res.metrics(goals),
         "wall_s": time.perf_counter() - t0,
     }

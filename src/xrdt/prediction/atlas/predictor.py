@@ -24,8 +24,8 @@ import numpy as np
 import torch
 
 from xrdt.data.sync import wrap
-from xrdt.prediction.atlas import quantize_int8
-from xrdt.prediction.atlas_train import Run, load_run
+from xrdt.prediction.atlas.model import quantize_int8
+from xrdt.prediction.atlas.run import Run, load_run
 from xrdt.types import Prediction
 
 

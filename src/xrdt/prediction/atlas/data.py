@@ -9,16 +9,22 @@ observed pose, in its heading frame.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 from torch import Tensor
 
 from xrdt.data.recording import read_session
+from xrdt.data.splits import read_manifest
 from xrdt.data.sync import synchronise, wrap
 from xrdt.data.windows import Normaliser, WindowSet, make_windows
+from xrdt.prediction.atlas.config import AutoencoderConfig, TrainConfig
+from xrdt.prediction.atlas.model import SceneAutoencoder
 
 
 @dataclass
@@ -194,3 +200,189 @@ def ethucy_to_world(pred: np.ndarray, obs: np.ndarray) -> np.ndarray:
     c, s = np.cos(th)[:, None], np.sin(th)[:, None]
     x, y = pred[..., 0], pred[..., 1]
     return np.stack([c * x - s * y, s * x + c * y], -1) + obs[:, -1:, :]
+
+
+@dataclass
+class Prepared:
+    """The three splits as tensors, their normaliser and the scene autoencoder (or None)."""
+
+    train: WindowTensors
+    val: WindowTensors
+    test: WindowTensors
+    normaliser: Normaliser
+    autoencoder: SceneAutoencoder | None
+    info: dict[str, Any]
+
+
+def data_kind(folder: Path, cfg: TrainConfig) -> str:
+    if cfg.data != "auto":
+        return cfg.data
+    if (folder / "splits.json").exists():
+        return "sessions"
+    if (folder / cfg.ethucy_scene).is_dir():
+        return "ethucy"
+    raise FileNotFoundError(
+        f"{folder} is neither a session folder (no splits.json) nor an ETH/UCY tree "
+        f"(no {cfg.ethucy_scene}/ folder)"
+    )
+
+
+def train_autoencoder(
+    sessions: list[SessionData], cfg: AutoencoderConfig, code: int, seed: int
+) -> tuple[SceneAutoencoder, list[float]]:
+    """Fit the scene autoencoder (cross-entropy reconstruction) on frames of the training
+    sessions; returns it and the per-epoch loss."""
+    rng = np.random.default_rng(seed)
+    picked = []
+    for s in sessions:
+        if len(s.frames):
+            k = min(cfg.frames_per_session, len(s.frames))
+            picked.append(s.frames[rng.choice(len(s.frames), k, replace=False)])
+    torch.manual_seed(seed)
+    ae = SceneAutoencoder(cfg.classes, cfg.height, cfg.width, code)
+    if not picked:
+        return ae, []
+    frames = torch.as_tensor(np.concatenate(picked))
+    opt = torch.optim.Adam(ae.parameters(), lr=cfg.lr)
+    losses = []
+    for _ in range(cfg.epochs):
+        perm = torch.randperm(len(frames))
+        total = 0.0
+        for i in range(0, len(frames), cfg.batch_size):
+            seg = frames[perm[i : i + cfg.batch_size]]
+            target = ae.one_hot(seg).argmax(1)
+            loss = torch.nn.functional.cross_entropy(ae(seg), target)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(seg)
+        losses.append(total / len(frames))
+    return ae.eval(), losses
+
+
+@torch.no_grad()
+def scene_codes(ae: SceneAutoencoder, frames: np.ndarray, batch: int = 512) -> np.ndarray:
+    """(F, code) codes of (F, H, W) maps."""
+    if len(frames) == 0:
+        return np.zeros((0, ae.code), np.float32)
+    out = [ae.encode(torch.as_tensor(frames[i : i + batch])) for i in range(0, len(frames), batch)]
+    return torch.cat(out).numpy()
+
+
+def prepare_sessions(
+    folder: str | Path,
+    cfg: TrainConfig,
+    autoencoder: SceneAutoencoder | None = None,
+    log: Callable[[str], None] = print,
+) -> Prepared:
+    """Windows of the session split in `folder/splits.json`; trains the scene autoencoder on the
+    training sessions unless one is given (or the model does not use the C stream)."""
+    folder = Path(folder)
+    manifest = folder / "splits.json"
+    if not manifest.exists():
+        raise FileNotFoundError(f"{manifest} not found (write one with `xrdt synth`)")
+    splits = read_manifest(manifest)
+    m = cfg.model
+    t0 = time.perf_counter()
+    loaded = {
+        k: load_sessions(
+            folder,
+            ids,
+            obs=m.obs,
+            pred=m.pred,
+            stride=cfg.stride if k == "train" else cfg.eval_stride,
+            max_people=cfg.max_people,
+        )
+        for k, ids in splits.items()
+    }
+    norm = fit_normaliser(loaded["train"])
+    ae_losses: list[float] = []
+    if autoencoder is None and m.use_scene:
+        autoencoder, ae_losses = train_autoencoder(
+            loaded["train"], cfg.autoencoder, m.scene_features, cfg.seed
+        )
+        log(f"scene autoencoder: loss {ae_losses[0]:.3f} → {ae_losses[-1]:.3f}")
+    tensors = {}
+    for k, sessions in loaded.items():
+        parts = [
+            session_tensors(
+                s,
+                norm,
+                scene_codes(autoencoder, s.frames) if autoencoder is not None else None,
+                m.scene_features,
+            )
+            for s in sessions
+            if len(s.windows)
+        ]
+        if not parts:
+            raise ValueError(f"the {k} split has no complete window")
+        tensors[k] = WindowTensors.concat(parts)
+    info = {
+        "data": "sessions",
+        "folder": str(folder),
+        "sessions": {k: len(v) for k, v in splits.items()},
+        "windows": {k: len(v) for k, v in tensors.items()},
+        # recorded time: the synchronised grid spans of the sessions
+        "hours": {k: sum(len(s.frames) for s in v) * m.dt / 3600 for k, v in loaded.items()},
+        "autoencoder_loss": ae_losses,
+        "prepare_s": time.perf_counter() - t0,
+    }
+    return _subsample(
+        Prepared(tensors["train"], tensors["val"], tensors["test"], norm, autoencoder, info), cfg
+    )
+
+
+def prepare_ethucy(root: str | Path, cfg: TrainConfig) -> Prepared:
+    """The leave-one-scene-out split of `cfg.ethucy_scene` (train/val of the other scenes, test of
+    that scene) with the neighbours as the social stream."""
+    from xrdt.data.ethucy import load_split
+
+    m = cfg.model
+    if m.use_scene or m.use_gaze:
+        raise ValueError("ETH/UCY has no video or gaze: use the H or H+P configuration")
+    t0 = time.perf_counter()
+    ws = {
+        k: load_split(root, cfg.ethucy_scene, k, obs_len=m.obs, pred_len=m.pred)
+        for k in ("train", "val", "test")
+    }
+    sets = {k: ethucy_windows(w.obs, w.future, w.neighbours, cfg.max_people) for k, w in ws.items()}
+    norm = Normaliser.fit(sets["train"])
+    tens = {}
+    for k, s in sets.items():
+        tens[k] = session_tensors(
+            SessionData(k, s, np.zeros((0, 1, 1), np.uint8)), norm, None, m.scene_features
+        )
+    info = {
+        "data": "ethucy",
+        "folder": str(root),
+        "scene": cfg.ethucy_scene,
+        "windows": {k: len(v) for k, v in tens.items()},
+        "prepare_s": time.perf_counter() - t0,
+    }
+    return _subsample(Prepared(tens["train"], tens["val"], tens["test"], norm, None, info), cfg)
+
+
+def _subsample(p: Prepared, cfg: TrainConfig) -> Prepared:
+    if cfg.max_train_windows:
+        p.train = p.train.subset(cfg.max_train_windows, cfg.seed)
+    if cfg.max_eval_windows:
+        p.val = p.val.subset(cfg.max_eval_windows, cfg.seed + 1)
+        p.test = p.test.subset(cfg.max_eval_windows, cfg.seed + 2)
+    p.info["windows_used"] = {"train": len(p.train), "val": len(p.val), "test": len(p.test)}
+    return p
+
+
+def prepare(folder: str | Path, cfg: TrainConfig, **kw: Any) -> Prepared:
+    folder = Path(folder)
+    kind = data_kind(folder, cfg)
+    return prepare_ethucy(folder, cfg) if kind == "ethucy" else prepare_sessions(folder, cfg, **kw)
+
+
+# ------------------------------------------------------------------------------ evaluation
+
+
+def ethucy_windows_raw(root: Path, cfg: TrainConfig, split: str) -> WindowSet:
+    from xrdt.data.ethucy import load_split
+
+    w = load_split(root, cfg.ethucy_scene, split, obs_len=cfg.model.obs, pred_len=cfg.model.pred)
+    return ethucy_windows(w.obs, w.future, w.neighbours, cfg.max_people)

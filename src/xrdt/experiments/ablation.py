@@ -19,17 +19,12 @@ from typing import Any
 import numpy as np
 from rich.console import Console
 
-from xrdt.prediction.atlas import ABLATIONS, ablation_config
-from xrdt.prediction.atlas_train import (
-    Prepared,
-    TrainConfig,
-    errors,
-    load_run,
-    predict,
-    prepare_sessions,
-    summary,
-    train,
-)
+from xrdt.prediction.atlas.config import TrainConfig
+from xrdt.prediction.atlas.data import Prepared, prepare_sessions
+from xrdt.prediction.atlas.evaluate import errors, predict, summary
+from xrdt.prediction.atlas.model import ABLATIONS, ablation_config
+from xrdt.prediction.atlas.run import load_run
+from xrdt.prediction.atlas.train import train
 from xrdt.prediction.evaluation import kalman
 from xrdt.viz.atlas import turning_figure
 

@@ -1,0 +1,3 @@
+"""Experiments built from the library: the closed-loop benchmark (`xrdt bench`, the paper's
+Table II in simulation), planner encounters for benchmarks and tests, the ATLAS ablation
+(`xrdt ablation`, Table I) and ATLAS on ETH/UCY (`xrdt ethucy`)."""

@@ -1,0 +1,144 @@
+"""Predicting with a trained ATLAS and measuring its errors: ADE/FDE, per-second error, Σ_h(t)
+(`xrdt eval --run`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from xrdt.data.splits import read_manifest
+from xrdt.data.windows import Normaliser
+from xrdt.prediction.atlas.data import (
+    SessionData,
+    WindowTensors,
+    data_kind,
+    ethucy_windows_raw,
+    load_sessions,
+    scene_codes,
+    session_tensors,
+)
+from xrdt.prediction.atlas.model import ATLAS, quantize_int8
+from xrdt.prediction.atlas.run import load_run
+
+
+def _model_inputs(data: WindowTensors, idx: Any, device: str) -> tuple[dict, torch.Tensor]:
+    b = data.batch(idx, device)
+    return b, b.pop("target")
+
+
+@torch.no_grad()
+def predict(
+    model: ATLAS,
+    data: WindowTensors,
+    norm: Normaliser,
+    batch_size: int = 256,
+    use_cache: bool = True,
+    device: str = "cpu",
+) -> np.ndarray:
+    """Autoregressive predictions (W, T_pred, 3) in metres / rad, in the target frame."""
+    model.eval()
+    out = []
+    for i in range(0, len(data), batch_size):
+        b, _ = _model_inputs(data, slice(i, i + batch_size), device)
+        out.append(model.generate(b, use_cache=use_cache).cpu().numpy())
+    if not out:
+        return np.zeros((0, model.cfg.pred, model.cfg.output_features))
+    return norm.invert("target", np.concatenate(out).astype(np.float64))
+
+
+def errors(pred: np.ndarray, data: WindowTensors, norm: Normaliser) -> np.ndarray:
+    """Per-window, per-step position errors (W, T_pred) in m."""
+    truth = norm.invert("target", data.target.numpy().astype(np.float64))
+    return np.linalg.norm(pred[..., :2] - truth[..., :2], axis=-1)
+
+
+def residual_covariance(pred: np.ndarray, data: WindowTensors, norm: Normaliser) -> np.ndarray:
+    """Σ_h(t) (T_pred, 2, 2): second moment of the position error per horizon step."""
+    truth = norm.invert("target", data.target.numpy().astype(np.float64))
+    e = truth[..., :2] - pred[..., :2]
+    return np.einsum("wti,wtj->tij", e, e) / max(len(e), 1)
+
+
+def summary(err: np.ndarray, dt: float) -> dict[str, Any]:
+    """ADE, FDE and the mean error at each whole second of the horizon."""
+    per_step = err.mean(0)
+    secs = {
+        f"{(k + 1) * dt:.1f}s": float(per_step[k])
+        for k in range(len(per_step))
+        if abs(((k + 1) * dt) % 1.0) < 1e-6 or abs(((k + 1) * dt) % 1.0 - 1.0) < 1e-6
+    }
+    return {
+        "ade": float(err.mean()),
+        "fde": float(err[:, -1].mean()),
+        "per_second": secs,
+        "windows": len(err),
+    }
+
+
+# -------------------------------------------------------------------------------- training
+
+
+def evaluate_run(
+    run: str | Path, data: str | Path | None = None, split: str = "test", int8: bool = False
+) -> dict[str, Any]:
+    """ADE/FDE and per-second error of a run on one split of a data folder (int8: of its
+    dynamically int8-quantised copy, `quantize_int8`). Without `data`, the folder the run was
+    trained on (from its manifest). The data must be of the kind the run was trained on."""
+    r = load_run(run)
+    cfg = r.config
+    trained_kind = r.data.get("data") or (cfg.data if cfg.data != "auto" else None)
+    if data is None:
+        if "folder" not in r.data:
+            raise ValueError(
+                f"give the data to evaluate {run} on (--data): its manifest does not "
+                "record the training data"
+            )
+        data = Path(r.data["folder"])
+        if not data.exists():
+            raise FileNotFoundError(
+                f"{run} was trained on {data}, which does not exist from here: give --data"
+            )
+    folder = Path(data)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"data folder not found: {folder}")
+    kind = data_kind(folder, cfg.model_copy(update={"data": "auto"}))
+    if trained_kind and kind != trained_kind:
+        raise ValueError(
+            f"{run} was trained on {trained_kind} data, but {folder} holds {kind} data"
+        )
+    if kind == "ethucy":
+        raw = ethucy_windows_raw(folder, cfg, split)
+        empty = np.zeros((0, 1, 1), np.uint8)
+        # The run's normalisation statistics, not ones fitted here.
+        windows = session_tensors(
+            SessionData(split, raw, empty), r.normaliser, None, cfg.model.scene_features
+        )
+    else:
+        splits = read_manifest(folder / "splits.json")
+        sessions = load_sessions(
+            folder,
+            splits[split],
+            obs=cfg.model.obs,
+            pred=cfg.model.pred,
+            stride=cfg.eval_stride,
+            max_people=cfg.max_people,
+        )
+        parts = [
+            session_tensors(
+                s,
+                r.normaliser,
+                scene_codes(r.autoencoder, s.frames) if r.autoencoder is not None else None,
+                cfg.model.scene_features,
+            )
+            for s in sessions
+            if len(s.windows)
+        ]
+        if not parts:
+            raise ValueError(f"the {split} split of {folder} has no complete window")
+        windows = WindowTensors.concat(parts)
+    model = quantize_int8(r.model) if int8 else r.model
+    pred = predict(model, windows, r.normaliser, cfg.eval_batch_size)
+    return {**summary(errors(pred, windows, r.normaliser), cfg.model.dt), "data": str(folder)}
