@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -24,7 +25,7 @@ from xrdt.prediction.residuals import CalibratedPredictor
 from xrdt.sim.calibration import kalman_residual_covariance
 from xrdt.sim.episode import EpisodeResult, run_episode
 from xrdt.sim.pedestrians import SocialForceCrowd
-from xrdt.sim.scenario import load_scenario
+from xrdt.sim.scenario import ScenarioSpec, Trial, load_scenario
 from xrdt.viz.episode import plot_episode
 
 DISTRIBUTION_METRICS = (
@@ -60,7 +61,7 @@ def run_demo(
         raise ValueError(f"seeds must be at least 1, got {seeds}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    kw = dict(
+    kw: dict[str, Any] = dict(
         method=method,
         samples=samples,
         device=device,
@@ -142,7 +143,7 @@ def _episode(
     peds: int,
     plan_aware: bool,
     snapshots: bool,
-) -> tuple[EpisodeResult, object, object]:
+) -> tuple[EpisodeResult, Trial, ScenarioSpec]:
     """One demo episode (the same set-up for the figure run and the seed sweep)."""
     spec = load_scenario(scenario)
     trial = spec.sample(seed, peds, plan_aware=plan_aware)

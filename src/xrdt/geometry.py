@@ -90,7 +90,8 @@ class World:
         h = width / 2
         top = [[x0, h], [x1, h], [x1, h + wall_thickness], [x0, h + wall_thickness]]
         bottom = [[x0, -h - wall_thickness], [x1, -h - wall_thickness], [x1, -h], [x0, -h]]
-        return World(polygons=[np.array(top), np.array(bottom), *obstacles], name="corridor")
+        extra = [np.asarray(o, dtype=float) for o in obstacles]
+        return World(polygons=[np.array(top), np.array(bottom), *extra], name="corridor")
 
     @staticmethod
     def box(center: Sequence[float], size: Sequence[float]) -> np.ndarray:

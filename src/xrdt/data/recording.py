@@ -225,7 +225,8 @@ class Session:
     """A read session: messages[topic] (in file order), frames[topic], metadata, problems."""
 
     metadata: SessionMetadata | None
-    messages: dict[str, list[Stamped]] = field(default_factory=lambda: defaultdict(list))
+    # by topic; each list holds one schema type (HeadsetPose, EyeGaze, ...), so typed as Any
+    messages: dict[str, list[Any]] = field(default_factory=lambda: defaultdict(list))
     frames: dict[str, list[Frame]] = field(default_factory=lambda: defaultdict(list))
     problems: list[str] = field(default_factory=list)
     truncated: bool = False
@@ -495,7 +496,7 @@ def _decode(
         s.problems.append(f"unknown message type {name!r} on {ch.topic} at {t:.3f} s (kept out)")
         return
     try:
-        s.messages[ch.topic].append(model.model_validate_json(rec.data))  # type: ignore[arg-type]
+        s.messages[ch.topic].append(model.model_validate_json(rec.data))
     except ValidationError as exc:
         first = exc.errors()[0]
         loc = ".".join(str(p) for p in first["loc"]) or "message"

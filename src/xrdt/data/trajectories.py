@@ -236,7 +236,11 @@ def sequences(
     if obs_len < 2 or pred_len < 1:
         raise ValueError(f"need obs >= 2 and pred >= 1 frames, got {obs_len} and {pred_len}")
     seq_len = obs_len + pred_len
-    empty = np.zeros((0, obs_len, 2)), np.zeros((0, pred_len, 2)), []
+    empty: tuple[np.ndarray, np.ndarray, list[np.ndarray]] = (
+        np.zeros((0, obs_len, 2)),
+        np.zeros((0, pred_len, 2)),
+        [],
+    )
     if len(data) == 0:
         return empty
     steps = np.unique(data[:, 0])

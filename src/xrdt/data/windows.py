@@ -64,7 +64,7 @@ def make_windows(
             idx = s.keypoint_index[gi]
             if idx < 0:
                 continue
-            for j, person in enumerate(kp_msgs[idx].people[:max_people]):  # type: ignore[attr-defined]
+            for j, person in enumerate(kp_msgs[idx].people[:max_people]):
                 P[k, j] = np.asarray(person.keypoints)
                 Pm[k, j] = True
         out["P"].append(P)

@@ -310,7 +310,8 @@ def table_markdown(summary: dict[str, Any]) -> str:
     lines += [
         "",
         "95% confidence intervals (mean ± half-width), outcome rates and Welch's t-test "
-        f"p-values against {LABELS.get(reference, reference)} (the reference method of this run):",
+        f"p-values against {LABELS.get(str(reference), reference)} (the reference method of "
+        "this run):",
         "",
     ]
     lines.append(

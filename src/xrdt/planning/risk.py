@@ -321,9 +321,9 @@ def gaussian_disc_probability(
     cuts = torch.maximum(torch.minimum(cuts, hi[:, None]), lo[:, None])
     bounds = torch.cat((lo[:, None], cuts, hi[:, None]), -1).sort(-1).values  # (A, 8)
 
-    xg, wg = np.polynomial.legendre.leggauss(nodes)
-    xg = torch.as_tensor(xg, dtype=dtype, device=rel.device)
-    wg = torch.as_tensor(wg, dtype=dtype, device=rel.device)
+    nodes_np, weights_np = np.polynomial.legendre.leggauss(nodes)
+    xg = torch.as_tensor(nodes_np, dtype=dtype, device=rel.device)
+    wg = torch.as_tensor(weights_np, dtype=dtype, device=rel.device)
     left = bounds[:, :-1, None]  # (A, P, 1)
     width = (bounds[:, 1:] - bounds[:, :-1])[..., None]
     phi = left + 0.5 * width * (xg + 1.0)  # (A, P, M)
@@ -492,11 +492,11 @@ class AnalyticRisk(RiskEvaluator):
         def mass(c: torch.Tensor, half: float, inv: torch.Tensor) -> torch.Tensor:
             return 0.5 * (torch.erf((c + half) * inv) - torch.erf((c - half) * inv))
 
-        h = radius / math.sqrt(2.0)
+        half = radius / math.sqrt(2.0)
         upper = torch.minimum(
             upper, torch.minimum(mass(c_u, radius, inv_a), mass(c_w, radius, inv_b))
         )
-        lower = torch.maximum(lower, mass(c_u, h, inv_a) * mass(c_w, h, inv_b))
+        lower = torch.maximum(lower, mass(c_u, half, inv_a) * mass(c_w, half, inv_b))
         if need_probability:
             open_ = aniso & (upper > 1e-7) & (lower < 1.0 - 1e-7)
         else:

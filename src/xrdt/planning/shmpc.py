@@ -118,7 +118,7 @@ class SHMPC:
         a_st = ca.SX.sym("a_st", 2, K * P)
         b_st = ca.SX.sym("b_st", K * P)
         g, lbg, ubg = [X[:, 0] - x0], [0.0] * 3, [0.0] * 3
-        cost = 0
+        cost: Any = 0  # a CasADi expression once terms are added
         step_scale = cfg.stage_stride  # MPPI's stage costs are per 0.1 s step
         for k in range(K):
             v, om = U[0, k], U[1, k]
@@ -161,8 +161,8 @@ class SHMPC:
         par = ca.vertcat(
             x0, u_prev, goal, ca.reshape(a_ped, -1, 1), b_ped, ca.reshape(a_st, -1, 1), b_st
         )
-        nlp = {"x": z, "p": par, "f": cost, "g": ca.vertcat(*g)}
-        opts = {
+        nlp: dict[str, Any] = {"x": z, "p": par, "f": cost, "g": ca.vertcat(*g)}
+        opts: dict[str, Any] = {
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "print_time": 0,
@@ -182,7 +182,7 @@ class SHMPC:
 
     def reset(self) -> None:
         K = self.config.stages
-        self.X = None  # (3, K+1) previous solution
+        self.X: np.ndarray | None = None  # (3, K+1) previous solution
         self.U = np.zeros((2, K))
         self.last_control = np.zeros(2)
 
@@ -220,7 +220,9 @@ class SHMPC:
         a_ped = np.zeros((K, H, 2))
         b_ped = np.full((K, H), -1.0)  # 0·p ≥ −1: inactive
         S = cfg.num_scenarios
-        people = np.argsort(np.linalg.norm(mean[:, 0] - s[:2], axis=1))[:H] if len(mean) else []
+        people: Any = (
+            np.argsort(np.linalg.norm(mean[:, 0] - s[:2], axis=1))[:H] if len(mean) else []
+        )
         for slot, o in enumerate(people):
             L = (
                 np.zeros((K, 2, 2))
@@ -243,7 +245,7 @@ class SHMPC:
                 [polygon_sdf(pts, torch.as_tensor(poly)).numpy() for poly in self.world.polygons], 1
             )  # (K, npoly)
             eps = 1e-4
-            grads = []
+            grad_list: list[np.ndarray] = []
             for poly in self.world.polygons:
                 pt = torch.as_tensor(poly)
                 gx = (
@@ -254,8 +256,8 @@ class SHMPC:
                     polygon_sdf(pts + torch.tensor([0.0, eps]), pt)
                     - polygon_sdf(pts - torch.tensor([0.0, eps]), pt)
                 ) / (2 * eps)
-                grads.append(torch.stack([gx, gy], -1).numpy())
-            grads = np.stack(grads, 1)  # (K, npoly, 2)
+                grad_list.append(torch.stack([gx, gy], -1).numpy())
+            grads = np.stack(grad_list, 1)  # (K, npoly, 2)
             order = np.argsort(vals.min(0))[:P]
             for slot, q in enumerate(order):
                 a_st[:, slot] = grads[:, q]

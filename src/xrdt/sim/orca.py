@@ -112,6 +112,7 @@ class OrcaCrowd:
         plan_dt: float = 0.1,
     ) -> None:
         self.sim.set_time_step(float(dt))
+        params = self.params or OrcaParams()  # set in __post_init__
         intent = self._intent
         intent.pos, intent.vel = self.pos, self.vel
         e, active = intent._desired_direction()
@@ -129,7 +130,7 @@ class OrcaCrowd:
                 rv,
                 robot_plan,
                 plan_dt,
-                self.params.anticipation_horizon,
+                params.anticipation_horizon,
             )
             v_r = seen[aware].mean(0) if aware.sum() * 2 > len(aware) else rv
             self.sim.set_agent_position(self.robot_id, (float(robot_pos[0]), float(robot_pos[1])))

@@ -227,7 +227,8 @@ def _fixations(
             heading = (
                 pos[min(k + lead, T - 1)] - pos[min(k + lead - 1, T - 1)] if T > 1 else np.zeros(2)
             )
-            tgt = ahead + 2.0 * heading / max(np.linalg.norm(heading), 1e-6)  # a point just beyond
+            norm = max(float(np.linalg.norm(heading)), 1e-6)
+            tgt = ahead + 2.0 * heading / norm  # a point just beyond
         targets[k : k + n] = tgt
         k += n
     return targets, distract

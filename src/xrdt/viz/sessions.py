@@ -22,27 +22,27 @@ def synth_figure(session_path: Path, path: Path, frame: int | None = None) -> Pa
     gazes = s.messages["/headset/gaze"]
     kps = s.messages["/headset/keypoints"]
     if frame is None:  # the frame with the most visible keypoints
-        counts = [sum(int((np.asarray(q.scores) > 0).sum()) for q in m.people) for m in kps]  # type: ignore[attr-defined]
+        counts = [sum(int((np.asarray(q.scores) > 0).sum()) for q in m.people) for m in kps]
         frame = int(np.argmax(counts))
     seg = s.frames["/headset/segmentation"][frame].data
     intr = s.messages["/headset/intrinsics"][0]
     fig, (a, b) = subplots(1, 2, figsize=(12, 4), gridspec_kw={"width_ratios": [1, 1.6]})
     cmap = ListedColormap(["#9c8f7a", "#5a5a5a", "#8b4513", "#e07b39", "#2e8b57", "#cfe3f2"])
     a.imshow(seg, cmap=cmap, vmin=-0.5, vmax=5.5, interpolation="nearest")
-    for person in kps[frame].people:  # type: ignore[attr-defined]
+    for person in kps[frame].people:
         uv = np.asarray(person.keypoints)
         ok = np.asarray(person.scores) > 0
         a.plot(uv[ok, 0], uv[ok, 1], "o", ms=3, color="yellow", mec="k", mew=0.4)
     g = gazes[frame]
-    if g.valid and 0 <= g.u < seg.shape[1] and 0 <= g.v < seg.shape[0]:  # type: ignore[attr-defined]
-        a.plot(g.u, g.v, "+", ms=14, mew=2.5, color="red")  # type: ignore[attr-defined]
+    if g.valid and 0 <= g.u < seg.shape[1] and 0 <= g.v < seg.shape[0]:
+        a.plot(g.u, g.v, "+", ms=14, mew=2.5, color="red")
     a.set_title(
         f"egocentric frame {frame}: floor / wall / obstacle / person / ceiling, "
         "keypoints (yellow), gaze (red +)",
         fontsize=7,
     )
     a.axis("off")
-    xy = np.array([[p.x, p.y] for p in poses])  # type: ignore[attr-defined]
+    xy = np.array([[p.x, p.y] for p in poses])
     t = np.array([p.stamp for p in poses])
     cuts = np.concatenate([[0], np.nonzero(np.diff(t) > 0.5)[0] + 1, [len(xy)]])
     walks = [(int(a), int(b)) for a, b in pairwise(cuts)]
@@ -53,11 +53,11 @@ def synth_figure(session_path: Path, path: Path, frame: int | None = None) -> Pa
         return float(np.abs(h[-1] - h[0]))
 
     begin, end = max(walks, key=turning)  # the walk that turns most shows the gaze lead best
-    head = np.array([p.yaw for p in poses])  # type: ignore[attr-defined]
-    gyaw = head + np.arctan((intr.cx - np.array([q.u for q in gazes])) / intr.fx)  # type: ignore[attr-defined]
+    head = np.array([p.yaw for p in poses])
+    gyaw = head + np.arctan((intr.cx - np.array([q.u for q in gazes])) / intr.fx)
     b.plot(xy[begin:end, 0], xy[begin:end, 1], "-", color="k", lw=1.5, label="wearer's path")
     for k in range(begin, end, 5):
-        if gazes[k].valid:  # type: ignore[attr-defined]
+        if gazes[k].valid:
             b.plot(
                 [xy[k, 0], xy[k, 0] + 1.5 * np.cos(gyaw[k])],
                 [xy[k, 1], xy[k, 1] + 1.5 * np.sin(gyaw[k])],

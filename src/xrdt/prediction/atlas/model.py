@@ -230,6 +230,7 @@ class EncoderLayer(nn.Module):
 
 
 class ModalityEncoder(nn.Module):
+    pe: Tensor  # (T_obs, d) buffer
     """Positional encoding + `encoder_layers` Pre-LN encoder layers + a final LayerNorm over
     already embedded tokens (B, T, d)."""
 
@@ -370,6 +371,13 @@ class ATLAS(nn.Module):
     """The ATLAS model (see the module docstring). Batch dict keys: H, P, P_mask, C, C_mask, G,
     G_mask (unused streams may be absent)."""
 
+    # buffers (register_buffer in __init__)
+    pe_dec: Tensor
+    target_mean: Tensor
+    target_std: Tensor
+    ego_mean: Tensor
+    ego_std: Tensor
+
     def __init__(self, cfg: ATLASConfig) -> None:
         super().__init__()
         self.cfg = cfg
@@ -396,8 +404,10 @@ class ATLAS(nn.Module):
         self.final_norm = nn.LayerNorm(d)
         self.head = nn.Sequential(nn.Linear(d, d), nn.GELU(), nn.Linear(d, cfg.output_features))
         if cfg.residual_output != "none":  # start as the residual's prior (see the config)
-            nn.init.zeros_(self.head[-1].weight)
-            nn.init.zeros_(self.head[-1].bias)
+            last = self.head[-1]
+            assert isinstance(last, nn.Linear)
+            nn.init.zeros_(last.weight)
+            nn.init.zeros_(last.bias)
         self.register_buffer("pe_dec", sinusoidal_encoding(cfg.pred, d), persistent=False)
         # The decoder starts from the last observed pose, the origin of the target frame; the
         # statistics that map it (and the last displacement) to normalised units are buffers set
@@ -458,7 +468,10 @@ class ATLAS(nn.Module):
         return self.memory_norm(E)
 
     def _memory_kv(self, E: Tensor) -> list[tuple[Tensor, Tensor]]:
-        return [layer.cross_attn.keys_values(E) for layer in self.decoder]
+        return [layer.cross_attn.keys_values(E) for layer in self._decoder_layers()]
+
+    def _decoder_layers(self) -> list[DecoderLayer]:
+        return [layer for layer in self.decoder if isinstance(layer, DecoderLayer)]
 
     def _decode(
         self,

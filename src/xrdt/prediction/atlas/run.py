@@ -68,7 +68,7 @@ def write_manifest(run: Path, use_scene: bool, data: dict[str, Any]) -> Path:
         name: {"sha256": sha256(run / name), "bytes": (run / name).stat().st_size}
         for name in required_files(use_scene)
     }
-    payload = {
+    payload: dict[str, Any] = {
         "format": 1,
         "files": files,
         "data": {

@@ -151,7 +151,7 @@ def video_to_streams(
     """Copy `session` to `out` with /headset/segmentation and /headset/keypoints computed from
     every frame of `video_topic` (stamps kept). Existing streams of those names are replaced."""
     from xrdt.data.recording import Frame, SessionWriter, read_session
-    from xrdt.data.schema import Keypoints2D, PersonKeypoints
+    from xrdt.data.schema import Keypoints2D, PersonKeypoints, SessionMetadata
 
     s = read_session(session)
     frames = s.frames.get(video_topic, [])
@@ -159,7 +159,8 @@ def video_to_streams(
         raise ValueError(f"{session} has no frames on {video_topic}")
     replaced = {"/headset/segmentation", "/headset/keypoints"}
     n_people = 0
-    with SessionWriter(out, s.metadata) as w:
+    meta = s.metadata or SessionMetadata(session_id=Path(session).stem)
+    with SessionWriter(out, meta) as w:
         for topic, msgs in s.messages.items():
             if topic in replaced:
                 continue
