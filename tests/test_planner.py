@@ -283,3 +283,13 @@ def test_runs_on_cuda(cls, cuda_device):
     p = cls(MPPIConfig(num_samples=256), world=enc.world, seed=0, device=cuda_device)
     plan = p.step(enc.state, enc.goal, enc.prediction)
     assert plan.control.device.type == "cuda" and torch.isfinite(plan.control).all()
+
+
+def test_configs_are_validated_on_assignment_and_files_name_the_field(tmp_path: Path):
+    cfg = MPPIConfig()
+    with pytest.raises(ValueError, match="density_samples"):
+        cfg.risk.density_samples = -3
+    f = tmp_path / "p.yaml"
+    f.write_text("planner:\n  risk: {sigma: 2.0}\n")
+    with pytest.raises(ValueError, match=r"invalid planner config .*risk\.sigma"):
+        MPPIConfig.from_file(f)

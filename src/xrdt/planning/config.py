@@ -7,11 +7,9 @@ does not (shared/PAPER.md, "HA-MPPI"): K = 1024, N = 40, dt = 0.1 s, λ = 1, Σ_
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 
@@ -22,7 +20,7 @@ class CostWeights(BaseModel):
     differences between typical samples in the 1–100 range.
     """
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
     goal: float = Field(1.0, ge=0, description="stage cost per metre to the goal, per step")
     goal_terminal: float = Field(10.0, ge=0, description="terminal cost per metre to the goal")
@@ -49,7 +47,7 @@ class CostWeights(BaseModel):
 class RiskConfig(BaseModel):
     """Chance-constraint settings (used by HA-MPPI and DRA-MPPI, ignored by Vanilla MPPI)."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
     evaluator: Literal["analytic", "mc", "density"] = Field(
         "analytic",
@@ -87,7 +85,7 @@ class RiskConfig(BaseModel):
 class MPPIConfig(BaseModel):
     """Configuration of the MPPI core and the planners built on it."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
     num_samples: int = Field(1024, ge=2, description="K, sampled control sequences")
     horizon: int = Field(40, ge=1, description="N, steps (ours: 40)")
@@ -139,19 +137,8 @@ class MPPIConfig(BaseModel):
 
     @classmethod
     def from_file(cls, path: str | Path) -> MPPIConfig:
-        """Load from a .toml, .yaml or .yml file; unknown keys are an error naming them."""
-        path = Path(path)
-        if not path.exists():
-            raise FileNotFoundError(f"config file not found: {path}")
-        text = path.read_text()
-        data: Any
-        if path.suffix == ".toml":
-            data = tomllib.loads(text)
-        elif path.suffix in (".yaml", ".yml"):
-            data = yaml.safe_load(text) or {}
-        else:
-            raise ValueError(f"config file must be .toml, .yaml or .yml, got {path.name}")
-        if not isinstance(data, dict):
-            raise ValueError(f"config file {path} must hold a table of settings")
-        data = data.get("planner", data)
-        return cls.model_validate(data)
+        """Load from a .toml, .yaml, .yml or .json file (a `planner:` table inside it, when
+        present); unknown keys and bad values are errors naming the field."""
+        from xrdt.config_files import load_config
+
+        return load_config(path, cls, what="planner config", section="planner")

@@ -6,14 +6,12 @@ concrete trial. Shipped scenarios live in `xrdt/scenarios/` and are loaded by na
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from xrdt.config_files import load_config
 from xrdt.geometry import World
 from xrdt.sim.pedestrians import Walker
 
@@ -225,14 +223,6 @@ class Trial:
         self.walkers, self.seed = walkers, seed
 
 
-def _format_error(path: Path, exc: ValidationError) -> str:
-    parts = []
-    for err in exc.errors():
-        loc = ".".join(str(p) for p in err["loc"])
-        parts.append(f"{loc}: {err['msg']}")
-    return f"invalid scenario file {path}: " + "; ".join(parts)
-
-
 def load_scenario(name_or_path: str | Path) -> ScenarioSpec:
     """Load a shipped scenario by name (e.g. "corridor") or any YAML/TOML file by path.
 
@@ -244,19 +234,7 @@ def load_scenario(name_or_path: str | Path) -> ScenarioSpec:
             raise ValueError(
                 f"unknown scenario {name_or_path!r}; shipped: {', '.join(list_scenarios())}"
             )
-    if not path.exists():
-        raise FileNotFoundError(f"scenario file not found: {path}")
-    text = path.read_text()
-    try:
-        data: Any = tomllib.loads(text) if path.suffix == ".toml" else yaml.safe_load(text)
-    except (yaml.YAMLError, tomllib.TOMLDecodeError) as exc:
-        raise ValueError(f"cannot parse scenario file {path}: {exc}") from exc
-    if not isinstance(data, dict):
-        raise ValueError(f"scenario file {path} must hold a mapping of settings")
-    try:
-        return ScenarioSpec.model_validate(data)
-    except ValidationError as exc:
-        raise ValueError(_format_error(path, exc)) from exc
+    return load_config(path, ScenarioSpec, what="scenario file")
 
 
 def list_scenarios() -> list[str]:

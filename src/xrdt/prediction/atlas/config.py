@@ -3,17 +3,17 @@ the optimiser, early stopping and the data."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from xrdt.config_files import load_config
 from xrdt.prediction.atlas.model import ATLASConfig
 
 
 class AutoencoderConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
     height: int = Field(48, ge=8, description="input size (maps are resized to it)")
     width: int = Field(64, ge=8)
@@ -27,7 +27,7 @@ class AutoencoderConfig(BaseModel):
 class TrainConfig(BaseModel):
     """Training settings; `model` holds the architecture (paper defaults)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
     model: ATLASConfig = Field(default_factory=ATLASConfig)
     autoencoder: AutoencoderConfig = Field(default_factory=AutoencoderConfig)
@@ -73,26 +73,10 @@ class TrainConfig(BaseModel):
 
 
 def load_train_config(path: str | Path | None) -> TrainConfig:
-    """A TrainConfig from a YAML, JSON or TOML file (None: defaults)."""
+    """A TrainConfig from a YAML, JSON or TOML file (None: defaults); errors name the fields."""
     if path is None:
         return TrainConfig()
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"training config not found: {path}")
-    text = path.read_text()
-    if path.suffix in (".yaml", ".yml"):
-        import yaml
-
-        data = yaml.safe_load(text) or {}
-    elif path.suffix == ".toml":
-        import tomllib
-
-        data = tomllib.loads(text)
-    else:
-        data = json.loads(text)
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a mapping of settings")
-    return TrainConfig.model_validate(data)
+    return load_config(path, TrainConfig, what="training config")
 
 
 # ------------------------------------------------------------------------------------ data

@@ -44,7 +44,7 @@ _NEG = -1e9  # finite "minus infinity": fully masked rows stay NaN-free (their o
 class ATLASConfig(BaseModel):
     """Model sizes (paper defaults) and modality switches."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
     d_model: int = Field(512, ge=8, description="embedding size d (paper: 512)")
     heads: int = Field(8, ge=1, description="attention heads (paper: 8, so d_k = 64)")
