@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from shared_data import SHARED
 from xrdt.cli import app
 from xrdt.data.trajectories import load_trajectories, read_table, sequences
 from xrdt.prediction.evaluation import constant_velocity, evaluate_trajectories
 from xrdt.prediction.metrics import ade
 
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "ethucy"
 runner = CliRunner()
 
 

@@ -1,7 +1,7 @@
 """Planner-step parity: fixed-seed controls of every planner configuration, recorded before the
-restructuring of issue 11 (tests/data/planner_parity.json) and compared after.
+restructuring of issue 11 (tests/fixtures/planner_parity.json) and compared after.
 
-    python tests/parity.py            # rewrite the record (only when behaviour should change)
+    python tests/planning/parity.py   # rewrite the record (only when behaviour should change)
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-RECORD = Path(__file__).resolve().parent / "data" / "planner_parity.json"
+RECORD = Path(__file__).resolve().parents[1] / "fixtures" / "planner_parity.json"
 CASES = ("vanilla", "ha-mppi:analytic", "ha-mppi:mc", "ha-mppi:density", "dra-mppi", "sh-mpc")
 
 

@@ -4,12 +4,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from shared_data import SHARED
 from xrdt.cli import app
 from xrdt.data.ethucy import SCENES, load_split, read_file, resample, sequences
 from xrdt.prediction.evaluation import constant_velocity, evaluate
 from xrdt.prediction.metrics import ade, best_of_k, fde, heading_error
-
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "ethucy"
 
 
 def _write_fixture(root: Path) -> None:

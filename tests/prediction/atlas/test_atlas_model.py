@@ -1,0 +1,217 @@
+"""ATLAS the network: shapes, masks, TGXA, KV cache, encoders, int8, learning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from atlas_helpers import B, T, batch, model, tiny
+
+from xrdt.prediction.atlas.model import (
+    ABLATIONS,
+    ATLAS,
+    ATLASConfig,
+    ModalityEncoder,
+    SceneAutoencoder,
+    ablation_config,
+    quantize_int8,
+    tgxa_bias_init,
+    upgrade_state_dict,
+)
+
+
+@pytest.mark.parametrize("name", list(ABLATIONS))
+def test_shapes_of_every_ablation(name):
+    torch.manual_seed(0)
+    m = ATLAS(tiny(name)).eval()
+    b = batch()
+    assert m(b, torch.randn(B, 12, 3)).shape == (B, 12, 3)
+    assert m.generate(b).shape == (B, 12, 3)
+    assert m.generate(b, steps=5).shape == (B, 5, 3)
+    with pytest.raises(ValueError, match="steps"):
+        m.generate(b, steps=13)
+
+
+def test_modality_switches_build_the_paper_rows():
+    assert not hasattr(ATLAS(tiny("H")), "enc_p")
+    assert hasattr(ATLAS(tiny("H+P")), "enc_p") and not hasattr(ATLAS(tiny("H+P")), "enc_c")
+    cxa = ATLAS(tiny("H+P+C+G (CXA)"))
+    tgxa = ATLAS(tiny("ATLAS (TGXA)"))
+    assert cxa.fuse_g.bias is None and tgxa.fuse_g.bias is not None
+    assert tgxa.fuse_g.bias.shape == (2, T, T)
+
+
+def test_masked_inputs_do_not_matter():
+    torch.manual_seed(0)
+    m = model(tiny())
+    b = batch()
+    ref = m.generate(b)
+    c = {k: v.clone() for k, v in b.items()}
+    c["P"][~c["P_mask"]] = 1e3  # people that are not there
+    c["G"][~c["G_mask"]] = -1e3  # gaze during blinks
+    c["C"][~c["C_mask"]] = 7.0  # dropped scene frames
+    torch.testing.assert_close(m.generate(c), ref)
+    # and visible ones do
+    c["G"][c["G_mask"]] += 1.0
+    assert not torch.allclose(m.generate(c), ref)
+
+
+def test_no_gaze_at_all_is_finite_and_ignores_the_gaze_stream():
+    torch.manual_seed(0)
+    m = model(tiny())
+    b = batch()
+    b["G_mask"][:] = False
+    out = m.generate(b)
+    assert torch.isfinite(out).all()
+    b["G"] = torch.randn_like(b["G"])
+    torch.testing.assert_close(m.generate(b), out)
+
+
+def test_tgxa_bias_is_a_gaussian_at_the_lag():
+    b = tgxa_bias_init(heads=8, length=20, lag=10, width=3.0, amplitude=2.0)
+    assert b.shape == (8, 20, 20)
+    assert torch.equal(b[0], b[7])
+    for i in range(10, 20):  # fused frame i attends most to the gaze 10 frames before
+        assert int(b[0, i].argmax()) == i - 10
+        assert b[0, i, i - 10] == pytest.approx(2.0)
+    assert b[0, 15, 15 - 10 + 3] == pytest.approx(2.0 * np.exp(-0.5), rel=1e-6)  # σ = 3 frames
+    m = ATLAS(tiny(tgxa_lag=10, tgxa_width=3.0))
+    torch.testing.assert_close(m.fuse_g.bias.detach(), tgxa_bias_init(2, 20, 10, 3.0, 2.0))
+
+
+def test_kv_cache_equals_recomputing_the_prefix():
+    torch.manual_seed(1)
+    for name in ("H", "ATLAS (TGXA)"):
+        m = model(tiny(name, residual_output="none"))
+        b = batch(1)
+        torch.testing.assert_close(
+            m.generate(b, use_cache=True), m.generate(b, use_cache=False), atol=1e-5, rtol=1e-5
+        )
+    m = model(ATLASConfig(d_model=64, heads=8, dropout=0.0))  # paper layout, smaller d
+    b = batch(2)
+    torch.testing.assert_close(
+        m.generate(b, use_cache=True), m.generate(b, use_cache=False), atol=1e-5, rtol=1e-5
+    )
+
+
+def test_encoder_computes_what_torch_transformer_encoder_computes():
+    """EncoderLayer is nn.TransformerEncoderLayer(norm_first, gelu); runs saved with torch's
+    encoders load into it (upgrade_state_dict) and give the same outputs, padding included."""
+    torch.manual_seed(0)
+    cfg = ATLASConfig(d_model=32, heads=4, dropout=0.0, encoder_layers=2)
+    layer = torch.nn.TransformerEncoderLayer(
+        32, 4, 128, 0.0, activation="gelu", batch_first=True, norm_first=True
+    )
+    ref = torch.nn.TransformerEncoder(
+        layer, 2, norm=torch.nn.LayerNorm(32), enable_nested_tensor=False
+    ).eval()
+    for p in ref.parameters():  # LayerNorms start at (1, 0): make every tensor count
+        torch.nn.init.normal_(p, std=0.3)
+    legacy = {f"enc_h.encoder.{k}": v for k, v in ref.state_dict().items()}
+    ours = ModalityEncoder(cfg).eval()
+    ours.load_state_dict({k[len("enc_h.") :]: v for k, v in upgrade_state_dict(legacy).items()})
+    x = torch.randn(B, T, 32)
+    pad = torch.rand(B, T) < 0.3
+    pad[:, 0] = False
+    with torch.no_grad():
+        expect = ref(x + ours.pe, src_key_padding_mask=pad)
+        torch.testing.assert_close(ours(x, pad), expect, atol=1e-5, rtol=1e-5)
+
+
+def _legacy(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The state dict layout of earlier versions: separate q, k, v projections everywhere."""
+    out = {}
+    for k, v in state.items():
+        if ".qkv." in k:
+            for name, part in zip("qkv", v.chunk(3), strict=True):
+                out[k.replace(".qkv.", f".{name}.")] = part
+        elif ".kv." in k:
+            for name, part in zip("kv", v.chunk(2), strict=True):
+                out[k.replace(".kv.", f".{name}.")] = part
+        else:
+            out[k] = v
+    return out
+
+
+def test_runs_saved_with_separate_projections_load_and_predict_the_same():
+    torch.manual_seed(3)
+    cfg = tiny()
+    m = model(cfg)
+    old = _legacy({k: v for k, v in m.state_dict().items() if ".enc_" not in k})
+    old = {k: v for k, v in old.items() if not k.startswith("enc_")}  # decoder and fusion only
+    assert any(".k.weight" in k for k in old) and not any(".qkv." in k for k in old)
+    fresh = ATLAS(cfg).eval()
+    fresh.load_state_dict(
+        {**old, **{k: v for k, v in m.state_dict().items() if k.startswith("enc_")}}
+    )
+    b = batch(4)
+    torch.testing.assert_close(fresh.generate(b), m.generate(b), atol=0, rtol=0)
+    assert upgrade_state_dict(m.state_dict()).keys() == m.state_dict().keys()
+
+
+def test_int8_copy_quantises_every_linear_and_stays_close():
+    torch.manual_seed(0)
+    m = model(ATLASConfig(d_model=64, heads=8, dropout=0.0, pred=12))
+    q = quantize_int8(m)
+    kinds = {type(x) for x in q.modules()}
+    assert torch.nn.Linear not in kinds  # the encoders' attention too
+    assert any(type(x) is torch.nn.Linear for x in m.modules())  # the original is untouched
+    b = batch(5)
+    ref, out = m.generate(b), q.generate(b)
+    assert not torch.equal(out, ref)
+    assert float((out - ref).abs().max()) < 0.05 * float(ref.abs().max())
+    with pytest.raises(ValueError, match="CPU only"):  # e.g. a model already on a GPU
+        quantize_int8(ATLAS(tiny()).to("meta"))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA GPU")
+def test_generate_on_cuda_matches_the_cpu():
+    torch.manual_seed(0)
+    m = model(tiny())
+    b = batch(6)
+    ref = m.generate(b)
+    out = m.to("cuda").generate({k: v.cuda() for k, v in b.items()})
+    torch.testing.assert_close(out.cpu(), ref, atol=1e-4, rtol=1e-4)
+
+
+def test_teacher_forcing_matches_generation_on_its_own_outputs():
+    torch.manual_seed(0)
+    m = model(tiny())
+    b = batch()
+    gen = m.generate(b)
+    torch.testing.assert_close(m(b, gen), gen, atol=1e-5, rtol=1e-5)
+
+
+def test_tiny_model_overfits_a_tiny_dataset():
+    torch.manual_seed(0)
+    cfg = tiny()
+    m = ATLAS(cfg)
+    b = batch()
+    target = torch.cumsum(torch.randn(B, 12, 3) * 0.3, 1)
+    opt = torch.optim.Adam(m.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(300):
+        loss = torch.nn.functional.mse_loss(m(b, target), target)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    assert losses[-1] < losses[0] / 10
+
+
+def test_scene_autoencoder_round_trip_and_errors():
+    ae = SceneAutoencoder(classes=6, height=16, width=24, code=8)
+    seg = torch.randint(0, 6, (5, 16, 24))
+    assert ae(seg).shape == (5, 6, 16, 24) and ae.encode(seg).shape == (5, 8)
+    assert ae.encode(torch.randint(0, 6, (2, 32, 48))).shape == (2, 8)  # resized
+    with pytest.raises(ValueError, match="classes"):
+        ae.encode(torch.full((1, 16, 24), 9))
+    with pytest.raises(ValueError, match="multiples of 8"):
+        SceneAutoencoder(height=20)
+
+
+def test_config_errors_are_clear():
+    with pytest.raises(ValueError, match="divisible"):
+        ATLASConfig(d_model=100, heads=8)
+    with pytest.raises(ValueError, match="unknown ablation"):
+        ablation_config("H+X")

@@ -1,0 +1,157 @@
+"""ATLASPredictor, the planner's predictor: parity with the pipeline, errors, closed loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from atlas_helpers import batch, tiny
+
+from xrdt.prediction.atlas.model import (
+    ATLAS,
+)
+
+
+def test_predictor_reproduces_the_model_on_a_recorded_window(trained, sessions):
+    """Feeding a session's frames one by one gives the prediction of the training pipeline."""
+    from xrdt.data.recording import read_session
+    from xrdt.data.splits import read_manifest
+    from xrdt.data.sync import synchronise
+    from xrdt.data.windows import make_windows
+    from xrdt.prediction.atlas.data import SessionData, scene_codes, session_tensors
+    from xrdt.prediction.atlas.evaluate import predict
+    from xrdt.prediction.atlas.predictor import ATLASPredictor, EgoObservation
+    from xrdt.prediction.atlas.run import load_run
+
+    run = load_run(trained[0])
+    sid = read_manifest(sessions / "splits.json")["test"][0]
+    s = read_session(sessions / f"{sid}.mcap")
+    ss = synchronise(s)
+    w = make_windows(ss, 20, 40, 10, 8)
+    frames = np.stack([f.data for f in s.frames[ss.frame_topic]])
+    data = SessionData(sid, w, frames)
+    wt = session_tensors(data, run.normaliser, scene_codes(run.autoencoder, frames), 32)
+    ref = predict(run.model, wt, run.normaliser)  # (W, 40, 3) in the last pose's frame
+    kp_msgs = s.messages[ss.keypoint_topic]
+    pred = ATLASPredictor(run)
+    pred8 = ATLASPredictor(run, int8=True)
+    j = len(w) // 2
+    a = int(w.start[j]) - 1
+    for g in range(a, a + 21):
+        kp = np.zeros((0, 17, 2))
+        if ss.keypoint_index[g] >= 0:
+            people = kp_msgs[ss.keypoint_index[g]].people[:8]
+            kp = np.array([p.keypoints for p in people]).reshape(-1, 17, 2)
+        fi = ss.frame_index[g]
+        ego = EgoObservation(
+            pose=ss.pose[g, [0, 1, 3]],
+            gaze=ss.gaze[g] if ss.gaze_valid[g] else None,
+            keypoints=kp,
+            segmentation=frames[fi] if fi >= 0 else None,
+        )
+        pred.observe(float(ss.t[g]), {}, ego={7: ego})
+        pred8.observe(float(ss.t[g]), {}, ego={7: ego})
+    out = pred.predict(40, 0.1)
+    x, y, th = ss.pose[a + 20, [0, 1, 3]]
+    c, sn = np.cos(th), np.sin(th)
+    world = np.stack(
+        [x + c * ref[j, :, 0] - sn * ref[j, :, 1], y + sn * ref[j, :, 0] + c * ref[j, :, 1]], -1
+    )
+    np.testing.assert_allclose(np.asarray(out.mean)[0], world, atol=1e-4)
+    R = np.array([[c, -sn], [sn, c]])
+    np.testing.assert_allclose(np.asarray(out.cov)[0], R @ run.sigma_h @ R.T, atol=1e-9)
+    # int8 inference: the same prediction to within a few centimetres
+    dev = np.linalg.norm(np.asarray(pred8.predict(40, 0.1).mean)[0] - world, axis=-1)
+    assert dev.max() < 0.05, dev.max()
+    with pytest.raises(ValueError, match="CPU only"):
+        ATLASPredictor(run, device="cuda", int8=True)
+
+
+def test_predictor_from_positions_only_and_its_errors(trained):
+    from xrdt.prediction.atlas.predictor import ATLASPredictor
+
+    pred = ATLASPredictor.load(trained[0])
+    for k in range(3):  # warm-up: constant velocity
+        pred.observe(0.1 * k, {1: np.array([0.0, 0.12 * k])})
+    p = pred.predict(40, 0.1)
+    np.testing.assert_allclose(np.asarray(p.mean)[0, -1], [0.0, 0.24 + 0.12 * 40], atol=1e-9)
+    for k in range(3, 30):
+        pred.observe(0.1 * k, {1: np.array([0.0, 0.12 * k])})
+    p = pred.predict(20, 0.1)
+    assert np.asarray(p.mean).shape == (1, 20, 2) and np.isfinite(np.asarray(p.mean)).all()
+    assert (np.linalg.eigvalsh(np.asarray(p.cov)) > 0).all()
+    with pytest.raises(ValueError, match="dt"):
+        pred.predict(40, 0.2)
+    with pytest.raises(ValueError, match="horizon"):
+        pred.predict(41, 0.1)
+    with pytest.raises(ValueError, match="finite"):
+        pred.observe(3.0, {1: np.array([np.nan, 0.0])})
+    with pytest.raises(ValueError, match="older"):
+        pred.observe(0.5, {1: np.array([0.0, 0.0])})
+    from xrdt.prediction.atlas.predictor import EgoObservation
+
+    with pytest.raises(ValueError, match=r"\(M, 17, 2\)"):
+        pred.observe(3.0, {}, ego={1: EgoObservation(np.zeros(3), keypoints=np.zeros((2, 5, 2)))})
+    with pytest.raises(ValueError, match=r"finite \(3,\)"):
+        pred.observe(3.0, {}, ego={1: EgoObservation(np.array([0.0, np.inf, 0.0]))})
+    pred.observe(10.0, {2: np.array([1.0, 1.0])})  # track 1 is dropped after max_age
+    assert pred.track_ids() == [2]
+
+
+def test_closed_loop_episode_with_atlas_and_simulated_headsets(trained):
+    from xrdt.planning import HAMPPI, MPPIConfig
+    from xrdt.prediction.atlas.predictor import ATLASPredictor
+    from xrdt.sim.egocentric import EgocentricRig
+    from xrdt.sim.episode import run_episode
+    from xrdt.sim.pedestrians import SocialForceCrowd
+    from xrdt.sim.scenario import load_scenario
+
+    spec = load_scenario("corridor")
+    trial = spec.sample(0, 2)
+    crowd = SocialForceCrowd(trial.walkers, trial.world)
+    rig = EgocentricRig(trial.world, seed=0)
+    predictor = ATLASPredictor.load(trained[0])
+    seen = []
+
+    def sensors(c):
+        frames = rig.observe(c)
+        seen.append(frames)
+        return frames
+
+    planner = HAMPPI(MPPIConfig(num_samples=64), world=trial.world, seed=0)
+    res = run_episode(
+        planner,
+        trial.start,
+        trial.goal,
+        crowd,
+        world=trial.world,
+        predictor=predictor,
+        max_time=1.0,
+        sensors=sensors,
+    )
+    assert len(res.times) > 1
+    assert len(seen) == 20 + len(res.times) - 1  # 2 s pre-roll at 10 Hz, then every step
+    f = seen[-1][0]
+    assert f.segmentation.shape == (48, 64) and f.pose.shape == (3,)
+    assert predictor.track_ids() == [0, 1]
+
+
+def test_untrained_model_stands_still():
+    m = ATLAS(tiny()).eval()  # residual_output="position"
+    m.set_normalisation(torch.tensor([1.0, 0.0, 0.0]), torch.ones(3), torch.zeros(3), torch.ones(3))
+    out = m.generate(batch())
+    torch.testing.assert_close(out, m.start.expand_as(out))  # the origin, normalised
+
+
+def test_untrained_velocity_residual_extrapolates_the_last_displacement():
+    m = ATLAS(tiny(residual_output="velocity")).eval()
+    tm, ts = torch.tensor([1.0, 0.0, 0.1]), torch.tensor([2.0, 1.0, 0.5])
+    em, es = torch.tensor([0.1, 0.0, 0.0]), torch.tensor([0.05, 0.02, 0.01])
+    m.set_normalisation(tm, ts, em, es)
+    b = batch()
+    last = b["H"][:, -1] * es + em  # raw (Δx, Δy, Δθ)
+    out = m.generate(b) * ts + tm  # raw predictions
+    k = torch.arange(1, 13, dtype=torch.float32)[None, :, None]
+    torch.testing.assert_close(out, last[:, None] * k, atol=1e-4, rtol=1e-4)
+    p = m(b, (last[:, None] * k - tm) / ts) * ts + tm  # teacher forcing on that path agrees
+    torch.testing.assert_close(p, out, atol=1e-4, rtol=1e-4)

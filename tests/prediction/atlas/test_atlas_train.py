@@ -1,0 +1,109 @@
+"""ATLAS training: the artifact, resume, Σ_h(t), the train/eval CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from xrdt.prediction.atlas.model import (
+    ATLAS,
+)
+
+
+def test_training_writes_a_complete_artifact(trained):
+    run, _, result, _ = trained
+    for name in (
+        "config.json",
+        "model.safetensors",
+        "scene_autoencoder.safetensors",
+        "normaliser.json",
+        "residuals.json",
+        "metrics.csv",
+        "metrics.json",
+        "loss.png",
+        "checkpoint.pt",
+    ):
+        assert (run / name).exists(), name
+    assert len(result["history"]) == 3
+    assert result["history"][-1]["train_loss"] < result["history"][0]["train_loss"]
+    assert np.isfinite(result["test"]["ade"]) and result["test"]["fde"] >= 0
+    assert json.loads((run / "metrics.json").read_text())["best_epoch"] == result["best_epoch"]
+
+
+def test_save_load_round_trip_gives_identical_outputs(trained):
+    from xrdt.prediction.atlas.evaluate import predict
+    from xrdt.prediction.atlas.run import load_run
+
+    run, data, _, _ = trained
+    r = load_run(run)
+    a = predict(r.model, data.test, r.normaliser)
+    b = predict(load_run(run).model, data.test, r.normaliser)
+    np.testing.assert_array_equal(a, b)
+    ref = ATLAS(r.config.model)
+    from safetensors.torch import load_file
+
+    ref.load_state_dict(load_file(str(run / "model.safetensors")))
+    np.testing.assert_array_equal(predict(ref, data.test, r.normaliser), a)
+
+
+def test_sigma_h_is_positive_definite_and_grows(trained):
+    from xrdt.prediction.atlas.run import load_run
+
+    sigma = load_run(trained[0]).sigma_h
+    assert sigma.shape == (40, 2, 2)
+    assert (np.linalg.eigvalsh(sigma) > 0).all()
+    tr = np.trace(sigma, axis1=1, axis2=2)
+    assert tr[-1] > tr[19] > tr[4] > tr[0]
+
+
+def test_resume_continues_after_the_last_epoch(trained, tmp_path):
+    import shutil
+
+    from xrdt.prediction.atlas.train import train
+
+    run, data, _, cfg = trained
+    copy = tmp_path / "run"
+    shutil.copytree(run, copy)
+    more = cfg.model_copy(update={"epochs": 4})
+    result = train(more, data, copy, resume=True, progress=False)
+    assert [h["epoch"] for h in result["history"]] == [0, 1, 2, 3]
+
+
+def test_cli_train_eval_and_errors(sessions, tmp_path):
+    from typer.testing import CliRunner
+
+    from xrdt.cli import app
+
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(
+        "epochs: 1\nbatch_size: 32\nautoencoder: {epochs: 1, frames_per_session: 20}\n"
+        "model: {d_model: 16, heads: 2, dropout: 0.0, use_scene: false}\n"
+    )
+    run = tmp_path / "run"
+    runner = CliRunner()
+    res = runner.invoke(
+        app, ["train", "--data", str(sessions), "--config", str(cfg), "--out", str(run)]
+    )
+    assert res.exit_code == 0, res.output
+    assert (run / "model.safetensors").exists() and "ADE" in res.output
+    res = runner.invoke(
+        app, ["eval", "--run", str(run), "--data", str(sessions), "--out", str(run)]
+    )
+    assert res.exit_code == 0, res.output
+    assert "@4.0s" in res.output
+    fp32 = json.loads((run / "eval.json").read_text())
+    res = runner.invoke(
+        app, ["eval", "--run", str(run), "--data", str(sessions), "--int8", "--out", str(run)]
+    )
+    assert res.exit_code == 0 and "(int8)" in res.output, res.output
+    int8 = json.loads((run / "eval.json").read_text())
+    assert int8["ade"] != fp32["ade"] and abs(int8["ade"] - fp32["ade"]) < 0.05 * fp32["ade"]
+    res = runner.invoke(app, ["eval", "--run", str(tmp_path), "--data", str(sessions)])
+    assert res.exit_code == 2 and "missing" in res.output
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("epochs: 1\nlearning_rate: 3\n")
+    res = runner.invoke(app, ["train", "--data", str(sessions), "--config", str(bad)])
+    assert res.exit_code == 2 and "learning_rate" in res.output
+    res = runner.invoke(app, ["train", "--data", str(tmp_path), "--out", str(tmp_path / "r")])
+    assert res.exit_code == 2 and "splits.json" in res.output
