@@ -24,7 +24,8 @@ test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/ruff format --check src tests benchmarks examples
 	$(BIN)/mypy src
-	$(BIN)/python -m pytest -q
+	# Two workers for the two cores of the CI machine (tests/conftest.py gives each one thread).
+	$(BIN)/python -m pytest -q -n 2
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/planner.py --out $(OUT)/bench

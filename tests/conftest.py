@@ -1,10 +1,13 @@
 """Shared fixtures: CUDA, and synthetic sessions with one tiny trained ATLAS run (trained once
 per test run, for the ATLAS and experiment tests)."""
 
+import os
+
 import pytest
 import torch
 
-torch.set_num_threads(2)
+# Under pytest-xdist (`make test` runs two workers on the two cores) each worker gets one thread.
+torch.set_num_threads(1 if os.environ.get("PYTEST_XDIST_WORKER") else 2)
 
 
 @pytest.fixture
