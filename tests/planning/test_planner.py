@@ -293,3 +293,20 @@ def test_configs_are_validated_on_assignment_and_files_name_the_field(tmp_path: 
     f.write_text("planner:\n  risk: {sigma: 2.0}\n")
     with pytest.raises(ValueError, match=r"invalid planner config .*risk\.sigma"):
         MPPIConfig.from_file(f)
+
+
+def test_plan_info_breaks_the_cost_down_per_term():
+    enc = oncoming_encounter(horizon=20)
+    plan = HAMPPI(SMALL, world=enc.world, seed=0).step(enc.state, enc.goal, enc.prediction)
+    terms = plan.info["cost_terms"]
+    assert {"goal", "control", "preference", "pedestrian", "obstacle", "chance"} <= set(terms)
+    assert all(v["weighted"] >= 0 and v["best"] >= 0 for v in terms.values())
+    assert plan.info["min_cost"] == pytest.approx(sum(v["best"] for v in terms.values()), rel=1e-4)
+    plan = VanillaMPPI(SMALL, seed=0).step(np.zeros(3), [5.0, 0.0])
+    assert "chance" not in plan.info["cost_terms"] and "obstacle" not in plan.info["cost_terms"]
+
+
+def test_chance_mode_is_checked():
+    with pytest.raises(ValueError, match="chance must be"):
+        HAMPPI(SMALL, chance="sometimes")
+    assert HAMPPI(SMALL, chance=None).chance is None

@@ -65,8 +65,21 @@ class RolloutBatch:
         return torch.sqrt(dx * dx + dy * dy)
 
 
+@dataclass
+class TermCost:
+    """What one term costs a batch: stage (K, T) and terminal (K,) parts (None: none), and for
+    the chance constraint the risk evaluation behind its stage cost."""
+
+    stage: torch.Tensor | None
+    terminal: torch.Tensor | None
+    risk: RiskResult | None = None
+
+
 class CostTerm:
-    """A weighted cost term. Subclasses implement `stage` and/or `terminal`."""
+    """A weighted cost term, registered by `name`. Subclasses implement `stage` and/or
+    `terminal`; `evaluate` returns both (and anything else a term measures)."""
+
+    name: str = "term"
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
         return None
@@ -74,9 +87,14 @@ class CostTerm:
     def terminal(self, batch: RolloutBatch) -> torch.Tensor | None:
         return None
 
+    def evaluate(self, batch: RolloutBatch) -> TermCost:
+        return TermCost(self.stage(batch), self.terminal(batch))
+
 
 class GoalCost(CostTerm):
     """w · ‖p_t − g‖ per step, w_T · ‖p_N − g‖ + w_yaw · (1 − cos(yaw_N − yaw_g)) at the end."""
+
+    name = "goal"
 
     def __init__(self, weight: float, terminal_weight: float, yaw_weight: float) -> None:
         self.weight, self.terminal_weight, self.yaw_weight = weight, terminal_weight, yaw_weight
@@ -94,6 +112,8 @@ class GoalCost(CostTerm):
 
 class ControlCost(CostTerm):
     """Effort w_v v² + w_ω ω² and smoothness w_s ‖u_t − u_{t−1}‖² per step."""
+
+    name = "control"
 
     def __init__(self, effort_v: float, effort_omega: float, smoothness: float) -> None:
         self.effort_v, self.effort_omega, self.smoothness = effort_v, effort_omega, smoothness
@@ -115,6 +135,8 @@ class PreferenceCost(CostTerm):
              down on arrival;
     heading: w_h · (1 − cos(yaw − bearing to goal)) · f.
     """
+
+    name = "preference"
 
     def __init__(self, speed: float, preferred_speed: float, heading: float) -> None:
         self.speed, self.preferred_speed, self.heading = speed, preferred_speed, heading
@@ -143,6 +165,8 @@ class StaticObstacleCost(CostTerm):
     c < 0 (the robot disc overlaps an obstacle).
     """
 
+    name = "obstacle"
+
     def __init__(
         self, sdf: SDFGrid, robot_radius: float, weight: float, margin: float, collision: float
     ) -> None:
@@ -158,6 +182,8 @@ class StaticObstacleCost(CostTerm):
 class PedestrianProximityCost(CostTerm):
     """Distance to the predicted mean of each person: clearance c = ‖p − p̂‖ − (r_robot + r_human);
     w · relu(m − c)² summed over people, plus J_collision per person with c < 0."""
+
+    name = "pedestrian"
 
     def __init__(
         self, safety_radius: float, weight: float, margin: float, collision: float
@@ -179,8 +205,10 @@ class ChanceConstraintCost(CostTerm):
 
     mode "hard" (HA-MPPI, Algorithm 1): J_penalty for every (step, person) with P_safety < 1 − σ.
     mode "soft+hard" (DRA-MPPI): ω_soft · P̂_joint + ω_hard · 1[P̂_joint > σ] per step.
-    The last evaluation is kept in `last` for diagnostics.
+    `evaluate` returns the risk evaluation with the stage cost.
     """
+
+    name = "chance"
 
     def __init__(
         self,
@@ -203,8 +231,6 @@ class ChanceConstraintCost(CostTerm):
         )
         self.penalty, self.soft_weight, self.hard_weight = penalty, soft_weight, hard_weight
         self.steps = steps  # enforce over the first `steps` steps only (None: all)
-        self.last: RiskResult | None = None
-        self.last_stage: torch.Tensor | None = None
 
     def violations(self, result: RiskResult) -> torch.Tensor:
         """(K, T) count of violated constraints per step under this term's mode."""
@@ -214,10 +240,11 @@ class ChanceConstraintCost(CostTerm):
         return (result.joint > self.sigma).to(torch.int64)
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
+        return self.evaluate(batch).stage
+
+    def evaluate(self, batch: RolloutBatch) -> TermCost:
         if batch.ped_mean.shape[0] == 0:
-            self.last = None
-            self.last_stage = None
-            return None
+            return TermCost(None, None)
         T = batch.positions.shape[1]
         M = T if self.steps is None else min(T, self.steps)
         res = self.evaluator.evaluate(
@@ -229,7 +256,6 @@ class ChanceConstraintCost(CostTerm):
             need_probability=self.mode != "hard",
             distance=batch.ped_distance[:, :M],
         )
-        self.last = res
         if self.mode == "hard":
             stage = self.penalty * res.violation.sum(-1).to(batch.states.dtype)
         else:
@@ -240,8 +266,7 @@ class ChanceConstraintCost(CostTerm):
             )
         if M < T:
             stage = torch.cat((stage, stage.new_zeros(stage.shape[0], T - M)), dim=1)
-        self.last_stage = stage
-        return stage
+        return TermCost(stage, None, res)
 
 
 def default_cost_terms(
@@ -269,15 +294,34 @@ def default_cost_terms(
     return terms
 
 
-def total_cost(terms: list[CostTerm], batch: RolloutBatch) -> torch.Tensor:
-    """Sum of all stage costs over the batch's steps plus all terminal costs, (K,)."""
+@dataclass
+class CostBreakdown:
+    """Costs of a batch: total (K,), per term name (K,) (stage summed over steps + terminal),
+    and the chance constraint's risk evaluation and stage cost (K, T) when it ran."""
+
+    total: torch.Tensor
+    terms: dict[str, torch.Tensor]
+    risk: RiskResult | None = None
+    chance_stage: torch.Tensor | None = None
+
+
+def total_cost(terms: list[CostTerm], batch: RolloutBatch) -> CostBreakdown:
+    """Every term's cost of the batch and their sum."""
     K = batch.states.shape[0]
     total = torch.zeros(K, dtype=batch.states.dtype, device=batch.states.device)
+    per: dict[str, torch.Tensor] = {}
+    out = CostBreakdown(total, per)
     for term in terms:
-        s = term.stage(batch)
-        if s is not None:
-            total = total + s.sum(-1)
-        t = term.terminal(batch)
-        if t is not None:
-            total = total + t
-    return total
+        c = term.evaluate(batch)
+        part: torch.Tensor | None = None
+        if c.stage is not None:
+            part = c.stage.sum(-1)
+        if c.terminal is not None:
+            part = c.terminal if part is None else part + c.terminal
+        if part is not None:
+            per[term.name] = per[term.name] + part if term.name in per else part
+            total = total + part
+        if c.risk is not None:
+            out.risk, out.chance_stage = c.risk, c.stage
+    out.total = total
+    return out

@@ -9,9 +9,10 @@ u_init. Sample 0 is always the nominal sequence and sample 1 a stop (zero-veloci
 
 from __future__ import annotations
 
+import enum
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -65,6 +66,20 @@ class SavitzkyGolay:
         return windows @ c
 
 
+# How the chance constraint enters the cost (ChanceConstraintCost): the paper's hard penalty,
+# DRA-MPPI's soft + hard cost, or not at all (None).
+ChanceMode = Literal["hard", "soft+hard"]
+
+
+class ClassDefault(enum.Enum):
+    """Marker for "use the planner class's default" (a chance mode of None means "none")."""
+
+    TOKEN = "class default"
+
+
+CLASS_DEFAULT = ClassDefault.TOKEN
+
+
 class MPPIPlanner:
     """MPPI planner core. Planners (planners.py) are configurations of this class.
 
@@ -77,7 +92,7 @@ class MPPIPlanner:
     """
 
     method = "mppi"
-    default_chance: str | None = None
+    default_chance: ChanceMode | None = None
     default_evaluator: str | None = None
 
     def __init__(
@@ -88,10 +103,12 @@ class MPPIPlanner:
         robot: Unicycle | None = None,
         seed: int | None = None,
         device: str | torch.device = "cpu",
-        chance: str | None = "default",
+        chance: ChanceMode | ClassDefault | None = CLASS_DEFAULT,
         evaluator: str | None = None,
     ) -> None:
-        chance = self.default_chance if chance == "default" else chance
+        chance = self.default_chance if isinstance(chance, ClassDefault) else chance
+        if chance not in (None, "hard", "soft+hard"):
+            raise ValueError(f"chance must be 'hard', 'soft+hard' or None, got {chance!r}")
         evaluator = evaluator if evaluator is not None else self.default_evaluator
         if config is not None and not isinstance(config, MPPIConfig):
             raise ValueError(f"config must be an MPPIConfig, got {type(config).__name__}")
@@ -251,15 +268,16 @@ class MPPIPlanner:
             applied = self.robot.clamp_controls(perturbed, cfg.dt, previous=self.last_control)
             batch = self._batch(s, applied, g, mean, cov)
             tb = time.perf_counter()
-            costs = total_cost(self.terms, batch)
+            breakdown = total_cost(self.terms, batch)
+            costs = breakdown.total
             tc = time.perf_counter()
             weights = importance_weights(costs, cfg.temperature)
             new_U = torch.einsum("k,knm->nm", weights, applied)
-            if self.chance is not None and self.chance.last is not None:
-                per_step = self.chance.violations(self.chance.last)  # (K, N)
+            if self.chance is not None and breakdown.risk is not None:
+                per_step = self.chance.violations(breakdown.risk)  # (K, N)
                 if bool((per_step.sum(-1) > 0).all()):
                     all_unsafe = True
-                    new_U, fallback = self._safest(per_step, costs, applied)
+                    new_U, fallback = self._safest(per_step, costs, applied, breakdown.chance_stage)
             self.U = new_U
             td = time.perf_counter()
             timings["sample_rollout_ms"] = timings.get("sample_rollout_ms", 0.0) + 1e3 * (tb - ta)
@@ -274,6 +292,13 @@ class MPPIPlanner:
         control = controls[0].clone()
         tf = time.perf_counter()
         info = self._diagnostics(costs, weights, trajectory, controls, g, mean, cov)
+        # Per-term costs, importance-weighted over the samples and of the best sample, for
+        # tuning weights (the last iteration's batch).
+        best = int(torch.argmin(costs))
+        info["cost_terms"] = {
+            name: {"weighted": float((weights * c).sum()), "best": float(c[best])}
+            for name, c in breakdown.terms.items()
+        }
         timings["smooth_ms"] = 1e3 * (tf - te)
         timings["diagnostics_ms"] = 1e3 * (time.perf_counter() - tf)
         info["all_unsafe"] = all_unsafe
@@ -293,7 +318,11 @@ class MPPIPlanner:
         return Plan(control=control, trajectory=trajectory, controls=controls, info=info)
 
     def _safest(
-        self, per_step: torch.Tensor, costs: torch.Tensor, applied: torch.Tensor
+        self,
+        per_step: torch.Tensor,
+        costs: torch.Tensor,
+        applied: torch.Tensor,
+        chance_stage: torch.Tensor | None,
     ) -> tuple[torch.Tensor, dict[str, Any]]:
         """Update used when every sample violates the chance constraint somewhere.
 
@@ -309,8 +338,8 @@ class MPPIPlanner:
         near = per_step[:, :W].sum(-1)
         best = near.min()
         relaxed = costs
-        if self.chance.last_stage is not None and W < cfg.horizon:
-            relaxed = costs - self.chance.last_stage[:, W:].sum(-1)
+        if chance_stage is not None and W < cfg.horizon:
+            relaxed = costs - chance_stage[:, W:].sum(-1)
         relaxed = torch.where(near == best, relaxed, torch.full_like(relaxed, float("inf")))
         w = importance_weights(relaxed, cfg.temperature)
         info = {
