@@ -310,3 +310,11 @@ def test_chance_mode_is_checked():
     with pytest.raises(ValueError, match="chance must be"):
         HAMPPI(SMALL, chance="sometimes")
     assert HAMPPI(SMALL, chance=None).chance is None
+
+
+def test_cost_terms_are_chosen_by_name():
+    cfg = SMALL.model_copy(update={"costs": ["goal", "control"]})
+    plan = VanillaMPPI(cfg, world=World.corridor(), seed=0).step(np.zeros(3), [5.0, 0.0])
+    assert set(plan.info["cost_terms"]) == {"goal", "control"}
+    with pytest.raises(ValueError, match="unknown cost term 'comfort'"):
+        VanillaMPPI(SMALL.model_copy(update={"costs": ["goal", "comfort"]}))

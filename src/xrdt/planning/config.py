@@ -109,6 +109,12 @@ class MPPIConfig(BaseModel):
     human_radius: float = Field(0.3, gt=0, description="human body radius, m")
     sdf_resolution: float = Field(0.02, gt=0, description="grid resolution of the static SDF, m")
     weights: CostWeights = Field(default_factory=CostWeights)
+    costs: list[str] = Field(
+        default_factory=lambda: ["goal", "control", "preference", "pedestrian", "obstacle"],
+        min_length=1,
+        description="cost terms by name (planning.costs.COST_TERMS), summed in this order; the "
+        "chance constraint is added by HA-MPPI and DRA-MPPI",
+    )
     risk: RiskConfig = Field(default_factory=RiskConfig)
     dtype: Literal["float32", "float64"] = "float32"
 

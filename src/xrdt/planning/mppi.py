@@ -21,6 +21,7 @@ from scipy.signal import savgol_coeffs
 from xrdt.geometry import SDFGrid, World
 from xrdt.planning.config import MPPIConfig
 from xrdt.planning.costs import (
+    COST_TERMS,
     ChanceConstraintCost,
     CostTerm,
     RolloutBatch,
@@ -150,6 +151,7 @@ class MPPIPlanner:
             sdf=self.sdf,
             robot_radius=self.robot.radius,
             safety_radius=self.robot.radius + cfg.human_radius,
+            names=[COST_TERMS.check(n) for n in cfg.costs],
         )
         self.chance: ChanceConstraintCost | None = None
         if chance is not None:
