@@ -178,3 +178,18 @@ class Plan:
     trajectory: torch.Tensor
     controls: torch.Tensor
     info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class EgoObservation:
+    """One person's headset frame.
+
+    pose (3,) x, y (m), yaw (rad) in the world; gaze (2,) pixels or None (blink, dropout);
+    keypoints (M, 17, 2) pixels of the people in view or None; segmentation (H, W) uint8 class
+    map or None (frame dropped).
+    """
+
+    pose: np.ndarray
+    gaze: np.ndarray | None = None
+    keypoints: np.ndarray | None = None
+    segmentation: np.ndarray | None = None

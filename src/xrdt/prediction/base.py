@@ -1,4 +1,4 @@
-"""The predictor protocol shared by the Kalman filter and (later) ATLAS."""
+"""The predictor protocol shared by the Kalman filter, its calibrated form and ATLAS."""
 
 from __future__ import annotations
 
@@ -7,19 +7,26 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from xrdt.types import Prediction
+from xrdt.types import EgoObservation, Prediction
 
 
 @runtime_checkable
 class Predictor(Protocol):
     """Tracks people from observations and predicts their future positions.
 
-    observe: positions of the people seen at time `stamp` (s), keyed by track id, each (2,) m.
+    observe: positions of the people seen at time `stamp` (s), keyed by track id, each (2,) m;
+             `ego`: headset frames of people who wear one, by track id (predictors that use
+             only positions ignore it).
     predict: mean (H, horizon, 2) and covariance (H, horizon, 2, 2) for the tracked people at
              stamp + dt·(1..horizon), in the order of `track_ids()`.
     """
 
-    def observe(self, stamp: float, positions: Mapping[int, np.ndarray]) -> None: ...
+    def observe(
+        self,
+        stamp: float,
+        positions: Mapping[int, np.ndarray],
+        ego: Mapping[int, EgoObservation] | None = None,
+    ) -> None: ...
 
     def predict(self, horizon: int, dt: float) -> Prediction: ...
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from xrdt.types import Prediction
+from xrdt.types import EgoObservation, Prediction
 
 
 class KalmanConfig(BaseModel):
@@ -89,7 +89,12 @@ class KalmanPredictor:
     def reset(self) -> None:
         self.tracks.clear()
 
-    def observe(self, stamp: float, positions: Mapping[int, np.ndarray]) -> None:
+    def observe(
+        self,
+        stamp: float,
+        positions: Mapping[int, np.ndarray],
+        ego: Mapping[int, EgoObservation] | None = None,
+    ) -> None:
         if not np.isfinite(stamp):
             raise ValueError(f"stamp must be finite, got {stamp}")
         for tid, pos in positions.items():

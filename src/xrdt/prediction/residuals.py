@@ -13,7 +13,7 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 
 from xrdt.prediction.base import Predictor
-from xrdt.types import Prediction
+from xrdt.types import EgoObservation, Prediction
 
 
 def _frame(mean: np.ndarray, current: np.ndarray) -> np.ndarray:
@@ -67,8 +67,13 @@ class CalibratedPredictor:
         self.cov = cov
         self._last: dict[int, np.ndarray] = {}
 
-    def observe(self, stamp: float, positions: Mapping[int, np.ndarray]) -> None:
-        self.base.observe(stamp, positions)
+    def observe(
+        self,
+        stamp: float,
+        positions: Mapping[int, np.ndarray],
+        ego: Mapping[int, EgoObservation] | None = None,
+    ) -> None:
+        self.base.observe(stamp, positions, ego)
         self._last.update({k: np.asarray(v, dtype=np.float64) for k, v in positions.items()})
 
     def track_ids(self) -> list[int]:

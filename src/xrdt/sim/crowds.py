@@ -1,30 +1,60 @@
-"""The crowd models a scenario's people can follow, by name (`xrdt bench --human-model`).
-
-Each factory takes the trial's walkers and world and returns a crowd with the interface the
-closed loop drives (`sim/episode.py`): `step`, positions and velocities of everyone."""
+"""The crowd protocol and the crowd models a scenario's people can follow, by name
+(`xrdt bench --human-model`). Each factory takes the trial's walkers and world."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Protocol, runtime_checkable
+
+import numpy as np
 
 from xrdt.geometry import World
 from xrdt.registry import Registry
 from xrdt.sim.pedestrians import Walker
 
 
-def _social_force(walkers: Sequence[Walker], world: World) -> Any:
+@runtime_checkable
+class Crowd(Protocol):
+    """People the closed loop (`sim/episode.py`) moves: pos (H, 2) m, vel (H, 2) m/s, radii
+    (H,) m, the crowd's clock `time` (s), and `step`, which advances it by dt (s) given the
+    robot's position, velocity, radius and broadcast plan ((M, 2|3), spaced plan_dt) for the
+    people who react to it or see its plan. SocialForceCrowd, OrcaCrowd and
+    ScriptedPedestrians implement it."""
+
+    time: float
+
+    @property
+    def pos(self) -> np.ndarray: ...
+
+    @property
+    def vel(self) -> np.ndarray: ...
+
+    @property
+    def radii(self) -> np.ndarray: ...
+
+    def step(
+        self,
+        dt: float,
+        robot_pos: np.ndarray | None = None,
+        robot_vel: np.ndarray | None = None,
+        robot_radius: float = 0.5,
+        robot_plan: np.ndarray | None = None,
+        plan_dt: float = 0.1,
+    ) -> None: ...
+
+
+def _social_force(walkers: Sequence[Walker], world: World) -> Crowd:
     from xrdt.sim.pedestrians import SocialForceCrowd
 
     return SocialForceCrowd(list(walkers), world)
 
 
-def _orca(walkers: Sequence[Walker], world: World) -> Any:
+def _orca(walkers: Sequence[Walker], world: World) -> Crowd:
     from xrdt.sim.orca import OrcaCrowd
 
     return OrcaCrowd(list(walkers), world)
 
 
-CROWDS: Registry[Callable[[Sequence[Walker], World], Any]] = Registry("human model")
+CROWDS: Registry[Callable[[Sequence[Walker], World], Crowd]] = Registry("human model")
 CROWDS.register("social_force", _social_force, "social force + time-to-collision, reactive")
 CROWDS.register("orca", _orca, "ORCA through pyrvo")

@@ -17,8 +17,8 @@ import math
 import numpy as np
 
 from xrdt.geometry import World
-from xrdt.prediction.atlas.predictor import EgoObservation
 from xrdt.sim.synthetic import Camera, SynthConfig, _segments, sense
+from xrdt.types import EgoObservation
 
 
 class EgocentricRig:

@@ -18,12 +18,12 @@ import numpy as np
 import torch
 
 from xrdt.geometry import World
-from xrdt.planning.mppi import MPPIPlanner
+from xrdt.planning.protocol import Planner
 from xrdt.prediction.base import Predictor
 from xrdt.prediction.kalman import KalmanPredictor
 from xrdt.robot import Unicycle
+from xrdt.sim.crowds import Crowd
 from xrdt.sim.metrics import Trajectories, episode_metrics
-from xrdt.sim.pedestrians import SocialForceCrowd
 from xrdt.types import Prediction
 
 
@@ -165,10 +165,10 @@ class EpisodeResult:
 
 
 def run_episode(
-    planner: MPPIPlanner,
+    planner: Planner,
     start: np.ndarray,
     goal: np.ndarray,
-    pedestrians: ScriptedPedestrians | SocialForceCrowd | None = None,
+    pedestrians: Crowd | None = None,
     *,
     world: World | None = None,
     predictor: Predictor | None = None,
@@ -220,7 +220,7 @@ def run_episode(
         noisy = pos + rng.normal(0.0, observation_noise, pos.shape) if observation_noise else pos
         positions = {j: noisy[j] for j in range(len(noisy))}
         if sensors is not None:
-            predictor.observe(t, positions, ego=sensors(crowd))  # type: ignore[call-arg]
+            predictor.observe(t, positions, ego=sensors(crowd))
         else:
             predictor.observe(t, positions)
 

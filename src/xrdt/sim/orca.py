@@ -98,6 +98,15 @@ class OrcaCrowd:
         return np.array([w.radius for w in self.walkers], dtype=np.float64)
 
     @property
+    def time(self) -> float:
+        """The crowd's clock (s), kept by the intent model."""
+        return self._intent.time
+
+    @time.setter
+    def time(self, value: float) -> None:
+        self._intent.time = value
+
+    @property
     def wp_index(self) -> np.ndarray:
         """(H,) index of each person's current waypoint (kept by the intent model)."""
         return self._intent.wp_index

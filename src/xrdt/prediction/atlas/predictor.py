@@ -26,22 +26,7 @@ import torch
 from xrdt.data.sync import wrap
 from xrdt.prediction.atlas.model import quantize_int8
 from xrdt.prediction.atlas.run import Run, load_run
-from xrdt.types import Prediction
-
-
-@dataclass
-class EgoObservation:
-    """One person's headset frame.
-
-    pose (3,) x, y (m), yaw (rad) in the world; gaze (2,) pixels or None (blink, dropout);
-    keypoints (M, 17, 2) pixels of the people in view or None; segmentation (H, W) uint8 class
-    map or None (frame dropped).
-    """
-
-    pose: np.ndarray
-    gaze: np.ndarray | None = None
-    keypoints: np.ndarray | None = None
-    segmentation: np.ndarray | None = None
+from xrdt.types import EgoObservation, Prediction
 
 
 @dataclass
