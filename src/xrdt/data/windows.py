@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from xrdt.data.sync import SyncedSession, wrap
+from xrdt.data.features import ego_motion, targets
+from xrdt.data.sync import SyncedSession
 
 
 @dataclass
@@ -53,11 +54,7 @@ def make_windows(
         if not s.pose_valid[a : a + span].all():
             continue
         o = slice(a + 1, a + 1 + obs)  # observed frames
-        dxy = xy[a + 1 : a + 1 + obs] - xy[a : a + obs]
-        dth = wrap(yaw[a + 1 : a + 1 + obs] - yaw[a : a + obs])
-        c0, s0 = np.cos(yaw[o.stop - 1]), np.sin(yaw[o.stop - 1])
-        dxy = np.stack([c0 * dxy[:, 0] + s0 * dxy[:, 1], -s0 * dxy[:, 0] + c0 * dxy[:, 1]], 1)
-        out["H"].append(np.concatenate([dxy, dth[:, None]], 1))
+        out["H"].append(ego_motion(xy[a : a + 1 + obs], yaw[a : a + 1 + obs]))
         P = np.zeros((obs, max_people, 17, 2))
         Pm = np.zeros((obs, max_people), bool)
         for k, gi in enumerate(range(o.start, o.stop)):
@@ -73,11 +70,8 @@ def make_windows(
         out["G"].append(np.nan_to_num(s.gaze[o]))
         out["Gm"].append(s.gaze_valid[o].copy())
         last = o.stop - 1
-        c, sn = np.cos(yaw[last]), np.sin(yaw[last])
-        rel = xy[last + 1 : last + 1 + pred] - xy[last]
-        rot = np.stack([c * rel[:, 0] + sn * rel[:, 1], -sn * rel[:, 0] + c * rel[:, 1]], 1)
-        th = wrap(yaw[last + 1 : last + 1 + pred] - yaw[last])
-        out["T"].append(np.concatenate([rot, th[:, None]], 1))
+        fut = slice(last + 1, last + 1 + pred)
+        out["T"].append(targets(xy[fut], yaw[fut], xy[last], yaw[last]))
         out["S"].append(np.array(a + 1))
     if not out["H"]:
         return WindowSet(

@@ -17,14 +17,12 @@ from typing import Any
 import numpy as np
 from rich.console import Console
 
-from xrdt.data.ethucy import SCENES, ethucy_root, load_split
+from xrdt.data.ethucy import SCENES, ethucy_root
 from xrdt.prediction.atlas.config import TrainConfig
 from xrdt.prediction.atlas.data import (
-    SessionData,
+    ethucy_split,
     ethucy_to_world,
-    ethucy_windows,
     prepare_ethucy,
-    session_tensors,
 )
 from xrdt.prediction.atlas.evaluate import predict
 from xrdt.prediction.atlas.run import load_run
@@ -52,15 +50,9 @@ def run_ethucy(
         console.rule(f"{scene}: windows {prepared.info['windows_used']}")
         result = train(c, prepared, out / "runs" / scene, overwrite=True, console=console)
         run = load_run(out / "runs" / scene)
-        w = load_split(root, scene, "test", obs_len=c.model.obs, pred_len=c.model.pred)
         # The test split is used whole (max_eval_windows only thins validation during training).
-        ws = ethucy_windows(w.obs, w.future, w.neighbours, c.max_people)
-        tens = session_tensors(
-            SessionData(scene, ws, np.zeros((0, 1, 1), np.uint8)),
-            run.normaliser,
-            None,
-            c.model.scene_features,
-        )
+        w, _, tens = ethucy_split(root, c, "test", run.normaliser)
+        assert tens is not None
         rel = predict(run.model, tens, run.normaliser, c.eval_batch_size)
         pred = ethucy_to_world(rel, w.obs)
         cv = constant_velocity(w.obs, w.future.shape[1])

@@ -19,9 +19,11 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from xrdt.data.features import targets, to_heading_frame, to_world
 from xrdt.data.recording import read_session
 from xrdt.data.splits import read_manifest
 from xrdt.data.sync import synchronise, wrap
+from xrdt.data.trajectories import Windows
 from xrdt.data.windows import Normaliser, WindowSet, make_windows
 from xrdt.prediction.atlas.config import AutoencoderConfig, TrainConfig
 from xrdt.prediction.atlas.model import SceneAutoencoder
@@ -156,20 +158,16 @@ def ethucy_windows(
     A, T, _ = obs.shape
     d, heading = _headings(obs)
     th = heading[:, -1]
-    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
 
     def rot(v: np.ndarray) -> np.ndarray:  # (A, ..., 2) into each agent's last heading frame
-        cc = c.reshape((A,) + (1,) * (v.ndim - 2))
-        ss = s.reshape((A,) + (1,) * (v.ndim - 2))
-        return np.stack([cc * v[..., 0] + ss * v[..., 1], -ss * v[..., 0] + cc * v[..., 1]], -1)
+        return to_heading_frame(v, th.reshape((A,) + (1,) * (v.ndim - 2)))
 
     dth = wrap(np.diff(heading, axis=1, prepend=heading[:, :1]))
     H = np.concatenate([rot(d), dth[..., None]], -1)
-    rel = future - obs[:, -1:, :]
     fd = np.diff(np.concatenate([obs[:, -1:], future], 1), axis=1)
     fth = np.arctan2(fd[..., 1], fd[..., 0])
     fth = np.where(np.linalg.norm(fd, axis=-1) < 1e-3, th[:, None], fth)
-    target = np.concatenate([rot(rel), wrap(fth - th[:, None])[..., None]], -1)
+    target = targets(future, fth, obs[:, -1], th)
     P = np.zeros((A, T, max_people, 2, 2))
     Pm = np.zeros((A, T, max_people), bool)
     if neighbours.size:
@@ -196,10 +194,7 @@ def ethucy_windows(
 
 def ethucy_to_world(pred: np.ndarray, obs: np.ndarray) -> np.ndarray:
     """Predicted (A, T_pred, ≥2) positions in the agents' heading frames → world (A, T_pred, 2)."""
-    th = _headings(obs)[1][:, -1]
-    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
-    x, y = pred[..., 0], pred[..., 1]
-    return np.stack([c * x - s * y, s * x + c * y], -1) + obs[:, -1:, :]
+    return to_world(pred, obs[:, -1], _headings(obs)[1][:, -1])
 
 
 @dataclass
@@ -335,23 +330,16 @@ def prepare_sessions(
 def prepare_ethucy(root: str | Path, cfg: TrainConfig) -> Prepared:
     """The leave-one-scene-out split of `cfg.ethucy_scene` (train/val of the other scenes, test of
     that scene) with the neighbours as the social stream."""
-    from xrdt.data.ethucy import load_split
-
     m = cfg.model
     if m.use_scene or m.use_gaze:
         raise ValueError("ETH/UCY has no video or gaze: use the H or H+P configuration")
     t0 = time.perf_counter()
-    ws = {
-        k: load_split(root, cfg.ethucy_scene, k, obs_len=m.obs, pred_len=m.pred)
-        for k in ("train", "val", "test")
-    }
-    sets = {k: ethucy_windows(w.obs, w.future, w.neighbours, cfg.max_people) for k, w in ws.items()}
-    norm = Normaliser.fit(sets["train"])
-    tens = {}
-    for k, s in sets.items():
-        tens[k] = session_tensors(
-            SessionData(k, s, np.zeros((0, 1, 1), np.uint8)), norm, None, m.scene_features
-        )
+    norm = Normaliser.fit(ethucy_split(root, cfg, "train")[1])
+    tens: dict[str, WindowTensors] = {}
+    for k in ("train", "val", "test"):
+        t = ethucy_split(root, cfg, k, norm)[2]
+        assert t is not None
+        tens[k] = t
     info = {
         "data": "ethucy",
         "folder": str(root),
@@ -381,8 +369,18 @@ def prepare(folder: str | Path, cfg: TrainConfig, **kw: Any) -> Prepared:
 # ------------------------------------------------------------------------------ evaluation
 
 
-def ethucy_windows_raw(root: Path, cfg: TrainConfig, split: str) -> WindowSet:
+def ethucy_split(
+    root: str | Path | None, cfg: TrainConfig, split: str, norm: Normaliser | None = None
+) -> tuple[Windows, WindowSet, WindowTensors | None]:
+    """One split of `cfg.ethucy_scene` as positions (Windows), ATLAS windows (WindowSet) and,
+    given a normaliser, tensors: the one ETH/UCY path for training, evaluation and the
+    leave-one-scene-out experiment."""
     from xrdt.data.ethucy import load_split
 
-    w = load_split(root, cfg.ethucy_scene, split, obs_len=cfg.model.obs, pred_len=cfg.model.pred)
-    return ethucy_windows(w.obs, w.future, w.neighbours, cfg.max_people)
+    m = cfg.model
+    w = load_split(root, cfg.ethucy_scene, split, obs_len=m.obs, pred_len=m.pred)
+    ws = ethucy_windows(w.obs, w.future, w.neighbours, cfg.max_people)
+    if norm is None:
+        return w, ws, None
+    empty = np.zeros((0, 1, 1), np.uint8)
+    return w, ws, session_tensors(SessionData(split, ws, empty), norm, None, m.scene_features)

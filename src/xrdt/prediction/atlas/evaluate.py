@@ -12,10 +12,9 @@ import torch
 from xrdt.data.splits import read_manifest
 from xrdt.data.windows import Normaliser
 from xrdt.prediction.atlas.data import (
-    SessionData,
     WindowTensors,
     data_kind,
-    ethucy_windows_raw,
+    ethucy_split,
     load_sessions,
     scene_codes,
     session_tensors,
@@ -110,12 +109,10 @@ def evaluate_run(
             f"{run} was trained on {trained_kind} data, but {folder} holds {kind} data"
         )
     if kind == "ethucy":
-        raw = ethucy_windows_raw(folder, cfg, split)
-        empty = np.zeros((0, 1, 1), np.uint8)
         # The run's normalisation statistics, not ones fitted here.
-        windows = session_tensors(
-            SessionData(split, raw, empty), r.normaliser, None, cfg.model.scene_features
-        )
+        tensors = ethucy_split(folder, cfg, split, r.normaliser)[2]
+        assert tensors is not None
+        windows = tensors
     else:
         splits = read_manifest(folder / "splits.json")
         sessions = load_sessions(

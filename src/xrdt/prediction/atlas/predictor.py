@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from xrdt.data.sync import wrap
+from xrdt.data.features import ego_motion, rotate_covariances, to_world
 from xrdt.prediction.atlas.model import quantize_int8
 from xrdt.prediction.atlas.run import Run, load_run
 from xrdt.types import EgoObservation, Prediction
@@ -149,11 +149,7 @@ class ATLASPredictor:
         Gm = np.zeros((n, T), bool)
         for i, h in enumerate(hists):
             pose = np.stack([f.pose for f in h])  # (T + 1, 3)
-            d = np.diff(pose[:, :2], axis=0)
-            c, s = np.cos(pose[-1, 2]), np.sin(pose[-1, 2])
-            H[i, :, 0] = c * d[:, 0] + s * d[:, 1]
-            H[i, :, 1] = -s * d[:, 0] + c * d[:, 1]
-            H[i, :, 2] = wrap(np.diff(pose[:, 2]))
+            H[i] = ego_motion(pose[:, :2], pose[:, 2])
             for k, f in enumerate(h[1:]):
                 if f.keypoints is not None and len(f.keypoints):
                     m = min(M, len(f.keypoints))
@@ -193,11 +189,9 @@ class ATLASPredictor:
             out = self.model.generate(self._inputs(hists), steps=horizon)
             rel = self.run.normaliser.invert("target", out.cpu().numpy().astype(np.float64))
             for j, i in enumerate(full):
-                x, y, th = hists[j][-1].pose
-                c, s = np.cos(th), np.sin(th)
-                mean[i, :, 0] = x + c * rel[j, :, 0] - s * rel[j, :, 1]
-                mean[i, :, 1] = y + s * rel[j, :, 0] + c * rel[j, :, 1]
-                yaws[i] = th
+                last = hists[j][-1].pose
+                mean[i] = to_world(rel[j], last[:2], last[2])
+                yaws[i] = last[2]
         for i, t in enumerate(ids):  # warm-up: constant velocity
             if i in full:
                 continue
@@ -206,7 +200,4 @@ class ATLASPredictor:
             v = (p - h[0].pose[:2]) / max(h[-1].stamp - h[0].stamp, 1e-9) if len(h) > 1 else 0 * p
             mean[i] = p + v * dt * np.arange(1, horizon + 1)[:, None]
             yaws[i] = h[-1].pose[2]
-        c, s = np.cos(yaws), np.sin(yaws)
-        R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (n, 2, 2)
-        cov = np.einsum("nij,tjk,nlk->ntil", R, sigma, R)
-        return Prediction(mean=mean, cov=cov)
+        return Prediction(mean=mean, cov=rotate_covariances(sigma, yaws))
