@@ -30,7 +30,7 @@ from rich.console import Console
 from rich.table import Table
 
 from machine import cpu_name  # benchmarks/machine.py, next to this script
-from xrdt.prediction.atlas.model import ATLAS, ATLASConfig, quantize_int8
+from xrdt.prediction.atlas.model import ATLAS, ATLASBatch, ATLASConfig, quantize_int8
 
 console = Console()
 TARGET_MS_PER_PERSON = 15.0  # at batch 4 on this CPU (the paper: < 5 ms per person on a GPU)
@@ -97,7 +97,7 @@ def main() -> None:
         pool = p.test
     qmodel = quantize_int8(model)
 
-    def q_generate(b: dict[str, torch.Tensor]) -> torch.Tensor:
+    def q_generate(b: ATLASBatch | dict[str, torch.Tensor]) -> torch.Tensor:
         return qmodel.generate(b, use_cache=True)
 
     params = sum(p.numel() for p in model.parameters())
@@ -105,8 +105,7 @@ def main() -> None:
     accuracy = {}
     for B in args.batches:
         if pool is not None:
-            batch = pool.batch(slice(0, B))
-            batch.pop("target")
+            batch, _ = pool.batch(slice(0, B))
         else:
             batch = random_inputs(cfg, B)
         ref = model.generate(batch, use_cache=True)

@@ -39,5 +39,6 @@ def test_window_tensors_subset_and_batch():
         target=torch.randn(n, 12, 3),
     )
     assert len(wt.subset(4)) == 4 and len(wt.subset(40)) == n
-    assert wt.batch(slice(0, 3))["H"].shape == (3, T, 3)
+    b, target = wt.batch(slice(0, 3))
+    assert b.H.shape == (3, T, 3) and target.shape == (3, 12, 3) and len(b) == 3
     assert len(WindowTensors.concat([wt, wt])) == 2 * n

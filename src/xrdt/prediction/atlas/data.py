@@ -26,7 +26,7 @@ from xrdt.data.sync import synchronise, wrap
 from xrdt.data.trajectories import Windows
 from xrdt.data.windows import Normaliser, WindowSet, make_windows
 from xrdt.prediction.atlas.config import AutoencoderConfig, TrainConfig
-from xrdt.prediction.atlas.model import SceneAutoencoder
+from xrdt.prediction.atlas.model import INPUTS, ATLASBatch, SceneAutoencoder
 
 
 @dataclass
@@ -43,8 +43,12 @@ class WindowTensors:
     def __len__(self) -> int:
         return int(self.H.shape[0])
 
-    def batch(self, idx: Tensor | slice, device: str | torch.device = "cpu") -> dict[str, Tensor]:
-        return {f.name: getattr(self, f.name)[idx].to(device) for f in fields(self)}
+    def batch(
+        self, idx: Tensor | slice, device: str | torch.device = "cpu"
+    ) -> tuple[ATLASBatch, Tensor]:
+        """The model inputs and the normalised targets (B, T_pred, 3) of windows `idx`."""
+        b = ATLASBatch(*(getattr(self, k)[idx] for k in INPUTS)).to(device)
+        return b, self.target[idx].to(device)
 
     def subset(self, n: int, seed: int = 0) -> WindowTensors:
         """At most n windows, drawn without replacement."""

@@ -19,13 +19,12 @@ from xrdt.prediction.atlas.data import (
     scene_codes,
     session_tensors,
 )
-from xrdt.prediction.atlas.model import ATLAS, quantize_int8
+from xrdt.prediction.atlas.model import ATLAS, ATLASBatch, quantize_int8
 from xrdt.prediction.atlas.run import load_run
 
 
-def _model_inputs(data: WindowTensors, idx: Any, device: str) -> tuple[dict, torch.Tensor]:
-    b = data.batch(idx, device)
-    return b, b.pop("target")
+def _model_inputs(data: WindowTensors, idx: Any, device: str) -> tuple[ATLASBatch, torch.Tensor]:
+    return data.batch(idx, device)
 
 
 @torch.no_grad()

@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Literal
 
 import torch
@@ -107,6 +108,40 @@ def ablation_config(name: str, **overrides: object) -> ATLASConfig:
     if name not in ABLATIONS:
         raise ValueError(f"unknown ablation {name!r}; choose from {', '.join(ABLATIONS)}")
     return ATLASConfig(**{**ABLATIONS[name], **overrides})
+
+
+INPUTS = ("H", "P", "P_mask", "C", "C_mask", "G", "G_mask")
+
+
+@dataclass
+class ATLASBatch:
+    """Normalised inputs of B windows (T = T_obs): H (B, T, 3) ego-motion; P (B, T, M, F_p)
+    keypoints of up to M people in view, P_mask (B, T, M); C (B, T, F_c) scene codes, C_mask
+    (B, T); G (B, T, 2) gaze, G_mask (B, T). Masks are bool, True where the input is present."""
+
+    H: Tensor
+    P: Tensor
+    P_mask: Tensor
+    C: Tensor
+    C_mask: Tensor
+    G: Tensor
+    G_mask: Tensor
+
+    def __len__(self) -> int:
+        return int(self.H.shape[0])
+
+    def to(self, device: str | torch.device) -> ATLASBatch:
+        return ATLASBatch(*(getattr(self, k).to(device) for k in INPUTS))
+
+    @classmethod
+    def of(cls, b: ATLASBatch | Mapping[str, Tensor]) -> ATLASBatch:
+        """A batch, or one built from a mapping with the INPUTS keys (other keys ignored)."""
+        if isinstance(b, ATLASBatch):
+            return b
+        missing = [k for k in INPUTS if k not in b]
+        if missing:
+            raise ValueError(f"ATLAS inputs lack {', '.join(missing)}")
+        return cls(*(b[k] for k in INPUTS))
 
 
 def sinusoidal_encoding(length: int, d: int) -> Tensor:
@@ -436,35 +471,36 @@ class ATLAS(nn.Module):
         """(F,) the origin in normalised units."""
         return -self.target_mean / self.target_std
 
-    def _before_start(self, batch: dict[str, Tensor]) -> Tensor:
+    def _before_start(self, batch: ATLASBatch) -> Tensor:
         """(B, 1, F) the pose one frame before the last observed one, normalised: minus the last
         displacement (H is in the last pose's frame)."""
         f = min(self.cfg.output_features, self.cfg.ego_features)
-        d = batch["H"][:, -1, :f] * self.ego_std[:f] + self.ego_mean[:f]
+        d = batch.H[:, -1, :f] * self.ego_std[:f] + self.ego_mean[:f]
         prev = torch.zeros(d.shape[0], self.cfg.output_features, dtype=d.dtype, device=d.device)
         prev[:, :f] = -d
         return ((prev - self.target_mean) / self.target_std)[:, None]
 
     # ------------------------------------------------------------------ encoder
-    def encode(self, batch: dict[str, Tensor]) -> Tensor:
+    def encode(self, batch: ATLASBatch | Mapping[str, Tensor]) -> Tensor:
         """Fused memory E (B, T_obs, d)."""
         cfg = self.cfg
-        E = self.enc_h(self.embed_h(batch["H"]))
+        batch = ATLASBatch.of(batch)
+        E = self.enc_h(self.embed_h(batch.H))
         if cfg.use_social:
-            m = batch["P_mask"].to(E.dtype)  # (B, T, M)
-            per = self.embed_p(batch["P"])  # (B, T, M, d)
+            m = batch.P_mask.to(E.dtype)  # (B, T, M)
+            per = self.embed_p(batch.P)  # (B, T, M, d)
             n = m.sum(-1, keepdim=True)
             pooled = (per * m[..., None]).sum(2) / n.clamp(min=1)
             tok = torch.where(n > 0, pooled, self.empty_p.expand_as(pooled))
             E = self.fuse_p(E, self.enc_p(tok))
         if cfg.use_scene:
-            ok = batch["C_mask"][..., None]
-            emb = self.embed_c(batch["C"])
+            ok = batch.C_mask[..., None]
+            emb = self.embed_c(batch.C)
             tok = torch.where(ok, emb, self.empty_c.expand_as(emb))
             E = self.fuse_c(E, self.enc_c(tok))
         if cfg.use_gaze:
-            pad = ~batch["G_mask"]
-            E = self.fuse_g(E, self.enc_g(self.embed_g(batch["G"]), pad), pad)
+            pad = ~batch.G_mask
+            E = self.fuse_g(E, self.enc_g(self.embed_g(batch.G), pad), pad)
         return self.memory_norm(E)
 
     def _memory_kv(self, E: Tensor) -> list[tuple[Tensor, Tensor]]:
@@ -494,8 +530,9 @@ class ATLAS(nn.Module):
         return y
 
     # ------------------------------------------------------------------ entry points
-    def forward(self, batch: dict[str, Tensor], target: Tensor) -> Tensor:
+    def forward(self, batch: ATLASBatch | Mapping[str, Tensor], target: Tensor) -> Tensor:
         """Teacher-forced prediction (B, T_pred, 3) of the normalised target (B, T_pred, 3)."""
+        batch = ATLASBatch.of(batch)
         E = self.encode(batch)
         start = self.start.expand(target.shape[0], 1, -1)
         tokens = torch.cat([start, target[:, :-1]], 1)
@@ -504,19 +541,26 @@ class ATLAS(nn.Module):
 
     @torch.no_grad()
     def generate(
-        self, batch: dict[str, Tensor], steps: int | None = None, use_cache: bool = True
+        self,
+        batch: ATLASBatch | Mapping[str, Tensor],
+        steps: int | None = None,
+        use_cache: bool = True,
     ) -> Tensor:
         """Autoregressive prediction (B, steps, 3), normalised (steps ≤ T_pred)."""
         return self.rollout(batch, steps, use_cache)
 
     def rollout(
-        self, batch: dict[str, Tensor], steps: int | None = None, use_cache: bool = True
+        self,
+        batch: ATLASBatch | Mapping[str, Tensor],
+        steps: int | None = None,
+        use_cache: bool = True,
     ) -> Tensor:
         """`generate` with autograd (free-running training: the decoder is fed its own outputs,
         so training sees the inputs inference will see)."""
         steps = self.cfg.pred if steps is None else steps
         if not 1 <= steps <= self.cfg.pred:
             raise ValueError(f"steps must be in 1..{self.cfg.pred}, got {steps}")
+        batch = ATLASBatch.of(batch)
         E = self.encode(batch)
         mem = self._memory_kv(E)
         B = E.shape[0]

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from xrdt.data.features import ego_motion, rotate_covariances, to_world
-from xrdt.prediction.atlas.model import quantize_int8
+from xrdt.prediction.atlas.model import ATLASBatch, quantize_int8
 from xrdt.prediction.atlas.run import Run, load_run
 from xrdt.types import EgoObservation, Prediction
 
@@ -136,7 +136,7 @@ class ATLASPredictor:
         return {t: z[i].numpy() for i, t in enumerate(ids)}
 
     # ------------------------------------------------------------------ prediction
-    def _inputs(self, hists: list[list[_Frame]]) -> dict[str, torch.Tensor]:
+    def _inputs(self, hists: list[list[_Frame]]) -> ATLASBatch:
         """Normalised model inputs for full histories (obs + 1 frames each)."""
         norm, T, M = self.run.normaliser, self.cfg.obs, self.max_people
         n = len(hists)
@@ -162,15 +162,15 @@ class ATLASPredictor:
         P = norm.apply("P", P) * Pm[..., None, None] if "P" in norm.mean else P
         G = norm.apply("G", G) * Gm[..., None]
         f32, dev = torch.float32, self.device
-        return {
-            "H": torch.as_tensor(norm.apply("H", H), dtype=f32, device=dev),
-            "P": torch.as_tensor(P.reshape(n, T, M, 34), dtype=f32, device=dev),
-            "P_mask": torch.as_tensor(Pm, device=dev),
-            "C": torch.as_tensor(C, device=dev),
-            "C_mask": torch.as_tensor(Cm, device=dev),
-            "G": torch.as_tensor(G, dtype=f32, device=dev),
-            "G_mask": torch.as_tensor(Gm, device=dev),
-        }
+        return ATLASBatch(
+            H=torch.as_tensor(norm.apply("H", H), dtype=f32, device=dev),
+            P=torch.as_tensor(P.reshape(n, T, M, 34), dtype=f32, device=dev),
+            P_mask=torch.as_tensor(Pm, device=dev),
+            C=torch.as_tensor(C, device=dev),
+            C_mask=torch.as_tensor(Cm, device=dev),
+            G=torch.as_tensor(G, dtype=f32, device=dev),
+            G_mask=torch.as_tensor(Gm, device=dev),
+        )
 
     def predict(self, horizon: int, dt: float) -> Prediction:
         if abs(dt - self.cfg.dt) > 1e-9:
