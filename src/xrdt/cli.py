@@ -144,6 +144,12 @@ def bench(
         "kf", help="HA-MPPI's predictor: kf (Kalman + measured Σ_h) or atlas (needs --atlas-run)."
     ),
     atlas_run: Path | None = typer.Option(None, help="Trained ATLAS run folder (xrdt train)."),
+    config: Path | None = typer.Option(
+        None,
+        help="An experiment file (e.g. configs/bench_table2.yaml): scenario, peds, trials, "
+        "methods, human model, predictor, seed, samples and the episode's physics and noise; "
+        "it replaces those options (--out, --workers and --animations still apply).",
+    ),
 ) -> None:
     """Closed-loop benchmark: every method over the same seeded trials; writes results.json,
     table.md, box plots, overlaid paths and one animation per method.
@@ -167,6 +173,24 @@ def bench(
     if len(methods) > 1 and "all" in methods:
         methods = [m for m in methods if m != "all"]
     peds = sorted(set(peds))
+    samples, episode = 1024, None
+    if config is not None:
+        from xrdt.experiments.config import load_experiment
+
+        exp = load_experiment(config)
+        scenario, peds, trials, methods = (
+            exp.scenario,
+            sorted(set(exp.peds)),
+            exp.trials,
+            exp.methods,
+        )
+        human_model, predictor, atlas_run, seed = (
+            exp.human_model,
+            exp.predictor,
+            exp.atlas_run,
+            exp.seed,
+        )
+        samples, episode = exp.samples, exp.episode
 
     run_benchmark(
         scenario=scenario,
@@ -181,6 +205,8 @@ def bench(
         console=console,
         predictor=predictor,
         atlas_run=atlas_run,
+        samples=samples,
+        episode=episode,
     )
 
 

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from xrdt.experiments.config import EpisodeConfig
 from xrdt.planning import PLANNERS, MPPIConfig
 from xrdt.prediction import KalmanPredictor
 from xrdt.prediction.residuals import CalibratedPredictor
@@ -145,6 +146,7 @@ def _episode(
     snapshots: bool,
 ) -> tuple[EpisodeResult, Trial, ScenarioSpec]:
     """One demo episode (the same set-up for the figure run and the seed sweep)."""
+    episode = EpisodeConfig()  # the benchmark's physics and noise
     spec = load_scenario(scenario)
     trial = spec.sample(seed, peds, plan_aware=plan_aware)
     planner = PLANNERS.get(method)(
@@ -158,9 +160,10 @@ def _episode(
         SocialForceCrowd(trial.walkers, trial.world),
         predictor=predictor,
         max_time=spec.max_time,
-        sim_dt=0.02,
-        actuation_noise=(0.02, 0.05),
-        observation_noise=0.03,
+        sim_dt=episode.sim_dt,
+        actuation_noise=episode.actuation_noise,
+        observation_noise=episode.observation_noise,
+        history=episode.history,
         seed=seed,
         snapshot_times=(0.0, 3.0, 5.0, 7.0, 10.0) if snapshots else (),
     )

@@ -120,3 +120,28 @@ def test_time_metrics_are_over_successful_trials_and_p_values_name_a_method_that
     md = table_markdown(s)
     assert "against DRA-MPPI" in md and "HA-MPPI w/ XR-DT" not in md
     assert "over successful trials only" in md and "| 2/4 |" in md
+
+
+def test_bench_from_an_experiment_file(tmp_path):
+    from pathlib import Path
+
+    from xrdt.experiments.config import load_experiment
+    from xrdt.planning import MPPIConfig
+
+    root = Path(__file__).resolve().parents[2]
+    assert load_experiment(root / "configs" / "bench_table2.yaml").trials == 30
+    assert MPPIConfig.from_file(root / "configs" / "planner_default.yaml") == MPPIConfig()
+    f = tmp_path / "exp.yaml"
+    f.write_text(
+        "scenario: corridor\npeds: [1]\ntrials: 1\nmethods: [vanilla]\nsamples: 64\n"
+        "episode: {actuation_noise: [0.0, 0.0], observation_noise: 0.0}\n"
+    )
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["bench", "--config", str(f), "--out", str(out), "--no-animations"])
+    assert r.exit_code == 0, r.output
+    data = json.loads((out / "results.json").read_text())
+    assert len(data["trials"]) == 1 and data["meta"]["samples"] == 64
+    assert data["meta"]["episode"]["observation_noise"] == 0.0
+    f.write_text("trials: 0\n")
+    r = runner.invoke(app, ["bench", "--config", str(f), "--out", str(out)])
+    assert r.exit_code == 2 and "trials" in r.output

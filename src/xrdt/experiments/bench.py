@@ -28,12 +28,13 @@ import os
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from xrdt.experiments.config import EpisodeConfig
 from xrdt.registry import Registry
 
 
@@ -106,6 +107,7 @@ class Job:
     keep_trajectory: bool = False
     predictor: str = "kf"  # HA-MPPI's predictor: kf (Kalman + measured Σ_h) or atlas
     atlas_run: str | None = None
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -121,6 +123,7 @@ def run_job(job: Job) -> dict[str, Any]:
     from xrdt.sim.scenario import load_scenario
 
     method = BENCH_METHODS.get(job.method)
+    episode = job.episode
     spec = load_scenario(job.scenario)
     trial = spec.sample(job.seed, job.peds, plan_aware=method.plan_aware)
     crowd = CROWDS.get(job.human_model)(trial.walkers, trial.world)
@@ -148,9 +151,10 @@ def run_job(job: Job) -> dict[str, Any]:
         world=trial.world,
         predictor=predictor,
         max_time=spec.max_time,
-        sim_dt=0.02,
-        actuation_noise=(0.02, 0.05),
-        observation_noise=0.03,
+        sim_dt=episode.sim_dt,
+        actuation_noise=episode.actuation_noise,
+        observation_noise=episode.observation_noise,
+        history=episode.history,
         seed=job.seed,
         sensors=sensors,
     )

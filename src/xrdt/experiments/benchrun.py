@@ -21,6 +21,7 @@ from xrdt.experiments.bench import (
     run_jobs,
     write_results,
 )
+from xrdt.experiments.config import EpisodeConfig
 from xrdt.sim.crowds import CROWDS
 from xrdt.sim.scenario import load_scenario
 
@@ -52,6 +53,8 @@ def run_benchmark(
     console: Console | None = None,
     predictor: str = "kf",
     atlas_run: Path | None = None,
+    samples: int = 1024,
+    episode: EpisodeConfig | None = None,
 ) -> dict[str, Any]:
     console = console or Console()
     check_output_folder(out)  # before any trial runs
@@ -85,6 +88,8 @@ def run_benchmark(
             keep_trajectory=True,
             predictor=predictor,
             atlas_run=run_arg,
+            samples=samples,
+            episode=episode or EpisodeConfig(),
         )
         for n in peds
         for k in range(trials)
@@ -111,6 +116,8 @@ def run_benchmark(
         "predictor": predictor,
         "atlas_run": run_arg,
         "workers": workers,
+        "samples": samples,
+        "episode": (episode or EpisodeConfig()).model_dump(),
         "first_seed": seed,
         "wall_time_s": wall,
         "python": platform.python_version(),

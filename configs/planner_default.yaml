@@ -1,0 +1,52 @@
+# MPPIConfig with every default spelled out (xrdt.planning.config; shared/PAPER.md says which
+# are the paper's). Load with MPPIConfig.from_file('configs/planner_default.yaml').
+planner:
+  num_samples: 1024
+  horizon: 40
+  dt: 0.1
+  temperature: 1.0
+  noise_std:
+  - 0.3
+  - 0.6
+  iterations: 1
+  arc_samples: 18
+  sg_window: 9
+  sg_order: 2
+  u_init:
+  - 0.0
+  - 0.0
+  robot_radius: 0.5
+  human_radius: 0.3
+  sdf_resolution: 0.02
+  weights:
+    goal: 1.0
+    goal_terminal: 10.0
+    goal_yaw_terminal: 20.0
+    effort_v: 0.0
+    effort_omega: 0.05
+    smoothness: 0.5
+    speed: 0.0
+    preferred_speed: 1.0
+    heading: 0.2
+    obstacle: 50.0
+    obstacle_margin: 0.3
+    pedestrian: 50.0
+    pedestrian_margin: 0.3
+    collision: 1000.0
+  costs:
+  - goal
+  - control
+  - preference
+  - pedestrian
+  - obstacle
+  risk:
+    evaluator: analytic
+    sigma: 0.05
+    mc_samples: 1000
+    density_samples: 20000
+    penalty: 1000.0
+    constraint_horizon: null
+    fallback_horizon: 1.5
+    soft_weight: 100.0
+    hard_weight: 1000.0
+  dtype: float32
