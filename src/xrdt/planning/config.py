@@ -49,12 +49,21 @@ class RiskConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
-    evaluator: Literal["analytic", "mc", "density"] = Field(
+    evaluator: str = Field(
         "analytic",
-        description="HA-MPPI's estimator; 'analytic' is exact and matches a 1e6-sample Monte Carlo "
-        "on >= 99% of decisions (benchmarks/planner.py reports the agreement)",
+        description="HA-MPPI's estimator, a name of planning.risk.RISK_EVALUATORS ('analytic', "
+        "'mc', 'density'); 'analytic' is exact and matches a 1e6-sample Monte Carlo on >= 99% of "
+        "decisions (benchmarks/planner.py reports the agreement)",
     )
     sigma: float = Field(0.05, gt=0, lt=1, description="risk level σ (ours: 0.05)")
+
+    @field_validator("evaluator")
+    @classmethod
+    def _known_evaluator(cls, v: str) -> str:
+        from xrdt.planning.risk import RISK_EVALUATORS
+
+        return RISK_EVALUATORS.check(v)
+
     mc_samples: int = Field(1000, ge=1, description="N_mc residual samples for 'mc' (ours: 1000)")
     density_samples: int = Field(
         20_000, ge=1, description="N_mc points per step for 'density' (DRA-MPPI's value)"
