@@ -228,29 +228,19 @@ def synth(
 
 
 def _synthesise(out: Path, hours: float, seed: int, session_minutes: float) -> dict:
-    import json
-    import time
-
     from rich.progress import Progress
 
-    from xrdt.data.splits import split_sessions, write_manifest
-    from xrdt.sim.synthetic import SynthConfig, generate_session
+    from xrdt.sim.synthetic import synthesise_sessions
 
-    cfg = SynthConfig(session_minutes=session_minutes)
-    n = max(1, round(hours * 60 / session_minutes))
-    out.mkdir(parents=True, exist_ok=True)
-    t0, total = time.perf_counter(), 0.0
-    ids = [f"synth_{seed + i:05d}" for i in range(n)]
     with Progress(console=console) as prog:
-        task = prog.add_task(f"{n} sessions of {session_minutes:g} min", total=n)
-        for i, sid in enumerate(ids):
-            total += generate_session(out / f"{sid}.mcap", sid, cfg, seed + i)["duration_s"]
-            prog.update(task, completed=i + 1)
-    wall = time.perf_counter() - t0
-    write_manifest(out / "splits.json", split_sessions(ids, seed=seed), seed)
-    info = {"sessions": n, "recorded_s": total, "wall_s": wall, "realtime_factor": total / wall}
-    (out / "synth.json").write_text(json.dumps(info, indent=2))
-    return info
+        task = prog.add_task(f"{hours:g} h of {session_minutes:g}-min sessions", total=None)
+        return synthesise_sessions(
+            out,
+            hours,
+            seed,
+            session_minutes,
+            progress=lambda i, n: prog.update(task, completed=i, total=n),
+        )
 
 
 @app.command()

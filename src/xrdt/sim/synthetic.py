@@ -24,6 +24,7 @@ the social-force walkers, and DESIGN.md's dependency rule puts `data` below `sim
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -417,3 +418,35 @@ def gaze_lead_estimate(session_path: str | Path, max_lag: float = 3.0) -> float:
         if score > best:
             best, best_lag = score, lag * dt
     return best_lag
+
+
+def synthesise_sessions(
+    out: str | Path,
+    hours: float,
+    seed: int = 0,
+    session_minutes: float = 2.0,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, float]:
+    """`xrdt synth`: sessions synth_<seed + i>.mcap totalling `hours`, a session-level split
+    manifest (splits.json) and synth.json (count, recorded seconds, wall time, real-time
+    factor). progress(i, n) is called after each session."""
+    import json
+    import time
+
+    from xrdt.data.splits import split_sessions, write_manifest
+
+    out = Path(out)
+    cfg = SynthConfig(session_minutes=session_minutes)
+    n = max(1, round(hours * 60 / session_minutes))
+    out.mkdir(parents=True, exist_ok=True)
+    t0, total = time.perf_counter(), 0.0
+    ids = [f"synth_{seed + i:05d}" for i in range(n)]
+    for i, sid in enumerate(ids):
+        total += generate_session(out / f"{sid}.mcap", sid, cfg, seed + i)["duration_s"]
+        if progress is not None:
+            progress(i + 1, n)
+    wall = time.perf_counter() - t0
+    write_manifest(out / "splits.json", split_sessions(ids, seed=seed), seed)
+    info = {"sessions": n, "recorded_s": total, "wall_s": wall, "realtime_factor": total / wall}
+    (out / "synth.json").write_text(json.dumps(info, indent=2))
+    return info
