@@ -76,7 +76,7 @@ def demo(
     """Closed-loop corridor run: HA-MPPI passes two people who see its plan (w/ XR-DT), over
     several seeds (one run is an anecdote: the closed loop amplifies floating-point
     differences between CPUs and thread counts)."""
-    from xrdt.demo import DISTRIBUTION_METRICS, run_demo
+    from xrdt.experiments.demo import DISTRIBUTION_METRICS, run_demo
 
     _, summary = run_demo(
         out,
