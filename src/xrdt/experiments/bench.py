@@ -119,7 +119,6 @@ def run_job(job: Job) -> dict[str, Any]:
     from xrdt.prediction.residuals import CalibratedPredictor
     from xrdt.sim.calibration import kalman_residual_covariance
     from xrdt.sim.crowds import CROWDS
-    from xrdt.sim.episode import run_episode
     from xrdt.sim.scenario import load_scenario
 
     method = BENCH_METHODS.get(job.method)
@@ -143,21 +142,7 @@ def run_job(job: Job) -> dict[str, Any]:
         raise ValueError(f"unknown predictor {job.predictor!r}; choose kf or atlas")
     planner = method.planner(trial.world, job.seed, job.samples)
     t0 = time.perf_counter()
-    res = run_episode(
-        planner,
-        trial.start,
-        trial.goal,
-        crowd,
-        world=trial.world,
-        predictor=predictor,
-        max_time=spec.max_time,
-        sim_dt=episode.sim_dt,
-        actuation_noise=episode.actuation_noise,
-        observation_noise=episode.observation_noise,
-        history=episode.history,
-        seed=job.seed,
-        sensors=sensors,
-    )
+    res = episode.run(planner, trial, crowd, predictor, job.seed, sensors=sensors)
     goals = np.array([w.waypoints[-1] for w in trial.walkers]).reshape(-1, 2)
     row: dict[str, Any] = {
         "method": job.method,

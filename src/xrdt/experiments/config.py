@@ -5,10 +5,15 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from xrdt.config_files import load_config
+from xrdt.planning.protocol import Planner
+from xrdt.sim.crowds import Crowd
+from xrdt.sim.episode import EpisodeResult, run_episode
+from xrdt.sim.scenario import Trial
 
 
 class EpisodeConfig(BaseModel):
@@ -22,6 +27,27 @@ class EpisodeConfig(BaseModel):
     )
     observation_noise: float = Field(0.03, ge=0, description="std of observed positions, m")
     history: float = Field(2.0, ge=0, description="tracking before the robot moves, s")
+
+    def run(
+        self, planner: Planner, trial: Trial, crowd: Crowd, predictor: Any, seed: int, **extra: Any
+    ) -> EpisodeResult:
+        """One closed-loop episode of `trial` with these physics (`sim.episode.run_episode`;
+        `extra`: its other keyword arguments, e.g. sensors or snapshot_times)."""
+        return run_episode(
+            planner,
+            trial.start,
+            trial.goal,
+            crowd,
+            world=trial.world,
+            predictor=predictor,
+            max_time=trial.spec.max_time,
+            sim_dt=self.sim_dt,
+            actuation_noise=self.actuation_noise,
+            observation_noise=self.observation_noise,
+            history=self.history,
+            seed=seed,
+            **extra,
+        )
 
 
 class ExperimentConfig(BaseModel):

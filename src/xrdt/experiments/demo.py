@@ -24,7 +24,7 @@ from xrdt.planning import PLANNERS, MPPIConfig
 from xrdt.prediction import KalmanPredictor
 from xrdt.prediction.residuals import CalibratedPredictor
 from xrdt.sim.calibration import kalman_residual_covariance
-from xrdt.sim.episode import EpisodeResult, run_episode
+from xrdt.sim.episode import EpisodeResult
 from xrdt.sim.pedestrians import SocialForceCrowd
 from xrdt.sim.scenario import ScenarioSpec, Trial, load_scenario
 from xrdt.viz.episode import plot_episode
@@ -153,18 +153,7 @@ def _episode(
         MPPIConfig(num_samples=samples), world=trial.world, seed=seed, device=device
     )
     predictor = CalibratedPredictor(KalmanPredictor(), kalman_residual_covariance(scenario))
-    result = run_episode(
-        planner,
-        trial.start,
-        trial.goal,
-        SocialForceCrowd(trial.walkers, trial.world),
-        predictor=predictor,
-        max_time=spec.max_time,
-        sim_dt=episode.sim_dt,
-        actuation_noise=episode.actuation_noise,
-        observation_noise=episode.observation_noise,
-        history=episode.history,
-        seed=seed,
-        snapshot_times=(0.0, 3.0, 5.0, 7.0, 10.0) if snapshots else (),
-    )
+    crowd = SocialForceCrowd(trial.walkers, trial.world)
+    snaps = (0.0, 3.0, 5.0, 7.0, 10.0) if snapshots else ()
+    result = episode.run(planner, trial, crowd, predictor, seed, snapshot_times=snaps)
     return result, trial, spec
