@@ -44,9 +44,12 @@ class SessionWindows(Dataset):
         self._offsets: list[int] | None = None
 
     def windows(self, i: int) -> WindowSet:
+        """Session i's windows, normalised when the dataset has a normaliser (the training
+        pipeline's step, `Normaliser.normalise`)."""
         if i not in self._cache:
             session = read_session(self.folder / f"{self.session_ids[i]}.mcap")
-            self._cache[i] = make_windows(synchronise(session), self.obs, self.pred, self.stride)
+            w = make_windows(synchronise(session), self.obs, self.pred, self.stride)
+            self._cache[i] = self.normaliser.normalise(w) if self.normaliser is not None else w
         return self._cache[i]
 
     def _index(self) -> list[int]:
@@ -64,19 +67,14 @@ class SessionWindows(Dataset):
             raise IndexError(f"window {k} out of range (0..{off[-1] - 1})")
         i = bisect_right(off, k) - 1
         w, j = self.windows(i), k - off[i]
-        H, G, target = w.H[j], w.G[j], w.target[j]
-        if self.normaliser is not None:
-            H = self.normaliser.apply("H", H)
-            G = self.normaliser.apply("G", G) * w.G_mask[j][:, None]
-            target = self.normaliser.apply("target", target)
         f = torch.float32
         return {
-            "H": torch.as_tensor(H, dtype=f),
+            "H": torch.as_tensor(w.H[j], dtype=f),
             "P": torch.as_tensor(w.P[j], dtype=f),
             "P_mask": torch.as_tensor(w.P_mask[j]),
             "C": torch.as_tensor(w.C[j]),
-            "G": torch.as_tensor(G, dtype=f),
+            "G": torch.as_tensor(w.G[j], dtype=f),
             "G_mask": torch.as_tensor(w.G_mask[j]),
-            "target": torch.as_tensor(target, dtype=f),
+            "target": torch.as_tensor(w.target[j], dtype=f),
             "session": torch.tensor(i),
         }

@@ -118,6 +118,21 @@ class Normaliser:
     def invert(self, key: str, x: np.ndarray) -> np.ndarray:
         return x * self.std[key] + self.mean[key]
 
+    def normalise(self, w: WindowSet) -> WindowSet:
+        """The windows with H, P, G and the target normalised and absent P / G zeroed: the one
+        normalisation step of training, evaluation and `SessionWindows`."""
+        P = self.apply("P", w.P) * w.P_mask[..., None, None] if "P" in self.mean else w.P
+        return WindowSet(
+            H=self.apply("H", w.H),
+            P=P,
+            P_mask=w.P_mask,
+            C=w.C,
+            G=self.apply("G", w.G) * w.G_mask[..., None],
+            G_mask=w.G_mask,
+            target=self.apply("target", w.target),
+            start=w.start,
+        )
+
     def to_json(self) -> dict[str, dict[str, list[float]]]:
         return {
             "mean": {k: np.asarray(v).tolist() for k, v in self.mean.items()},

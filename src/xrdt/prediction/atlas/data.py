@@ -114,23 +114,23 @@ def session_tensors(
 ) -> WindowTensors:
     """Normalised tensors of one session; codes (F, code_size) are the scene codes of its frames
     (None: the scene stream is empty, C_mask all False)."""
-    w = data.windows
+    w = norm.normalise(data.windows)
     f = torch.float32
     n, T = w.H.shape[:2]
-    P = norm.apply("P", w.P) * w.P_mask[..., None, None]
+    P = w.P
     C_mask = w.C >= 0 if codes is not None else np.zeros_like(w.C, bool)
     C = np.zeros((n, T, code_size), np.float32)
     if codes is not None and C_mask.any():
         C[C_mask] = codes[w.C[C_mask]]
     return WindowTensors(
-        H=torch.as_tensor(norm.apply("H", w.H), dtype=f),
+        H=torch.as_tensor(w.H, dtype=f),
         P=torch.as_tensor(P.reshape(n, T, P.shape[2], -1), dtype=f),
         P_mask=torch.as_tensor(w.P_mask),
         C=torch.as_tensor(C),
         C_mask=torch.as_tensor(C_mask),
-        G=torch.as_tensor(norm.apply("G", w.G) * w.G_mask[..., None], dtype=f),
+        G=torch.as_tensor(w.G, dtype=f),
         G_mask=torch.as_tensor(w.G_mask),
-        target=torch.as_tensor(norm.apply("target", w.target), dtype=f),
+        target=torch.as_tensor(w.target, dtype=f),
     )
 
 
