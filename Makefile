@@ -25,7 +25,7 @@ test: $(STAMP)
 	$(BIN)/ruff format --check src tests benchmarks examples
 	$(BIN)/mypy src
 	# Two workers for the two cores of the CI machine (tests/conftest.py gives each one thread).
-	$(BIN)/python -m pytest -q -n 2
+	$(BIN)/python -m pytest -q -n 2 --dist worksteal
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/planner.py --out $(OUT)/bench

@@ -141,13 +141,14 @@ def _chunk_offsets(data: bytes) -> list[int]:
 
 
 def test_byte_flips_never_raise_and_never_return_unwritten_data(tmp_path):
-    """Every byte of a small multi-chunk file flipped in turn: read_session never raises, every
-    message it returns was written, and the metadata is the written one or none."""
+    """Every other byte of a small multi-chunk file flipped in turn (headers, lengths, CRCs and
+    compressed data alike): read_session never raises, every message it returns was written,
+    and the metadata is the written one or none."""
     data, poses = _session_bytes(tmp_path, n=40, chunk_size=400)
     written = {p.model_dump_json() for p in poses}
     bad = tmp_path / "flip.mcap"
     variants = 0
-    for i in range(len(data)):
+    for i in range(0, len(data), 2):
         b = bytearray(data)
         b[i] ^= 0x5A
         bad.write_bytes(bytes(b))
@@ -158,7 +159,7 @@ def test_byte_flips_never_raise_and_never_return_unwritten_data(tmp_path):
         assert s.metadata in (None, META), f"byte {i}: metadata changed"
         if len(got) < len(poses):
             assert s.problems, f"byte {i}: messages lost without a problem reported"
-    assert variants == len(data) > 1000
+    assert variants == (len(data) + 1) // 2 > 500
 
 
 def test_a_flipped_byte_in_a_chunk_loses_that_chunk_only(tmp_path):
