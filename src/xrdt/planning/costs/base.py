@@ -1,0 +1,131 @@
+"""What every cost term shares: the rollout batch it scores, the term interface, what it is built
+from, and the sum over terms with its per-term breakdown."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import torch
+
+from xrdt.geometry import SDFGrid
+from xrdt.planning.config import CostWeights
+from xrdt.planning.risk import RiskResult
+
+
+@dataclass
+class RolloutBatch:
+    """What cost terms see.
+
+    states:   (K, T+1, 3) states; index 0 is the state before the first control.
+    controls: (K, T, 2) applied controls (after limits).
+    previous: (2,) or (K, 2) control applied just before controls[:, 0].
+    goal:     (3,) goal [x, y, yaw]; yaw is NaN when the goal has none.
+    ped_mean: (H, T, 2) predicted positions at the T steps, ped_cov: (H, T, 2, 2) or None.
+    """
+
+    states: torch.Tensor
+    controls: torch.Tensor
+    previous: torch.Tensor
+    goal: torch.Tensor
+    ped_mean: torch.Tensor
+    ped_cov: torch.Tensor | None
+    dt: float
+    has_goal_yaw: bool = False
+
+    @property
+    def positions(self) -> torch.Tensor:
+        """(K, T, 2) positions after each control."""
+        return self.states[:, 1:, :2]
+
+    # Quantities several terms need are computed once per batch.
+    @cached_property
+    def to_goal(self) -> torch.Tensor:
+        """(K, T, 2) vector from each position to the goal."""
+        return self.goal[:2] - self.positions
+
+    @cached_property
+    def goal_distance(self) -> torch.Tensor:
+        """(K, T) distance to the goal, m."""
+        v = self.to_goal
+        return torch.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1])
+
+    @cached_property
+    def ped_distance(self) -> torch.Tensor:
+        """(K, T, H) centre distance to each person's predicted mean, m."""
+        pos = self.positions
+        mx = self.ped_mean[..., 0].transpose(0, 1)[None]  # (1, T, H)
+        my = self.ped_mean[..., 1].transpose(0, 1)[None]
+        dx = pos[..., 0:1] - mx
+        dy = pos[..., 1:2] - my
+        return torch.sqrt(dx * dx + dy * dy)
+
+
+@dataclass
+class TermCost:
+    """What one term costs a batch: stage (K, T) and terminal (K,) parts (None: none), and for
+    the chance constraint the risk evaluation behind its stage cost."""
+
+    stage: torch.Tensor | None
+    terminal: torch.Tensor | None
+    risk: RiskResult | None = None
+
+
+class CostTerm:
+    """A weighted cost term, registered by `name`. Subclasses implement `stage` and/or
+    `terminal`; `evaluate` returns both (and anything else a term measures)."""
+
+    name: str = "term"
+
+    def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
+        return None
+
+    def terminal(self, batch: RolloutBatch) -> torch.Tensor | None:
+        return None
+
+    def evaluate(self, batch: RolloutBatch) -> TermCost:
+        return TermCost(self.stage(batch), self.terminal(batch))
+
+
+@dataclass(frozen=True)
+class CostContext:
+    """What a cost term is built from: the weights, the static world's SDF (None: no
+    obstacles) and the robot's radius and the robot + human collision radius (m)."""
+
+    weights: CostWeights
+    sdf: SDFGrid | None
+    robot_radius: float
+    safety_radius: float
+
+
+@dataclass
+class CostBreakdown:
+    """Costs of a batch: total (K,), per term name (K,) (stage summed over steps + terminal),
+    and the chance constraint's risk evaluation and stage cost (K, T) when it ran."""
+
+    total: torch.Tensor
+    terms: dict[str, torch.Tensor]
+    risk: RiskResult | None = None
+    chance_stage: torch.Tensor | None = None
+
+
+def total_cost(terms: list[CostTerm], batch: RolloutBatch) -> CostBreakdown:
+    """Every term's cost of the batch and their sum."""
+    K = batch.states.shape[0]
+    total = torch.zeros(K, dtype=batch.states.dtype, device=batch.states.device)
+    per: dict[str, torch.Tensor] = {}
+    out = CostBreakdown(total, per)
+    for term in terms:
+        c = term.evaluate(batch)
+        part: torch.Tensor | None = None
+        if c.stage is not None:
+            part = c.stage.sum(-1)
+        if c.terminal is not None:
+            part = c.terminal if part is None else part + c.terminal
+        if part is not None:
+            per[term.name] = per[term.name] + part if term.name in per else part
+            total = total + part
+        if c.risk is not None:
+            out.risk, out.chance_stage = c.risk, c.stage
+    out.total = total
+    return out

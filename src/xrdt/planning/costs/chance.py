@@ -1,0 +1,77 @@
+"""The chance constraint as a cost (HA-MPPI hard penalty, DRA-MPPI soft + hard)."""
+
+from __future__ import annotations
+
+import torch
+
+from xrdt.planning.costs.base import CostTerm, RolloutBatch, TermCost
+from xrdt.planning.risk import RiskEvaluator, RiskResult
+
+
+class ChanceConstraintCost(CostTerm):
+    """The chance constraint as a cost.
+
+    mode "hard" (HA-MPPI, Algorithm 1): J_penalty for every (step, person) with P_safety < 1 − σ.
+    mode "soft+hard" (DRA-MPPI): ω_soft · P̂_joint + ω_hard · 1[P̂_joint > σ] per step.
+    `evaluate` returns the risk evaluation with the stage cost.
+    """
+
+    name = "chance"
+
+    def __init__(
+        self,
+        evaluator: RiskEvaluator,
+        safety_radius: float,
+        sigma: float,
+        mode: str = "hard",
+        penalty: float = 1000.0,
+        soft_weight: float = 100.0,
+        hard_weight: float = 1000.0,
+        steps: int | None = None,
+    ) -> None:
+        if mode not in ("hard", "soft+hard"):
+            raise ValueError(f"mode must be 'hard' or 'soft+hard', got {mode!r}")
+        self.evaluator, self.safety_radius, self.sigma, self.mode = (
+            evaluator,
+            safety_radius,
+            sigma,
+            mode,
+        )
+        self.penalty, self.soft_weight, self.hard_weight = penalty, soft_weight, hard_weight
+        self.steps = steps  # enforce over the first `steps` steps only (None: all)
+
+    def violations(self, result: RiskResult) -> torch.Tensor:
+        """(K, T) count of violated constraints per step under this term's mode."""
+        if self.mode == "hard":
+            return result.violation.sum(-1)
+        assert result.joint is not None
+        return (result.joint > self.sigma).to(torch.int64)
+
+    def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
+        return self.evaluate(batch).stage
+
+    def evaluate(self, batch: RolloutBatch) -> TermCost:
+        if batch.ped_mean.shape[0] == 0:
+            return TermCost(None, None)
+        T = batch.positions.shape[1]
+        M = T if self.steps is None else min(T, self.steps)
+        res = self.evaluator.evaluate(
+            batch.positions[:, :M],
+            batch.ped_mean[:, :M],
+            None if batch.ped_cov is None else batch.ped_cov[:, :M],
+            self.safety_radius,
+            self.sigma,
+            need_probability=self.mode != "hard",
+            distance=batch.ped_distance[:, :M],
+        )
+        if self.mode == "hard":
+            stage = self.penalty * res.violation.sum(-1).to(batch.states.dtype)
+        else:
+            assert res.joint is not None
+            joint = res.joint
+            stage = self.soft_weight * joint + self.hard_weight * (joint > self.sigma).to(
+                joint.dtype
+            )
+        if M < T:
+            stage = torch.cat((stage, stage.new_zeros(stage.shape[0], T - M)), dim=1)
+        return TermCost(stage, None, res)
