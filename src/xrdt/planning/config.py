@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 
 class CostWeights(BaseModel):
-    """Weights of the cost terms (planning/costs.py). Units: cost per metre, per step, etc.
+    """Weights of the cost terms (planning/costs/). Units: cost per metre, per step, etc.
 
     With λ = 1 the weights set how sharply MPPI prefers better samples; these values keep
     differences between typical samples in the 1–100 range.
