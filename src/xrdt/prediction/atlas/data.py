@@ -30,18 +30,11 @@ from xrdt.prediction.atlas.model import INPUTS, ATLASBatch, SceneAutoencoder
 
 
 @dataclass
-class WindowTensors:
-    H: Tensor
-    P: Tensor
-    P_mask: Tensor
-    C: Tensor
-    C_mask: Tensor
-    G: Tensor
-    G_mask: Tensor
-    target: Tensor
+class WindowTensors(ATLASBatch):
+    """The model inputs of a split (ATLASBatch's fields) and their normalised targets
+    (W, T_pred, 3)."""
 
-    def __len__(self) -> int:
-        return int(self.H.shape[0])
+    target: Tensor
 
     def batch(
         self, idx: Tensor | slice, device: str | torch.device = "cpu"

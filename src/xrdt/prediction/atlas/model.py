@@ -31,8 +31,8 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Literal
+from dataclasses import dataclass, fields
+from typing import Literal, Self
 
 import torch
 import torch.nn.functional as F
@@ -130,8 +130,9 @@ class ATLASBatch:
     def __len__(self) -> int:
         return int(self.H.shape[0])
 
-    def to(self, device: str | torch.device) -> ATLASBatch:
-        return ATLASBatch(*(getattr(self, k).to(device) for k in INPUTS))
+    def to(self, device: str | torch.device) -> Self:
+        """The same batch (and any fields a subclass adds) on `device`."""
+        return type(self)(**{f.name: getattr(self, f.name).to(device) for f in fields(self)})
 
     @classmethod
     def of(cls, b: ATLASBatch | Mapping[str, Tensor]) -> ATLASBatch:
