@@ -112,35 +112,6 @@ def test_splits_are_disjoint_and_deterministic(tmp_path):
         split_sessions(["a", "a"])
 
 
-def test_lazy_dataset_with_dataloader(tmp_path):
-    from torch.utils.data import DataLoader
-
-    from xrdt.data.dataset import SessionWindows
-
-    _session(tmp_path)  # writes tmp_path / "s.mcap"
-    (tmp_path / "s.mcap").rename(tmp_path / "a.mcap")
-    ds = SessionWindows(tmp_path, ["a"], obs=10, pred=20, stride=5)
-    assert ds._cache == {}  # nothing read yet
-    assert len(ds) == 4
-    batch = next(iter(DataLoader(ds, batch_size=3)))
-    assert batch["H"].shape == (3, 10, 3) and batch["target"].shape == (3, 20, 3)
-    assert batch["P"].shape == (3, 10, 8, 17, 2)
-    # With a normaliser, items are normalised exactly as the training tensors (P included).
-    from xrdt.data.windows import Normaliser
-
-    raw = ds.windows(0)
-    norm = Normaliser.fit(raw)
-    item = SessionWindows(tmp_path, ["a"], obs=10, pred=20, stride=5, normaliser=norm)[1]
-    want = norm.normalise(raw)
-    for key in ("H", "P", "G", "target"):
-        np.testing.assert_allclose(item[key].numpy(), getattr(want, key)[1], rtol=1e-5, atol=1e-6)
-    assert not np.allclose(item["P"].numpy(), raw.P[1])  # P is normalised now
-    with pytest.raises(FileNotFoundError, match="sessions not found"):
-        SessionWindows(tmp_path, ["nope"])
-    with pytest.raises(IndexError):
-        ds[4]
-
-
 def test_clock_offset_correction_aligns_streams(tmp_path):
     # The eye tracker's clock runs 0.5 s behind the headset's: corrected, gaze samples land on
     # the grid again.

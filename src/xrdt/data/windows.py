@@ -26,6 +26,10 @@ from xrdt.data.sync import SyncedSession
 
 @dataclass
 class WindowSet:
+    """Raw windows (W of them; shapes in the module docstring): the windowing output of the data
+    layer, before normalisation and scene encoding (`prediction.atlas.data.WindowTensors` is the
+    model-ready form)."""
+
     H: np.ndarray
     P: np.ndarray
     P_mask: np.ndarray
@@ -120,7 +124,7 @@ class Normaliser:
 
     def normalise(self, w: WindowSet) -> WindowSet:
         """The windows with H, P, G and the target normalised and absent P / G zeroed: the one
-        normalisation step of training, evaluation and `SessionWindows`."""
+        normalisation step of training and evaluation (`WindowTensors.from_windows`)."""
         P = self.apply("P", w.P) * w.P_mask[..., None, None] if "P" in self.mean else w.P
         return WindowSet(
             H=self.apply("H", w.H),

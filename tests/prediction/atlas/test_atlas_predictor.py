@@ -18,7 +18,7 @@ def test_predictor_reproduces_the_model_on_a_recorded_window(trained, sessions):
     from xrdt.data.splits import read_manifest
     from xrdt.data.sync import synchronise
     from xrdt.data.windows import make_windows
-    from xrdt.prediction.atlas.data import SessionData, scene_codes, session_tensors
+    from xrdt.prediction.atlas.data import WindowTensors, scene_codes
     from xrdt.prediction.atlas.evaluate import predict
     from xrdt.prediction.atlas.predictor import ATLASPredictor, EgoObservation
     from xrdt.prediction.atlas.run import load_run
@@ -29,8 +29,7 @@ def test_predictor_reproduces_the_model_on_a_recorded_window(trained, sessions):
     ss = synchronise(s)
     w = make_windows(ss, 20, 40, 10, 8)
     frames = np.stack([f.data for f in s.frames[ss.frame_topic]])
-    data = SessionData(sid, w, frames)
-    wt = session_tensors(data, run.normaliser, scene_codes(run.autoencoder, frames), 32)
+    wt = WindowTensors.from_windows(w, run.normaliser, scene_codes(run.autoencoder, frames), 32)
     ref = predict(run.model, wt, run.normaliser)  # (W, 40, 3) in the last pose's frame
     kp_msgs = s.messages[ss.keypoint_topic]
     pred = ATLASPredictor(run)

@@ -1,10 +1,13 @@
 """ATLAS inputs as tensors: from folders of MCAP sessions (all four streams) or from ETH/UCY
 (ego-motion and neighbours only).
 
-`WindowTensors` holds one split, normalised, ready for batching:
-H (W, T_obs, 3), P (W, T_obs, M, F_p), P_mask (W, T_obs, M), C (W, T_obs, F_c), C_mask (W, T_obs),
-G (W, T_obs, 2), G_mask (W, T_obs), target (W, T_pred, 3) — (x, y, θ) relative to the last
-observed pose, in its heading frame.
+Two stages, one container each: `xrdt.data.windows.WindowSet` is the raw windowing output (numpy,
+scene frames as indices; the data layer, which must not import the model), and `WindowTensors` is
+the one model-ready container — normalised, scene codes in place — for training, evaluation and
+a PyTorch `DataLoader` (it is a `Dataset`; `collate` stacks its items into an `ATLASBatch` and
+targets). Fields: H (W, T_obs, 3), P (W, T_obs, M, F_p), P_mask (W, T_obs, M), C (W, T_obs, F_c),
+C_mask (W, T_obs), G (W, T_obs, 2), G_mask (W, T_obs), target (W, T_pred, 3) — (x, y, θ) relative
+to the last observed pose, in its heading frame.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 from torch import Tensor
+from torch.utils.data import Dataset
 
 from xrdt.data.features import targets, to_heading_frame, to_world
 from xrdt.data.recording import read_session
@@ -30,11 +34,47 @@ from xrdt.prediction.atlas.model import INPUTS, ATLASBatch, SceneAutoencoder
 
 
 @dataclass
-class WindowTensors(ATLASBatch):
+class WindowTensors(ATLASBatch, Dataset[tuple[ATLASBatch, Tensor]]):
     """The model inputs of a split (ATLASBatch's fields) and their normalised targets
-    (W, T_pred, 3)."""
+    (W, T_pred, 3). Item k is (inputs of window k without the batch axis, its target)."""
 
     target: Tensor
+
+    @classmethod
+    def from_windows(
+        cls, w: WindowSet, norm: Normaliser, codes: np.ndarray | None = None, code_size: int = 0
+    ) -> WindowTensors:
+        """Normalised tensors of raw windows; codes (F, code_size) are the scene codes of the
+        frames that `w.C` indexes (None: no scene stream, C_mask all False)."""
+        w = norm.normalise(w)
+        f = torch.float32
+        n, T = w.H.shape[:2]
+        C_mask = w.C >= 0 if codes is not None else np.zeros_like(w.C, bool)
+        C = np.zeros((n, T, code_size), np.float32)
+        if codes is not None and C_mask.any():
+            C[C_mask] = codes[w.C[C_mask]]
+        return cls(
+            H=torch.as_tensor(w.H, dtype=f),
+            P=torch.as_tensor(w.P.reshape(n, T, w.P.shape[2], -1), dtype=f),
+            P_mask=torch.as_tensor(w.P_mask),
+            C=torch.as_tensor(C),
+            C_mask=torch.as_tensor(C_mask),
+            G=torch.as_tensor(w.G, dtype=f),
+            G_mask=torch.as_tensor(w.G_mask),
+            target=torch.as_tensor(w.target, dtype=f),
+        )
+
+    def __getitem__(self, k: int) -> tuple[ATLASBatch, Tensor]:
+        if not -len(self) <= k < len(self):
+            raise IndexError(f"window {k} out of range (0..{len(self) - 1})")
+        return ATLASBatch(*(getattr(self, f)[k] for f in INPUTS)), self.target[k]
+
+    @staticmethod
+    def collate(items: list[tuple[ATLASBatch, Tensor]]) -> tuple[ATLASBatch, Tensor]:
+        """`DataLoader(windows, collate_fn=WindowTensors.collate)`: items → (ATLASBatch, targets
+        (B, T_pred, 3))."""
+        inputs = ATLASBatch(*(torch.stack([getattr(b, f) for b, _ in items]) for f in INPUTS))
+        return inputs, torch.stack([t for _, t in items])
 
     def batch(
         self, idx: Tensor | slice, device: str | torch.device = "cpu"
@@ -100,31 +140,6 @@ def fit_normaliser(sessions: list[SessionData]) -> Normaliser:
         raise ValueError("no training windows: sessions are shorter than T_obs + T_pred")
     merged = WindowSet(*[np.concatenate([getattr(w, f.name) for w in ws]) for f in fields(ws[0])])
     return Normaliser.fit(merged)
-
-
-def session_tensors(
-    data: SessionData, norm: Normaliser, codes: np.ndarray | None, code_size: int
-) -> WindowTensors:
-    """Normalised tensors of one session; codes (F, code_size) are the scene codes of its frames
-    (None: the scene stream is empty, C_mask all False)."""
-    w = norm.normalise(data.windows)
-    f = torch.float32
-    n, T = w.H.shape[:2]
-    P = w.P
-    C_mask = w.C >= 0 if codes is not None else np.zeros_like(w.C, bool)
-    C = np.zeros((n, T, code_size), np.float32)
-    if codes is not None and C_mask.any():
-        C[C_mask] = codes[w.C[C_mask]]
-    return WindowTensors(
-        H=torch.as_tensor(w.H, dtype=f),
-        P=torch.as_tensor(P.reshape(n, T, P.shape[2], -1), dtype=f),
-        P_mask=torch.as_tensor(w.P_mask),
-        C=torch.as_tensor(C),
-        C_mask=torch.as_tensor(C_mask),
-        G=torch.as_tensor(w.G, dtype=f),
-        G_mask=torch.as_tensor(w.G_mask),
-        target=torch.as_tensor(w.target, dtype=f),
-    )
 
 
 # ---------------------------------------------------------------------------------- ETH/UCY
@@ -261,6 +276,30 @@ def scene_codes(ae: SceneAutoencoder, frames: np.ndarray, batch: int = 512) -> n
     return torch.cat(out).numpy()
 
 
+def split_tensors(
+    sessions: list[SessionData],
+    norm: Normaliser,
+    autoencoder: SceneAutoencoder | None,
+    code_size: int,
+    name: str = "the split",
+) -> WindowTensors:
+    """The model-ready windows of a list of sessions (scene codes from `autoencoder`, or no
+    scene stream without one); an error naming `name` when none has a complete window."""
+    parts = [
+        WindowTensors.from_windows(
+            s.windows,
+            norm,
+            scene_codes(autoencoder, s.frames) if autoencoder is not None else None,
+            code_size,
+        )
+        for s in sessions
+        if len(s.windows)
+    ]
+    if not parts:
+        raise ValueError(f"{name} has no complete window")
+    return WindowTensors.concat(parts)
+
+
 def prepare_sessions(
     folder: str | Path,
     cfg: TrainConfig,
@@ -294,21 +333,10 @@ def prepare_sessions(
             loaded["train"], cfg.autoencoder, m.scene_features, cfg.seed
         )
         log(f"scene autoencoder: loss {ae_losses[0]:.3f} → {ae_losses[-1]:.3f}")
-    tensors = {}
-    for k, sessions in loaded.items():
-        parts = [
-            session_tensors(
-                s,
-                norm,
-                scene_codes(autoencoder, s.frames) if autoencoder is not None else None,
-                m.scene_features,
-            )
-            for s in sessions
-            if len(s.windows)
-        ]
-        if not parts:
-            raise ValueError(f"the {k} split has no complete window")
-        tensors[k] = WindowTensors.concat(parts)
+    tensors = {
+        k: split_tensors(sessions, norm, autoencoder, m.scene_features, f"the {k} split")
+        for k, sessions in loaded.items()
+    }
     info = {
         "data": "sessions",
         "folder": str(folder),
@@ -379,5 +407,4 @@ def ethucy_split(
     ws = ethucy_windows(w.obs, w.future, w.neighbours, cfg.max_people)
     if norm is None:
         return w, ws, None
-    empty = np.zeros((0, 1, 1), np.uint8)
-    return w, ws, session_tensors(SessionData(split, ws, empty), norm, None, m.scene_features)
+    return w, ws, WindowTensors.from_windows(ws, norm, None, m.scene_features)

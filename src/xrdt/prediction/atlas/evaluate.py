@@ -16,8 +16,7 @@ from xrdt.prediction.atlas.data import (
     data_kind,
     ethucy_split,
     load_sessions,
-    scene_codes,
-    session_tensors,
+    split_tensors,
 )
 from xrdt.prediction.atlas.model import ATLAS, ATLASBatch, quantize_int8
 from xrdt.prediction.atlas.run import load_run
@@ -122,19 +121,13 @@ def evaluate_run(
             stride=cfg.eval_stride,
             max_people=cfg.max_people,
         )
-        parts = [
-            session_tensors(
-                s,
-                r.normaliser,
-                scene_codes(r.autoencoder, s.frames) if r.autoencoder is not None else None,
-                cfg.model.scene_features,
-            )
-            for s in sessions
-            if len(s.windows)
-        ]
-        if not parts:
-            raise ValueError(f"the {split} split of {folder} has no complete window")
-        windows = WindowTensors.concat(parts)
+        windows = split_tensors(
+            sessions,
+            r.normaliser,
+            r.autoencoder,
+            cfg.model.scene_features,
+            f"the {split} split of {folder}",
+        )
     model = quantize_int8(r.model) if int8 else r.model
     pred = predict(model, windows, r.normaliser, cfg.eval_batch_size)
     return {**summary(errors(pred, windows, r.normaliser), cfg.model.dt), "data": str(folder)}
