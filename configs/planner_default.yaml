@@ -18,27 +18,33 @@ planner:
   robot_radius: 0.5
   human_radius: 0.3
   sdf_resolution: 0.02
-  weights:
-    goal: 1.0
-    goal_terminal: 10.0
-    goal_yaw_terminal: 20.0
-    effort_v: 0.0
-    effort_omega: 0.05
-    smoothness: 0.5
-    speed: 0.0
-    preferred_speed: 1.0
-    heading: 0.2
-    obstacle: 50.0
-    obstacle_margin: 0.3
-    pedestrian: 50.0
-    pedestrian_margin: 0.3
-    collision: 1000.0
   costs:
   - goal
   - control
   - preference
   - pedestrian
   - obstacle
+  cost_params:
+    goal:
+      weight: 1.0
+      terminal_weight: 10.0
+      yaw_weight: 20.0
+    control:
+      effort_v: 0.0
+      effort_omega: 0.05
+      smoothness: 0.5
+    preference:
+      speed: 0.0
+      preferred_speed: 1.0
+      heading: 0.2
+    pedestrian:
+      weight: 50.0
+      margin: 0.3
+      collision: 1000.0
+    obstacle:
+      weight: 50.0
+      margin: 0.3
+      collision: 1000.0
   risk:
     evaluator: analytic
     sigma: 0.05

@@ -39,6 +39,10 @@ class Registry(Generic[T]):
         self._entries[name] = Entry(name, value, help)
         return value
 
+    def unregister(self, name: str) -> None:
+        """Remove `name` (KeyError when it is not registered)."""
+        del self._entries[name]
+
     def get(self, name: str) -> T:
         """The value of `name`; ValueError naming the choices when it is unknown."""
         if name not in self._entries:

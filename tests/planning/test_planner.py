@@ -140,7 +140,7 @@ def test_goal_yaw_is_honoured():
         ({"temperature": float("inf")}, "temperature"),
         ({"robot_radius": float("nan")}, "robot_radius"),
         ({"risk": {"penalty": float("inf")}}, "risk.penalty"),
-        ({"weights": {"collision": float("nan")}}, "weights.collision"),
+        ({"cost_params": {"obstacle": {"collision": float("nan")}}}, "obstacle.collision"),
         ({"dt": 0.1 + 1j}, "dt"),
     ],
 )
@@ -250,8 +250,10 @@ def test_config_files(tmp_path: Path):
     cfg = MPPIConfig.from_file(toml)
     assert cfg.num_samples == 256 and cfg.risk.sigma == 0.1 and cfg.horizon == 40
     yml = tmp_path / "p.yaml"
-    yml.write_text("horizon: 30\nweights:\n  goal: 2.0\n")
-    assert MPPIConfig.from_file(yml).weights.goal == 2.0
+    yml.write_text("horizon: 30\ncost_params:\n  goal: {weight: 2.0}\n")
+    cfg = MPPIConfig.from_file(yml)
+    assert cfg.cost_params["goal"].weight == 2.0 and cfg.cost_params["goal"].terminal_weight == 10
+    assert cfg.cost_params["obstacle"].margin == 0.3  # terms not given keep their defaults
     bad = tmp_path / "bad.toml"
     bad.write_text("num_sampels = 3\n")
     with pytest.raises(ValueError, match="num_sampels"):
@@ -318,3 +320,62 @@ def test_cost_terms_are_chosen_by_name():
     assert set(plan.info["cost_terms"]) == {"goal", "control"}
     with pytest.raises(ValueError, match="unknown cost term 'comfort'"):
         VanillaMPPI(SMALL.model_copy(update={"costs": ["goal", "comfort"]}))
+
+
+def test_each_cost_term_declares_and_validates_its_own_parameters(tmp_path: Path):
+    cfg = MPPIConfig()
+    assert set(cfg.cost_params) == {"goal", "control", "preference", "pedestrian", "obstacle"}
+    with pytest.raises(ValueError, match="weight"):
+        cfg.cost_params["goal"].weight = -1.0  # validated on assignment
+    with pytest.raises(ValueError, match="unknown cost term 'comfort'"):
+        MPPIConfig(cost_params={"comfort": {"weight": 1.0}})
+    with pytest.raises(ValueError, match="unknown cost term 'comfort'"):
+        MPPIConfig(costs=["goal", "comfort"])
+    f = tmp_path / "p.yaml"
+    f.write_text("planner:\n  cost_params:\n    pedestrian: {margin: -0.1, weigth: 3}\n")
+    with pytest.raises(ValueError, match=r"pedestrian\.margin.*pedestrian\.weigth"):
+        MPPIConfig.from_file(f)
+    # A term's parameters change what it costs: a wider pedestrian margin costs more.
+    enc = oncoming_encounter(horizon=20)
+    wide = SMALL.model_copy(deep=True)
+    wide.cost_params["pedestrian"].margin = 1.5
+    a = VanillaMPPI(SMALL, world=enc.world, seed=0).step(enc.state, enc.goal, enc.prediction)
+    b = VanillaMPPI(wide, world=enc.world, seed=0).step(enc.state, enc.goal, enc.prediction)
+    assert (
+        b.info["cost_terms"]["pedestrian"]["weighted"]
+        > a.info["cost_terms"]["pedestrian"]["weighted"]
+    )
+    # The config round-trips through a dict (as the YAML files do).
+    again = MPPIConfig.model_validate(wide.model_dump())
+    assert again.cost_params["pedestrian"].margin == 1.5
+
+
+def test_a_new_cost_term_is_one_class_plus_one_registry_line():
+    from pydantic import Field
+
+    from xrdt.planning.costs import COST_TERMS, CostTerm, RolloutBatch, TermParams
+
+    class ComfortParams(TermParams):
+        weight: float = Field(3.0, ge=0)
+
+    class ComfortCost(CostTerm):
+        name = "comfort_test"
+        Params = ComfortParams
+
+        def __init__(self, params, ctx):
+            self.p = params
+
+        def stage(self, batch: RolloutBatch) -> torch.Tensor:
+            return self.p.weight * batch.controls[..., 1] ** 2
+
+    COST_TERMS.register("comfort_test", ComfortCost, "yaw-rate comfort (test)")
+    try:
+        cfg = SMALL.model_copy(update={"costs": ["goal", "comfort_test"]})
+        cfg = MPPIConfig.model_validate(
+            {**cfg.model_dump(), "cost_params": {"comfort_test": {"weight": 5.0}}}
+        )
+        assert cfg.cost_params["comfort_test"].weight == 5.0
+        plan = VanillaMPPI(cfg, seed=0).step(np.zeros(3), [5.0, 0.0])
+        assert set(plan.info["cost_terms"]) == {"goal", "comfort_test"}
+    finally:
+        COST_TERMS.unregister("comfort_test")

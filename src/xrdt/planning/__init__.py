@@ -1,6 +1,6 @@
 """Motion planning: the MPPI core, cost terms, chance-constraint risk evaluators and planners."""
 
-from xrdt.planning.config import CostWeights, MPPIConfig, RiskConfig
+from xrdt.planning.config import MPPIConfig, RiskConfig
 from xrdt.planning.mppi import MPPIPlanner, SavitzkyGolay, importance_weights
 from xrdt.planning.planners import DRAMPPI, HAMPPI, PLANNERS, VanillaMPPI
 from xrdt.planning.risk import (
@@ -16,7 +16,6 @@ __all__ = [
     "HAMPPI",
     "PLANNERS",
     "AnalyticRisk",
-    "CostWeights",
     "DensityMCRisk",
     "MPPIConfig",
     "MPPIPlanner",

@@ -8,40 +8,28 @@ does not (shared/PAPER.md, "HA-MPPI"): K = 1024, N = 40, dt = 0.1 s, λ = 1, Σ_
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    field_validator,
+    model_validator,
+)
 
 
-class CostWeights(BaseModel):
-    """Weights of the cost terms (planning/costs/). Units: cost per metre, per step, etc.
+def _cost_params(v: Any) -> dict[str, Any]:
+    from xrdt.planning.costs.registry import term_params
 
-    With λ = 1 the weights set how sharply MPPI prefers better samples; these values keep
-    differences between typical samples in the 1–100 range.
-    """
+    return term_params(v)
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
-    goal: float = Field(1.0, ge=0, description="stage cost per metre to the goal, per step")
-    goal_terminal: float = Field(10.0, ge=0, description="terminal cost per metre to the goal")
-    goal_yaw_terminal: float = Field(
-        20.0,
-        ge=0,
-        description="terminal cost × (1 − cos Δyaw) when the goal has a yaw (a (3,) goal)",
-    )
-    effort_v: float = Field(0.0, ge=0, description="stage cost per (m/s)² of forward speed")
-    effort_omega: float = Field(0.05, ge=0, description="stage cost per (rad/s)² of yaw rate")
-    smoothness: float = Field(0.5, ge=0, description="stage cost per squared control change")
-    speed: float = Field(0.0, ge=0, description="stage cost per (m/s)² below the preferred speed")
-    preferred_speed: float = Field(1.0, ge=0, description="preferred speed, m/s")
-    heading: float = Field(0.2, ge=0, description="stage cost × (1 − cos) of heading to goal")
-    obstacle: float = Field(50.0, ge=0, description="cost per m² inside the obstacle margin")
-    obstacle_margin: float = Field(
-        0.3, ge=0, description="clearance below which obstacle cost starts, m"
-    )
-    pedestrian: float = Field(50.0, ge=0, description="cost per m² inside the pedestrian margin")
-    pedestrian_margin: float = Field(0.3, ge=0, description="mean-prediction clearance margin, m")
-    collision: float = Field(1000.0, ge=0, description="cost per step in contact (static or mean)")
+# Term name → that term's parameters (its own pydantic model, `CostTerm.Params`), every
+# registered term present: given values update the defaults, and a new term's parameters need no
+# edit here (Nav2's MPPI controller reads each critic's parameters from its own namespace).
+CostParams = Annotated[dict[str, Any], BeforeValidator(_cost_params)]
 
 
 class RiskConfig(BaseModel):
@@ -117,15 +105,26 @@ class MPPIConfig(BaseModel):
     robot_radius: float = Field(0.5, gt=0, description="robot footprint radius, m (Husky)")
     human_radius: float = Field(0.3, gt=0, description="human body radius, m")
     sdf_resolution: float = Field(0.02, gt=0, description="grid resolution of the static SDF, m")
-    weights: CostWeights = Field(default_factory=CostWeights)
     costs: list[str] = Field(
         default_factory=lambda: ["goal", "control", "preference", "pedestrian", "obstacle"],
         min_length=1,
         description="cost terms by name (planning.costs.COST_TERMS), summed in this order; the "
         "chance constraint is added by HA-MPPI and DRA-MPPI",
     )
+    cost_params: CostParams = Field(
+        default_factory=lambda: _cost_params(None),
+        description="each cost term's parameters under its name (e.g. goal: {weight: 1.0}); "
+        "unspecified ones keep their defaults",
+    )
     risk: RiskConfig = Field(default_factory=RiskConfig)
     dtype: Literal["float32", "float64"] = "float32"
+
+    @field_validator("costs")
+    @classmethod
+    def _known_costs(cls, v: list[str]) -> list[str]:
+        from xrdt.planning.costs.registry import COST_TERMS
+
+        return [COST_TERMS.check(n) for n in v]
 
     @field_validator("noise_std")
     @classmethod

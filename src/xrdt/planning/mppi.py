@@ -21,7 +21,6 @@ from scipy.signal import savgol_coeffs
 from xrdt.geometry import SDFGrid, World
 from xrdt.planning.config import MPPIConfig
 from xrdt.planning.costs import (
-    COST_TERMS,
     ChanceConstraintCost,
     CostTerm,
     RolloutBatch,
@@ -147,11 +146,11 @@ class MPPIPlanner:
             else None
         )
         self.terms: list[CostTerm] = default_cost_terms(
-            cfg.weights,
+            cfg.cost_params,
             sdf=self.sdf,
             robot_radius=self.robot.radius,
             safety_radius=self.robot.radius + cfg.human_radius,
-            names=[COST_TERMS.check(n) for n in cfg.costs],
+            names=cfg.costs,
         )
         self.chance: ChanceConstraintCost | None = None
         if chance is not None:

@@ -30,7 +30,8 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 
 from xrdt.geometry import World, polygon_sdf
-from xrdt.planning.config import CostWeights
+from xrdt.planning.costs.control import ControlParams
+from xrdt.planning.costs.goal import GoalParams
 from xrdt.robot import HUSKY, Unicycle
 from xrdt.types import Plan, Prediction, as_tensor
 
@@ -57,7 +58,10 @@ class SHMPCConfig(BaseModel):
         description="clearance kept from static obstacles beyond the footprint, m (covers the arc "
         "between stage ends and actuation noise)",
     )
-    weights: CostWeights = Field(default_factory=CostWeights)
+    # The objective is the CasADi transcription of MPPI's goal and control terms, with the same
+    # parameters (the chance constraint and clearances are constraints here, not costs).
+    goal: GoalParams = Field(default_factory=GoalParams)
+    control: ControlParams = Field(default_factory=ControlParams)
 
     @property
     def stages(self) -> int:
@@ -107,7 +111,7 @@ class SHMPC:
         lim = self.robot.limits
         K, H, P = cfg.stages, cfg.max_people, cfg.max_polygons
         h = cfg.dt * cfg.stage_stride
-        w = cfg.weights
+        wg, wc = cfg.goal, cfg.control
         X = ca.SX.sym("X", 3, K + 1)
         U = ca.SX.sym("U", 2, K)
         x0 = ca.SX.sym("x0", 3)
@@ -151,12 +155,12 @@ class SHMPC:
                 ubg.append(ca.inf)
             dist = ca.sqrt(ca.sumsqr(p - goal) + 1e-4)
             cost += step_scale * (
-                w.goal * dist
-                + w.effort_v * v**2
-                + w.effort_omega * om**2
-                + w.smoothness * ca.sumsqr(du) / step_scale
+                wg.weight * dist
+                + wc.effort_v * v**2
+                + wc.effort_omega * om**2
+                + wc.smoothness * ca.sumsqr(du) / step_scale
             )
-        cost += w.goal_terminal * ca.sqrt(ca.sumsqr(X[:2, K] - goal) + 1e-4)
+        cost += wg.terminal_weight * ca.sqrt(ca.sumsqr(X[:2, K] - goal) + 1e-4)
         z = ca.vertcat(ca.reshape(X, -1, 1), ca.reshape(U, -1, 1))
         par = ca.vertcat(
             x0, u_prev, goal, ca.reshape(a_ped, -1, 1), b_ped, ca.reshape(a_st, -1, 1), b_st

@@ -12,6 +12,7 @@ from xrdt.planning.costs.base import (
     CostTerm,
     RolloutBatch,
     TermCost,
+    TermParams,
     total_cost,
 )
 from xrdt.planning.costs.chance import ChanceConstraintCost
@@ -20,7 +21,7 @@ from xrdt.planning.costs.goal import GoalCost
 from xrdt.planning.costs.obstacle import StaticObstacleCost
 from xrdt.planning.costs.pedestrian import PedestrianProximityCost
 from xrdt.planning.costs.preference import PreferenceCost
-from xrdt.planning.costs.registry import COST_TERMS, default_cost_terms
+from xrdt.planning.costs.registry import COST_TERMS, default_cost_terms, term_params
 
 __all__ = [
     "COST_TERMS",
@@ -35,6 +36,8 @@ __all__ = [
     "RolloutBatch",
     "StaticObstacleCost",
     "TermCost",
+    "TermParams",
     "default_cost_terms",
+    "term_params",
     "total_cost",
 ]

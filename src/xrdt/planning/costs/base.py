@@ -5,11 +5,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any, ClassVar
 
 import torch
+from pydantic import BaseModel, ConfigDict
 
 from xrdt.geometry import SDFGrid
-from xrdt.planning.config import CostWeights
 from xrdt.planning.risk import RiskResult
 
 
@@ -71,11 +72,28 @@ class TermCost:
     risk: RiskResult | None = None
 
 
+class TermParams(BaseModel):
+    """Base of a term's parameters: strict (unknown keys, NaN and inf are errors) and validated
+    on assignment."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
+
+
 class CostTerm:
-    """A weighted cost term, registered by `name`. Subclasses implement `stage` and/or
-    `terminal`; `evaluate` returns both (and anything else a term measures)."""
+    """A weighted cost term, registered by `name`, in the style of Nav2's MPPI critics: the
+    term declares its parameters (`Params`, a `TermParams` model that `MPPIConfig.cost_params`
+    holds under the term's name) and is built from them and the planner's context. Subclasses
+    implement `stage` and/or `terminal`; `evaluate` returns both (and anything else a term
+    measures)."""
 
     name: str = "term"
+    Params: ClassVar[type[TermParams]] = TermParams
+
+    @classmethod
+    def build(cls, params: Any, ctx: CostContext) -> CostTerm | None:
+        """The term for these parameters in this context (None: nothing to score, e.g. no
+        static world for the obstacle term)."""
+        return cls(params, ctx)  # type: ignore[call-arg]
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
         return None
@@ -89,10 +107,9 @@ class CostTerm:
 
 @dataclass(frozen=True)
 class CostContext:
-    """What a cost term is built from: the weights, the static world's SDF (None: no
+    """What a cost term is built from besides its parameters: the static world's SDF (None: no
     obstacles) and the robot's radius and the robot + human collision radius (m)."""
 
-    weights: CostWeights
     sdf: SDFGrid | None
     robot_radius: float
     safety_radius: float

@@ -3,23 +3,31 @@
 from __future__ import annotations
 
 import torch
+from pydantic import Field
 
-from xrdt.planning.costs.base import CostTerm, RolloutBatch
+from xrdt.planning.costs.base import CostContext, CostTerm, RolloutBatch, TermParams
+
+
+class ControlParams(TermParams):
+    effort_v: float = Field(0.0, ge=0, description="stage cost per (m/s)² of forward speed")
+    effort_omega: float = Field(0.05, ge=0, description="stage cost per (rad/s)² of yaw rate")
+    smoothness: float = Field(0.5, ge=0, description="stage cost per squared control change")
 
 
 class ControlCost(CostTerm):
     """Effort w_v v² + w_ω ω² and smoothness w_s ‖u_t − u_{t−1}‖² per step."""
 
     name = "control"
+    Params = ControlParams
 
-    def __init__(self, effort_v: float, effort_omega: float, smoothness: float) -> None:
-        self.effort_v, self.effort_omega, self.smoothness = effort_v, effort_omega, smoothness
+    def __init__(self, params: ControlParams, ctx: CostContext | None = None) -> None:
+        self.p = params
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor:
-        u = batch.controls
-        cost = self.effort_v * u[..., 0] ** 2 + self.effort_omega * u[..., 1] ** 2
-        if self.smoothness > 0:
+        u, p = batch.controls, self.p
+        cost = p.effort_v * u[..., 0] ** 2 + p.effort_omega * u[..., 1] ** 2
+        if p.smoothness > 0:
             first = batch.previous.reshape(-1, 1, 2).expand(u.shape[0], 1, 2)
             prev = torch.cat((first, u[:, :-1]), dim=1)
-            cost = cost + self.smoothness * ((u - prev) ** 2).sum(-1)
+            cost = cost + p.smoothness * ((u - prev) ** 2).sum(-1)
         return cost

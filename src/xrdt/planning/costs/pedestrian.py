@@ -3,8 +3,15 @@
 from __future__ import annotations
 
 import torch
+from pydantic import Field
 
-from xrdt.planning.costs.base import CostTerm, RolloutBatch
+from xrdt.planning.costs.base import CostContext, CostTerm, RolloutBatch, TermParams
+
+
+class PedestrianParams(TermParams):
+    weight: float = Field(50.0, ge=0, description="cost per m² inside the pedestrian margin")
+    margin: float = Field(0.3, ge=0, description="mean-prediction clearance margin, m")
+    collision: float = Field(1000.0, ge=0, description="cost per person and step in contact")
 
 
 class PedestrianProximityCost(CostTerm):
@@ -12,17 +19,15 @@ class PedestrianProximityCost(CostTerm):
     w · relu(m − c)² summed over people, plus J_collision per person with c < 0."""
 
     name = "pedestrian"
+    Params = PedestrianParams
 
-    def __init__(
-        self, safety_radius: float, weight: float, margin: float, collision: float
-    ) -> None:
-        self.safety_radius = safety_radius
-        self.weight, self.margin, self.collision = weight, margin, collision
+    def __init__(self, params: PedestrianParams, ctx: CostContext) -> None:
+        self.p, self.safety_radius = params, ctx.safety_radius
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
         if batch.ped_mean.shape[0] == 0:
             return None
         clearance = batch.ped_distance - self.safety_radius  # (K, T, H)
-        cost = self.weight * (self.margin - clearance).clamp_min(0) ** 2
-        cost = cost + self.collision * (clearance < 0).to(cost.dtype)
+        cost = self.p.weight * (self.p.margin - clearance).clamp_min(0) ** 2
+        cost = cost + self.p.collision * (clearance < 0).to(cost.dtype)
         return cost.sum(-1)

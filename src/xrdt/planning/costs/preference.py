@@ -3,8 +3,15 @@
 from __future__ import annotations
 
 import torch
+from pydantic import Field
 
-from xrdt.planning.costs.base import CostTerm, RolloutBatch
+from xrdt.planning.costs.base import CostContext, CostTerm, RolloutBatch, TermParams
+
+
+class PreferenceParams(TermParams):
+    speed: float = Field(0.0, ge=0, description="stage cost per (m/s)² below the preferred speed")
+    preferred_speed: float = Field(1.0, ge=0, description="preferred speed, m/s")
+    heading: float = Field(0.2, ge=0, description="stage cost × (1 − cos) of heading to goal")
 
 
 class PreferenceCost(CostTerm):
@@ -16,22 +23,23 @@ class PreferenceCost(CostTerm):
     """
 
     name = "preference"
+    Params = PreferenceParams
 
-    def __init__(self, speed: float, preferred_speed: float, heading: float) -> None:
-        self.speed, self.preferred_speed, self.heading = speed, preferred_speed, heading
+    def __init__(self, params: PreferenceParams, ctx: CostContext | None = None) -> None:
+        self.p = params
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor:
         dist = batch.goal_distance
         fade = dist.clamp(max=1.0)
         cost = torch.zeros_like(dist)
-        if self.speed > 0:
-            short = (self.preferred_speed * fade - batch.controls[..., 0]).clamp_min(0)
-            cost = cost + self.speed * short**2
-        if self.heading > 0:
+        if self.p.speed > 0:
+            short = (self.p.preferred_speed * fade - batch.controls[..., 0]).clamp_min(0)
+            cost = cost + self.p.speed * short**2
+        if self.p.heading > 0:
             # 1 − cos(yaw − bearing) = 1 − (cos yaw, sin yaw)·(goal − p)/‖goal − p‖; times the
             # fade min(1, dist) this is 1·fade − dot/max(dist, 1), with no atan2.
             yaw = batch.states[:, 1:, 2]
             v = batch.to_goal
             dot = torch.cos(yaw) * v[..., 0] + torch.sin(yaw) * v[..., 1]
-            cost = cost + self.heading * (fade - dot / dist.clamp_min(1.0))
+            cost = cost + self.p.heading * (fade - dot / dist.clamp_min(1.0))
         return cost
