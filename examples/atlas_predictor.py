@@ -15,9 +15,9 @@ import numpy as np
 
 from xrdt.planning import HAMPPI, MPPIConfig
 from xrdt.prediction.atlas.predictor import ATLASPredictor
-from xrdt.sim.egocentric import EgocentricRig
 from xrdt.sim.pedestrians import SocialForceCrowd
 from xrdt.sim.scenario import load_scenario
+from xrdt.sim.sensing import EgocentricRig
 
 
 def tiny_run(out: Path) -> Path:

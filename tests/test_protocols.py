@@ -29,6 +29,22 @@ def test_every_crowd_model_is_a_crowd():
     assert isinstance(ScriptedPedestrians(np.zeros((1, 2)), np.zeros((1, 2))), Crowd)
 
 
+def test_every_crowd_model_can_wear_headsets():
+    from xrdt.sim.sensing import EgocentricRig, WalkerState
+
+    walkers = [
+        Walker(start=np.array([5.0, 0.5]), waypoints=np.array([[-3.0, 0.5]])),
+        Walker(start=np.array([-3.0, -0.5]), waypoints=np.array([[5.0, -0.5]])),
+    ]
+    for name in CROWDS:
+        crowd = CROWDS.get(name)(walkers, World.corridor())
+        assert isinstance(crowd, WalkerState), name
+        frames = EgocentricRig(World.corridor(), seed=0).observe(crowd)
+        assert set(frames) == {0, 1}, name
+        assert frames[0].segmentation.shape == (48, 64), name
+        assert frames[0].keypoints.shape == (1, 17, 2), name  # the other person is in view
+
+
 def test_predictors_take_headset_frames():
     kf = KalmanPredictor()
     cal = CalibratedPredictor(KalmanPredictor(), np.tile(np.eye(2) * 0.01, (40, 1, 1)))

@@ -3,7 +3,7 @@ import pytest
 
 from xrdt.prediction import KalmanPredictor
 from xrdt.prediction.residuals import CalibratedPredictor, measure_residual_covariance
-from xrdt.sim.calibration import simulated_walks
+from xrdt.sim.walks import simulated_walks
 
 
 def test_residual_covariance_on_simulated_walks_is_pd_and_grows():

@@ -8,14 +8,8 @@ from xrdt.cli import app
 from xrdt.data.recording import read_session
 from xrdt.data.sync import synchronise
 from xrdt.data.windows import make_windows
-from xrdt.sim.synthetic import (
-    CEILING,
-    FLOOR,
-    PERSON,
-    SynthConfig,
-    gaze_lead_estimate,
-    generate_session,
-)
+from xrdt.sim.sensing import CEILING, FLOOR, PERSON
+from xrdt.sim.synthetic import SynthConfig, gaze_lead_estimate, generate_session
 
 CFG = SynthConfig(session_minutes=0.5, scenarios=["corridor", "t_junction"])
 
@@ -75,7 +69,7 @@ def test_synth_cli(tmp_path):
 
 
 def test_room_scenario_renders_doors_and_obstacles(tmp_path):
-    from xrdt.sim.synthetic import DOOR, OBSTACLE
+    from xrdt.sim.sensing import DOOR, OBSTACLE
 
     generate_session(
         tmp_path / "r.mcap", "r", SynthConfig(session_minutes=0.3, scenarios=["room"]), seed=1

@@ -13,7 +13,7 @@ drawn from the trial seed). Methods and their predictors:
 
 (The paper gives the baselines a Kalman filter with constant-velocity predictions; HA-MPPI uses
 ATLAS: `predictor="atlas"` with a trained run gives HA-MPPI an `ATLASPredictor` fed by each
-pedestrian's simulated headset (`sim/egocentric.py`); the default `kf` gives it the Kalman
+pedestrian's simulated headset (`sim/sensing.py`); the default `kf` gives it the Kalman
 mean with the residual covariance of that predictor, measured on simulated walks of the same
 scenario with seeds disjoint from the trials.) All MPPI planners share MPPIConfig's costs and
 the Husky limits; SH-MPC uses the same cost weights and limits. DRA-MPPI runs with its authors'
@@ -117,7 +117,7 @@ def run_job(job: Job) -> dict[str, Any]:
     torch.set_num_threads(1)
     from xrdt.prediction import KalmanPredictor
     from xrdt.prediction.residuals import CalibratedPredictor
-    from xrdt.sim.calibration import kalman_residual_covariance
+    from xrdt.sim.walks import kalman_residual_covariance
     from xrdt.sim.crowds import CROWDS
     from xrdt.sim.scenario import load_scenario
 
@@ -130,7 +130,7 @@ def run_job(job: Job) -> dict[str, Any]:
     sensors = None
     if method.human_aware and job.predictor == "atlas":
         from xrdt.prediction.atlas.predictor import ATLASPredictor
-        from xrdt.sim.egocentric import EgocentricRig
+        from xrdt.sim.sensing import EgocentricRig
 
         if job.atlas_run is None:
             raise ValueError("--predictor atlas needs the run folder of a trained ATLAS model")

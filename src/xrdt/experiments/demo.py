@@ -23,7 +23,7 @@ from xrdt.experiments.config import EpisodeConfig
 from xrdt.planning import PLANNERS, MPPIConfig
 from xrdt.prediction import KalmanPredictor
 from xrdt.prediction.residuals import CalibratedPredictor
-from xrdt.sim.calibration import kalman_residual_covariance
+from xrdt.sim.walks import kalman_residual_covariance
 from xrdt.sim.episode import EpisodeResult
 from xrdt.sim.pedestrians import SocialForceCrowd
 from xrdt.sim.scenario import ScenarioSpec, Trial, load_scenario

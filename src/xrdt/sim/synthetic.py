@@ -13,23 +13,18 @@ the social-force walkers, and DESIGN.md's dependency rule puts `data` below `sim
   probability `distractor_prob` a fixation goes to another person or a random wall point instead,
   so gaze is informative but not an oracle. The head turns towards the gaze with a first-order
   lag (`head_lag`, 0.25 s).
-* Camera: a pinhole camera at eye height, pitched down by `camera_pitch`; semantic segmentation
-  (floor 0, wall 1, obstacle 2, person 3, door 4, ceiling 5) by ray
-  casting every pixel column against the polygons and the people's cylinders; the other people's 17
-  COCO keypoints projected from a standing skeleton, hidden when behind a wall, with pixel noise;
-  the gaze point projected to pixels (outside the image when the eyes lead the head; invalid during
-  blinks, about one every 4 s); headset pose noise.
+* Camera, renderer, keypoints and noise: `sim/sensing.py` (shared with the closed-loop headset
+  rig).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from xrdt.data.recording import Frame, SessionWriter
 from xrdt.data.schema import (
@@ -37,154 +32,20 @@ from xrdt.data.schema import (
     EyeGaze,
     HeadsetPose,
     Keypoints2D,
-    PersonKeypoints,
     SessionMetadata,
 )
-from xrdt.geometry import World
 from xrdt.sim.pedestrians import SocialForceCrowd
 from xrdt.sim.scenario import load_scenario
-
-FLOOR, WALL, OBSTACLE, PERSON, DOOR, CEILING = range(6)
-
-# Standing COCO skeleton in metres: (lateral, height) of nose, eyes, ears, shoulders, elbows,
-# wrists, hips, knees, ankles (left before right).
-_SKELETON = np.array(
-    [[0, 1.62], [-0.03, 1.66], [0.03, 1.66], [-0.07, 1.63], [0.07, 1.63], [-0.19, 1.42],
-     [0.19, 1.42], [-0.22, 1.12], [0.22, 1.12], [-0.23, 0.85], [0.23, 0.85], [-0.11, 0.95],
-     [0.11, 0.95], [-0.11, 0.5], [0.11, 0.5], [-0.11, 0.08], [0.11, 0.08]]
-)  # fmt: skip
+from xrdt.sim.sensing import Camera, HeadsetConfig, sense, wall_segments
 
 
-class SynthConfig(BaseModel):
-    """Generator settings (SI units, pixels for the camera)."""
-
-    model_config = ConfigDict(extra="forbid")
+class SynthConfig(HeadsetConfig):
+    """Generator settings: the headset's (HeadsetConfig) plus the floor plans and session length."""
 
     scenarios: list[str] = Field(
         default_factory=lambda: ["corridor", "t_junction", "dense", "group"]
     )
     session_minutes: float = Field(2.0, gt=0)
-    hz: float = Field(10.0, gt=0, description="headset stream rate")
-    width: int = Field(64, ge=8, description="image width (640 scaled down by 10)")
-    height: int = Field(48, ge=8, description="image height (480 scaled down by 10)")
-    hfov_deg: float = Field(90.0, gt=10, lt=170)
-    eye_height: float = Field(1.65, gt=0)
-    camera_pitch_deg: float = Field(10.0, ge=0, lt=60, description="camera pitched down")
-    wall_height: float = Field(2.6, gt=0)
-    gaze_lead: float = Field(1.0, gt=0, description="gaze leads walking direction by this, s")
-    fixation_mean: float = Field(0.3, gt=0, description="mean fixation duration, s")
-    distractor_prob: float = Field(0.2, ge=0, le=1)
-    head_lag: float = Field(0.25, gt=0, description="head follows gaze with this time constant, s")
-    pose_noise: tuple[float, float] = Field((0.005, 0.005), description="position m, angle rad")
-    keypoint_noise_px: float = Field(1.0, ge=0)
-    gaze_noise_px: float = Field(1.5, ge=0)
-    blink_rate: float = Field(0.25, ge=0, description="blinks (gaze dropouts of 0.1-0.3 s) per s")
-
-    @property
-    def fx(self) -> float:
-        return (self.width / 2) / math.tan(math.radians(self.hfov_deg) / 2)
-
-
-@dataclass
-class Camera:
-    width: int
-    height: int
-    fx: float
-    eye_height: float
-    pitch: float  # rad, positive looks down
-
-    @property
-    def cx(self) -> float:
-        return (self.width - 1) / 2
-
-    @property
-    def cy(self) -> float:
-        return (self.height - 1) / 2
-
-    def project(
-        self, rel: np.ndarray, z: np.ndarray, yaw: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """World offsets rel (n, 2) from the eye and heights z (n,) -> u, v (pixels), depth (m)."""
-        c, s = math.cos(yaw), math.sin(yaw)
-        fwd = rel[:, 0] * c + rel[:, 1] * s
-        left = -rel[:, 0] * s + rel[:, 1] * c
-        up = z - self.eye_height
-        cp, sp = math.cos(self.pitch), math.sin(self.pitch)
-        depth = fwd * cp - up * sp
-        upc = fwd * sp + up * cp
-        safe = np.maximum(depth, 1e-6)
-        return self.cx - self.fx * left / safe, self.cy - self.fx * upc / safe, depth
-
-
-def _segments(world: World) -> tuple[np.ndarray, np.ndarray]:
-    """Polygon edges (S, 2, 2) and their class: polygons whose extent is under 2 m both ways are
-    obstacles (boxes, pillars), longer ones walls."""
-    segs, cls = [], []
-    for poly in world.polygons:
-        extent = poly.max(0) - poly.min(0)
-        e = np.stack([poly, np.roll(poly, -1, axis=0)], 1)
-        segs.append(e)
-        cls += [OBSTACLE if extent.max() < 2.0 else WALL] * len(e)
-    for door in world.doors:  # drawn on the wall surface, so it wins ties by a hair
-        segs.append(door[None])
-        cls.append(DOOR)
-    return np.concatenate(segs), np.array(cls)
-
-
-def render(
-    cam: Camera,
-    world_segs: tuple[np.ndarray, np.ndarray],
-    eye: np.ndarray,
-    yaw: float,
-    people: np.ndarray,
-    radii: np.ndarray,
-    wall_height: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Segmentation (H, W) uint8 and the static-scene depth along each column (W,), by casting one
-    horizontal ray per pixel column; rows are resolved from the elevation of each pixel."""
-    W, H = cam.width, cam.height
-    u = np.arange(W)
-    ang = yaw + np.arctan((cam.cx - u) / cam.fx)  # column azimuths (u grows to the right)
-    d = np.stack([np.cos(ang), np.sin(ang)], 1)  # (W, 2)
-    segs, cls = world_segs
-    a, b = segs[:, 0], segs[:, 1]
-    e = b - a  # (S, 2)
-    ao = a - eye  # (S, 2)
-    den = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]  # (W, S)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (ao[None, :, 0] * e[None, :, 1] - ao[None, :, 1] * e[None, :, 0]) / den
-        sgm = (ao[None, :, 0] * d[:, None, 1] - ao[None, :, 1] * d[:, None, 0]) / den
-    hit = (np.abs(den) > 1e-12) & (t > 1e-6) & (sgm >= 0) & (sgm <= 1)
-    t = np.where(hit, t - 1e-4 * (cls == DOOR)[None, :], np.inf)
-    k = t.argmin(1)
-    static_d = t[u, k]
-    static_cls = np.where(np.isfinite(static_d), cls[k], CEILING)
-    obj_d, obj_cls, obj_h = static_d.copy(), static_cls.copy(), np.full(W, wall_height)
-    for p, r in zip(people, radii, strict=True):  # people as vertical cylinders
-        oc = eye - p
-        bq = d @ oc
-        cq = float(oc @ oc) - r * r
-        disc = bq * bq - cq
-        tt = -bq - np.sqrt(np.maximum(disc, 0))
-        m = (disc > 0) & (tt > 1e-3) & (tt < obj_d)
-        obj_d[m], obj_cls[m], obj_h[m] = tt[m], PERSON, 1.75
-    v = np.arange(H)
-    elev = np.arctan((cam.cy - v) / cam.fx) - cam.pitch  # (H,) angle above horizontal
-    tan_e = np.tan(elev)[:, None]
-    with np.errstate(divide="ignore"):
-        floor_d = np.where(tan_e < 0, cam.eye_height / -tan_e, np.inf)  # (H, 1)
-    z_at_obj = cam.eye_height + obj_d[None, :] * tan_e  # height where the ray meets the object
-    seg = np.full((H, W), CEILING, dtype=np.uint8)
-    on_obj = np.isfinite(obj_d)[None, :] & (z_at_obj <= obj_h[None, :]) & (z_at_obj >= 0)
-    seg[on_obj] = np.broadcast_to(obj_cls[None, :], (H, W))[on_obj]
-    floor = floor_d < np.where(on_obj, obj_d[None, :], np.inf)
-    seg[floor & (np.broadcast_to(floor_d, (H, W)) < 60)] = FLOOR
-    # Behind a person the wall continues above their head.
-    above = (~on_obj) & (obj_cls[None, :] == PERSON) & np.isfinite(static_d)[None, :]
-    z_wall = cam.eye_height + static_d[None, :] * tan_e
-    wall_vis = above & (z_wall <= wall_height) & (z_wall >= 0)
-    seg[wall_vis] = np.broadcast_to(static_cls[None, :], (H, W))[wall_vis]
-    return seg, static_d
 
 
 def _walk(trial, cfg: SynthConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -235,63 +96,12 @@ def _fixations(
     return targets, distract
 
 
-def sense(
-    cam: Camera,
-    segs: tuple[np.ndarray, np.ndarray],
-    eye: np.ndarray,
-    yaw: float,
-    fixation: np.ndarray,
-    others: np.ndarray,
-    others_motion: np.ndarray,
-    radii: np.ndarray,
-    cfg: SynthConfig,
-    rng: np.random.Generator,
-    gaze_valid: bool = True,
-) -> tuple[np.ndarray, np.ndarray, list[PersonKeypoints]]:
-    """One headset frame: gaze (u, v, valid) in pixels, segmentation (H, W) and the keypoints of
-    the people in view. eye (2,) and yaw: the wearer's head; fixation (2,) the gazed floor point;
-    others (n, 2) people, others_motion (n, 2) their displacement (for their facing); radii (n,)."""
-    # Gaze point: the fixation target projected to pixels (it may lie outside the image when the
-    # eyes lead the head); invalid during blinks / tracking dropouts.
-    rel = (fixation - eye)[None]
-    gu, gv, gdep = cam.project(rel, np.array([0.9]), yaw)
-    valid = bool(gdep[0] > 0.05) and gaze_valid
-    gaze = np.array(
-        [gu[0] + rng.normal(0, cfg.gaze_noise_px), gv[0] + rng.normal(0, cfg.gaze_noise_px), valid]
-    )
-    seg, static_d = render(cam, segs, eye, yaw, others, radii, cfg.wall_height)
-    people = []
-    for j in range(len(others)):
-        vel = others_motion[j]
-        hdg = math.atan2(vel[1], vel[0]) if np.linalg.norm(vel) > 1e-6 else 0.0
-        side = np.array([-math.sin(hdg), math.cos(hdg)])
-        pts = others[j] + _SKELETON[:, :1] * side
-        u, v, dep = cam.project(pts - eye, _SKELETON[:, 1], yaw)
-        col = np.clip(np.round(u).astype(int), 0, cfg.width - 1)
-        dist = np.linalg.norm(pts - eye, axis=1)
-        vis = (
-            (dep > 0.2)
-            & (u >= 0)
-            & (u < cfg.width)
-            & (v >= 0)
-            & (v < cfg.height)
-            & (dist < static_d[col])
-        )
-        if vis.sum() < 3:
-            continue
-        noise = rng.normal(0, cfg.keypoint_noise_px, (17, 2))
-        kp = [(float(a + n0), float(b + n1)) for a, b, (n0, n1) in zip(u, v, noise, strict=True)]
-        sc = [float(np.clip(0.9 + rng.normal(0, 0.05), 0, 1)) if ok else 0.0 for ok in vis]
-        people.append(PersonKeypoints(track_id=j + 1, keypoints=kp, scores=sc))
-    return gaze, seg, people
-
-
 def generate_session(
     path: str | Path, session_id: str, cfg: SynthConfig, seed: int
 ) -> dict[str, float]:
     """Write one session (several walks) to `path`; returns its duration and counts."""
     rng = np.random.default_rng(seed)
-    cam = Camera(cfg.width, cfg.height, cfg.fx, cfg.eye_height, math.radians(cfg.camera_pitch_deg))
+    cam = Camera.of(cfg)
     dt = 1.0 / cfg.hz
     t0 = 0.0
     frames_written = 0
@@ -318,7 +128,7 @@ def generate_session(
             trial = spec.sample(int(rng.integers(1 << 31)))
             pos, radii = _walk(trial, cfg, rng)
             me, others = pos[:, 0], pos[:, 1:]
-            segs = _segments(trial.world)
+            segs = wall_segments(trial.world)
             wall_pts = np.concatenate([s.mean(0)[None] for s in segs[0]])
             targets, _ = _fixations(me, others, wall_pts, cfg, rng)
             gaze_yaw = np.arctan2(targets[:, 1] - me[:, 1], targets[:, 0] - me[:, 0])

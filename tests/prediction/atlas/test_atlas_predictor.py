@@ -100,10 +100,10 @@ def test_predictor_from_positions_only_and_its_errors(trained):
 def test_closed_loop_episode_with_atlas_and_simulated_headsets(trained):
     from xrdt.planning import HAMPPI, MPPIConfig
     from xrdt.prediction.atlas.predictor import ATLASPredictor
-    from xrdt.sim.egocentric import EgocentricRig
     from xrdt.sim.episode import run_episode
     from xrdt.sim.pedestrians import SocialForceCrowd
     from xrdt.sim.scenario import load_scenario
+    from xrdt.sim.sensing import EgocentricRig
 
     spec = load_scenario("corridor")
     trial = spec.sample(0, 2)

@@ -1,5 +1,7 @@
-"""Σ_h(t) of the Kalman predictor measured on simulated walks (the planner's residual covariance
-until ATLAS provides its own)."""
+"""Simulated walks without a robot, and the Kalman predictor's Σ_h(t) measured on them (the
+planner's residual covariance until ATLAS provides its own). The estimator itself is
+`prediction.residuals.measure_residual_covariance`; this module supplies the walks, which need
+`sim` (which `prediction` must not import)."""
 
 from __future__ import annotations
 
