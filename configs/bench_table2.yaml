@@ -8,6 +8,7 @@ human_model: social_force # or orca
 predictor: kf             # HA-MPPI's predictor: kf (Kalman + measured Σ_h) or atlas (+ atlas_run)
 seed: 0
 samples: 1024             # K of the MPPI planners (DRA-MPPI runs its authors' K = 400)
+planner: {}               # MPPIConfig settings of every MPPI planner, e.g. {risk: {sigma: 0.1}}
 episode:
   sim_dt: 0.02                    # s, the world's step (planners run at 10 Hz)
   actuation_noise: [0.02, 0.05]   # std of applied v (m/s) and omega (rad/s)

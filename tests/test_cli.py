@@ -35,3 +35,36 @@ def test_demo_unknown_method_is_a_clear_error(tmp_path):
     r = runner.invoke(app, ["demo", "--out", str(tmp_path), "--method", "teleport"])
     assert r.exit_code == 2
     assert "unknown planner 'teleport'" in r.output
+
+
+def test_demo_from_a_config_file(tmp_path):
+    from pathlib import Path
+
+    from xrdt.experiments.config import DemoConfig, load_demo
+
+    root = Path(__file__).resolve().parents[1]
+    assert load_demo(root / "configs" / "demo.yaml") == DemoConfig()  # the shipped defaults
+    f = tmp_path / "demo.yaml"
+    f.write_text(
+        "method: vanilla\npeds: 1\nseeds: 1\nsamples: 64\nanimate: false\nhuman_model: orca\n"
+        "planner: {horizon: 20, cost_params: {pedestrian: {margin: 0.6}}}\n"
+        "episode: {observation_noise: 0.0}\n"
+    )
+    r = runner.invoke(app, ["demo", "--config", str(f), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+    s = json.loads((tmp_path / "o" / "demo.json").read_text())
+    assert (s["method"], s["peds"], s["samples"], s["human_model"]) == ("vanilla", 1, 64, "orca")
+    assert s["config"]["planner"]["cost_params"]["pedestrian"]["margin"] == 0.6
+    assert s["config"]["episode"]["observation_noise"] == 0.0
+    assert not (tmp_path / "o" / "demo.gif").exists() and "distribution" not in s
+    for bad, field in (
+        ("planner: {num_sampels: 3}\n", "num_sampels"),
+        ("predictor: oracle\n", "unknown predictor 'oracle'"),
+        ("human_model: zombies\n", "unknown human model 'zombies'"),
+        ("seeds: 0\n", "seeds"),
+    ):
+        f.write_text(bad)
+        r = runner.invoke(app, ["demo", "--config", str(f), "--out", str(tmp_path / "o")])
+        assert r.exit_code == 2 and field in r.output, r.output
+    r = runner.invoke(app, ["demo", "--predictor", "atlas", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "--atlas-run" in r.output, r.output

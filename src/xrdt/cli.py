@@ -13,6 +13,7 @@ from rich.table import Table
 
 from xrdt import __version__
 from xrdt.experiments.bench import BENCH_METHODS
+from xrdt.experiments.predictors import LIVE_PREDICTORS
 from xrdt.planning.planners import PLANNERS
 from xrdt.prediction.evaluation import PREDICTORS
 from xrdt.sim.crowds import CROWDS
@@ -66,29 +67,51 @@ def demo(
     seed: int = typer.Option(0, help="Random seed of the planner."),
     samples: int = typer.Option(1024, min=2, help="MPPI samples K."),
     device: str = typer.Option("cpu", help="Torch device: cpu or cuda."),
+    scenario: str = typer.Option("corridor", help="Shipped scenario name or a scenario file."),
+    peds: int = typer.Option(2, min=0, help="Pedestrians."),
     plan_aware: bool = typer.Option(True, help="People see the robot's plan (w/ XR-DT)."),
+    human_model: str = typer.Option("social_force", help=f"{CROWDS.describe()}."),
+    predictor: str = typer.Option(
+        "kf", help=f"The planner's predictor: {LIVE_PREDICTORS.describe()}."
+    ),
+    atlas_run: Path | None = typer.Option(None, help="Trained ATLAS run folder (xrdt train)."),
     animate: bool = typer.Option(True, help="Also write demo.gif."),
     seeds: int = typer.Option(
         10, min=1, help="Seeds to run (median and range are reported; the figure is the first)."
     ),
     workers: int = typer.Option(0, min=0, help="Processes for the seeds (0: one per core)."),
+    config: Path | None = typer.Option(
+        None,
+        help="A demo file (e.g. configs/demo.yaml) with any of these settings, MPPI planner "
+        "settings and the episode's physics and noise; it replaces the options above (--out and "
+        "--workers still apply).",
+    ),
 ) -> None:
     """Closed-loop corridor run: HA-MPPI passes two people who see its plan (w/ XR-DT), over
     several seeds (one run is an anecdote: the closed loop amplifies floating-point
     differences between CPUs and thread counts)."""
+    from xrdt.experiments.config import DemoConfig, load_demo
     from xrdt.experiments.demo import DISTRIBUTION_METRICS, run_demo
 
-    _, summary = run_demo(
-        out,
-        method=method,
-        seed=seed,
-        samples=samples,
-        device=device,
-        plan_aware=plan_aware,
-        animate=animate,
-        seeds=seeds,
-        workers=workers,
-    )
+    if config is not None:
+        cfg = load_demo(config)
+    else:
+        cfg = DemoConfig(
+            method=method,
+            seed=seed,
+            samples=samples,
+            device=device,
+            scenario=scenario,
+            peds=peds,
+            plan_aware=plan_aware,
+            human_model=human_model,
+            predictor=predictor,
+            atlas_run=atlas_run,
+            animate=animate,
+            seeds=seeds,
+        )
+    method, seed = cfg.method, cfg.seed
+    _, summary = run_demo(out, cfg, workers=workers)
     table = Table(title=f"xrdt demo — {method}, seed {seed} (the figure)")
     table.add_column("metric")
     table.add_column("value", justify="right")
@@ -140,15 +163,14 @@ def bench(
     workers: int = typer.Option(0, min=0, help="Processes (0: one per core)."),
     seed: int = typer.Option(0, help="First trial seed."),
     animations: bool = typer.Option(True, help="Write one GIF per method."),
-    predictor: str = typer.Option(
-        "kf", help="HA-MPPI's predictor: kf (Kalman + measured Σ_h) or atlas (needs --atlas-run)."
-    ),
+    predictor: str = typer.Option("kf", help=f"HA-MPPI's predictor: {LIVE_PREDICTORS.describe()}."),
     atlas_run: Path | None = typer.Option(None, help="Trained ATLAS run folder (xrdt train)."),
     config: Path | None = typer.Option(
         None,
         help="An experiment file (e.g. configs/bench_table2.yaml): scenario, peds, trials, "
-        "methods, human model, predictor, seed, samples and the episode's physics and noise; "
-        "it replaces those options (--out, --workers and --animations still apply).",
+        "methods, human model, predictor, seed, samples, MPPI planner settings and the "
+        "episode's physics and noise; it replaces those options (--out, --workers and "
+        "--animations still apply).",
     ),
 ) -> None:
     """Closed-loop benchmark: every method over the same seeded trials; writes results.json,
@@ -173,7 +195,7 @@ def bench(
     if len(methods) > 1 and "all" in methods:
         methods = [m for m in methods if m != "all"]
     peds = sorted(set(peds))
-    samples, episode = 1024, None
+    samples, episode, planner = 1024, None, None
     if config is not None:
         from xrdt.experiments.config import load_experiment
 
@@ -190,7 +212,7 @@ def bench(
             exp.atlas_run,
             exp.seed,
         )
-        samples, episode = exp.samples, exp.episode
+        samples, episode, planner = exp.samples, exp.episode, exp.planner
 
     run_benchmark(
         scenario=scenario,
@@ -207,6 +229,7 @@ def bench(
         atlas_run=atlas_run,
         samples=samples,
         episode=episode,
+        planner=planner,
     )
 
 

@@ -135,6 +135,7 @@ def test_bench_from_an_experiment_file(tmp_path):
     f.write_text(
         "scenario: corridor\npeds: [1]\ntrials: 1\nmethods: [vanilla]\nsamples: 64\n"
         "episode: {actuation_noise: [0.0, 0.0], observation_noise: 0.0}\n"
+        "planner: {horizon: 30}\n"
     )
     out = tmp_path / "out"
     r = runner.invoke(app, ["bench", "--config", str(f), "--out", str(out), "--no-animations"])
@@ -142,6 +143,34 @@ def test_bench_from_an_experiment_file(tmp_path):
     data = json.loads((out / "results.json").read_text())
     assert len(data["trials"]) == 1 and data["meta"]["samples"] == 64
     assert data["meta"]["episode"]["observation_noise"] == 0.0
+    assert data["meta"]["planner"] == {"horizon": 30}
     f.write_text("trials: 0\n")
     r = runner.invoke(app, ["bench", "--config", str(f), "--out", str(out)])
     assert r.exit_code == 2 and "trials" in r.output
+
+
+def test_planner_settings_reach_every_mppi_method_under_its_own():
+    from xrdt.experiments.bench import BENCH_METHODS
+    from xrdt.geometry import World
+
+    settings = {"horizon": 20, "risk": {"sigma": 0.1}}
+    ha = BENCH_METHODS.get("ha-mppi").planner(World.corridor(), 0, 64, settings)
+    assert (ha.config.horizon, ha.config.num_samples, ha.config.risk.sigma) == (20, 64, 0.1)
+    dra = BENCH_METHODS.get("dra-mppi").planner(World.corridor(), 0, 64, settings)
+    # DRA-MPPI keeps its authors' K and its density samples; the shared settings merge in.
+    assert (dra.config.num_samples, dra.config.risk.density_samples) == (400, 4000)
+    assert (dra.config.horizon, dra.config.risk.sigma) == (20, 0.1)
+
+
+def test_live_predictors_are_a_registry():
+    from xrdt.experiments.predictors import LIVE_PREDICTORS, LiveSetup
+    from xrdt.prediction import Predictor
+    from xrdt.sim.scenario import load_scenario
+
+    trial = load_scenario("corridor").sample(0, 1)
+    predictor, sensors = LIVE_PREDICTORS.get("kf").build(LiveSetup("corridor", trial, 0))
+    assert isinstance(predictor, Predictor) and sensors is None
+    with pytest.raises(ValueError, match="needs --atlas-run"):
+        LIVE_PREDICTORS.get("atlas").check(None)
+    with pytest.raises(ValueError, match="unknown predictor 'oracle'"):
+        LIVE_PREDICTORS.get("oracle")

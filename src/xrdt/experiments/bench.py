@@ -12,12 +12,14 @@ drawn from the trial seed). Methods and their predictors:
 | ha-mppi-xr   | HAMPPI, people plan-aware      | the same                                         |
 
 (The paper gives the baselines a Kalman filter with constant-velocity predictions; HA-MPPI uses
-ATLAS: `predictor="atlas"` with a trained run gives HA-MPPI an `ATLASPredictor` fed by each
-pedestrian's simulated headset (`sim/sensing.py`); the default `kf` gives it the Kalman
-mean with the residual covariance of that predictor, measured on simulated walks of the same
-scenario with seeds disjoint from the trials.) All MPPI planners share MPPIConfig's costs and
-the Husky limits; SH-MPC uses the same cost weights and limits. DRA-MPPI runs with its authors'
-K = 400 and, for this CPU's budget, 4000 Monte Carlo points per step instead of 20 000.
+ATLAS. HA-MPPI's predictor is a name of `experiments.predictors.LIVE_PREDICTORS`:
+`predictor="atlas"` with a trained run gives it an `ATLASPredictor` fed by each pedestrian's
+simulated headset (`sim/sensing.py`); the default `kf` gives it the Kalman mean with the residual
+covariance of that predictor, measured on simulated walks of the same scenario with seeds
+disjoint from the trials.) All MPPI planners share MPPIConfig's costs (and the experiment's
+`planner` settings) and the Husky limits; SH-MPC uses the same goal and control cost parameters
+and limits. DRA-MPPI runs with its authors' K = 400 and, for this CPU's budget, 4000 Monte Carlo
+points per step instead of 20 000.
 """
 
 from __future__ import annotations
@@ -30,37 +32,45 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-from xrdt.experiments.config import EpisodeConfig
+from xrdt.experiments.config import EpisodeConfig, merged
 from xrdt.registry import Registry
+
+
+class PlannerFactory(Protocol):
+    def __call__(
+        self, world: Any, seed: int, samples: int, settings: dict[str, Any] | None = None
+    ) -> Any: ...
 
 
 @dataclass(frozen=True)
 class Method:
-    """A benchmark condition: a planner factory (world, seed, samples) -> planner, whether the
-    people see its plan (w/ XR-DT), and whether it gets HA-MPPI's predictor (Σ_h(t) or ATLAS;
-    otherwise the Kalman filter with its own covariance, as the paper's baselines)."""
+    """A benchmark condition: a planner factory (world, seed, samples, MPPI settings) -> planner,
+    whether the people see its plan (w/ XR-DT), and whether it gets HA-MPPI's predictor (the
+    experiment's live predictor; otherwise the Kalman filter with its own covariance, as the
+    paper's baselines)."""
 
     label: str
-    planner: Callable[[Any, int, int], Any]
+    planner: PlannerFactory
     plan_aware: bool = False
     human_aware: bool = False
 
 
-def _sh_mpc(world: Any, seed: int, samples: int) -> Any:
+def _sh_mpc(world: Any, seed: int, samples: int, settings: dict[str, Any] | None = None) -> Any:
     from xrdt.planning.shmpc import SHMPC
 
-    return SHMPC(world=world, seed=seed)
+    return SHMPC(world=world, seed=seed)  # its own config; the MPPI settings do not apply
 
 
-def _mppi(name: str, **cfg: Any) -> Callable[[Any, int, int], Any]:
-    def make(world: Any, seed: int, samples: int) -> Any:
+def _mppi(name: str, **cfg: Any) -> PlannerFactory:
+    def make(world: Any, seed: int, samples: int, settings: dict[str, Any] | None = None) -> Any:
         from xrdt.planning import PLANNERS, MPPIConfig
 
-        c = MPPIConfig.model_validate({"num_samples": samples, **cfg})
+        base = merged(settings or {}, {"num_samples": samples})
+        c = MPPIConfig.model_validate(merged(base, cfg))
         return PLANNERS.get(name)(c, world=world, seed=seed)
 
     return make
@@ -105,9 +115,10 @@ class Job:
     human_model: str = "social_force"
     samples: int = 1024
     keep_trajectory: bool = False
-    predictor: str = "kf"  # HA-MPPI's predictor: kf (Kalman + measured Σ_h) or atlas
+    predictor: str = "kf"  # HA-MPPI's predictor, a name of LIVE_PREDICTORS
     atlas_run: str | None = None
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    planner: dict[str, Any] = field(default_factory=dict)  # MPPIConfig settings of every MPPI
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -115,9 +126,7 @@ def run_job(job: Job) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
-    from xrdt.prediction import KalmanPredictor
-    from xrdt.prediction.residuals import CalibratedPredictor
-    from xrdt.sim.walks import kalman_residual_covariance
+    from xrdt.experiments.predictors import LIVE_PREDICTORS, LiveSetup, baseline_predictor
     from xrdt.sim.crowds import CROWDS
     from xrdt.sim.scenario import load_scenario
 
@@ -126,21 +135,13 @@ def run_job(job: Job) -> dict[str, Any]:
     spec = load_scenario(job.scenario)
     trial = spec.sample(job.seed, job.peds, plan_aware=method.plan_aware)
     crowd = CROWDS.get(job.human_model)(trial.walkers, trial.world)
-    predictor: Any = KalmanPredictor()
-    sensors = None
-    if method.human_aware and job.predictor == "atlas":
-        from xrdt.prediction.atlas.predictor import ATLASPredictor
-        from xrdt.sim.sensing import EgocentricRig
-
-        if job.atlas_run is None:
-            raise ValueError("--predictor atlas needs the run folder of a trained ATLAS model")
-        predictor = ATLASPredictor.load(job.atlas_run)
-        sensors = EgocentricRig(trial.world, seed=job.seed).observe
-    elif method.human_aware:
-        predictor = CalibratedPredictor(predictor, kalman_residual_covariance(job.scenario))
-    elif job.predictor not in ("kf", "atlas"):
-        raise ValueError(f"unknown predictor {job.predictor!r}; choose kf or atlas")
-    planner = method.planner(trial.world, job.seed, job.samples)
+    live = LIVE_PREDICTORS.get(job.predictor)
+    if method.human_aware:
+        setup = LiveSetup(job.scenario, trial, job.seed, job.atlas_run)
+        predictor, sensors = live.build(setup)
+    else:
+        predictor, sensors = baseline_predictor(), None
+    planner = method.planner(trial.world, job.seed, job.samples, job.planner)
     t0 = time.perf_counter()
     res = episode.run(planner, trial, crowd, predictor, job.seed, sensors=sensors)
     goals = np.array([w.waypoints[-1] for w in trial.walkers]).reshape(-1, 2)

@@ -22,6 +22,8 @@ from xrdt.experiments.bench import (
     write_results,
 )
 from xrdt.experiments.config import EpisodeConfig
+from xrdt.experiments.predictors import LIVE_PREDICTORS
+from xrdt.planning.config import MPPIConfig
 from xrdt.sim.crowds import CROWDS
 from xrdt.sim.scenario import load_scenario
 
@@ -55,6 +57,7 @@ def run_benchmark(
     atlas_run: Path | None = None,
     samples: int = 1024,
     episode: EpisodeConfig | None = None,
+    planner: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     console = console or Console()
     check_output_folder(out)  # before any trial runs
@@ -68,14 +71,9 @@ def run_benchmark(
         for k in range(trials):
             spec.sample(seed + k, n)  # the pedestrian count, and every trial's geometry
     CROWDS.check(human_model)
-    if predictor not in ("kf", "atlas"):
-        raise ValueError(f"unknown predictor {predictor!r}; choose kf or atlas")
-    if predictor == "atlas":
-        from xrdt.prediction.atlas.run import load_run
-
-        if atlas_run is None:
-            raise ValueError("--predictor atlas needs --atlas-run RUN (a trained ATLAS run)")
-        load_run(atlas_run)  # fails early on an incomplete run
+    LIVE_PREDICTORS.get(predictor).check(atlas_run)  # fails early on a bad name or model run
+    planner = dict(planner or {})
+    MPPIConfig.model_validate(planner)  # fails early on bad planner settings
     workers = workers or default_workers()
     run_arg = None if atlas_run is None else str(atlas_run)
     jobs = [
@@ -90,6 +88,7 @@ def run_benchmark(
             atlas_run=run_arg,
             samples=samples,
             episode=episode or EpisodeConfig(),
+            planner=planner,
         )
         for n in peds
         for k in range(trials)
@@ -118,6 +117,7 @@ def run_benchmark(
         "workers": workers,
         "samples": samples,
         "episode": (episode or EpisodeConfig()).model_dump(),
+        "planner": planner,
         "first_seed": seed,
         "wall_time_s": wall,
         "python": platform.python_version(),

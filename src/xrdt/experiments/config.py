@@ -1,13 +1,15 @@
-"""Experiment configuration: the closed loop's physics and noise (shared by `xrdt demo` and
-`xrdt bench`) and a whole benchmark as a file (`xrdt bench --config FILE`, e.g.
-`configs/bench_table2.yaml`)."""
+"""Experiment configuration, one flow for `xrdt demo` and `xrdt bench`: the closed loop's physics
+and noise (`EpisodeConfig`), what both set up (`SetupConfig`: scenario, crowd model, predictor,
+planner settings, physics), and the two experiments as files — a benchmark
+(`xrdt bench --config FILE`, e.g. `configs/bench_table2.yaml`) and a demo
+(`xrdt demo --config FILE`, e.g. `configs/demo.yaml`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from xrdt.config_files import load_config
 from xrdt.planning.protocol import Planner
@@ -50,22 +52,95 @@ class EpisodeConfig(BaseModel):
         )
 
 
-class ExperimentConfig(BaseModel):
-    """A benchmark: scenario × pedestrian counts × methods × seeded trials."""
+def merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """`base` updated by `over`, nested mappings merged key by key."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+class SetupConfig(BaseModel):
+    """What a closed-loop experiment sets up: where, who, how they are predicted, how the MPPI
+    planners are configured and how the world is simulated."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
     scenario: str = Field("corridor", description="shipped scenario name or a file path")
+    human_model: str = Field("social_force", description="a name of sim.crowds.CROWDS")
+    predictor: str = Field(
+        "kf", description="HA-MPPI's predictor, a name of experiments.predictors.LIVE_PREDICTORS"
+    )
+    atlas_run: Path | None = Field(None, description="trained ATLAS run (predictor: atlas)")
+    seed: int = Field(0, description="first seed")
+    samples: int = Field(1024, ge=2, description="K of the MPPI planners (DRA-MPPI: 400)")
+    planner: dict[str, Any] = Field(
+        default_factory=dict,
+        description="MPPIConfig settings for every MPPI planner (e.g. cost_params, risk); a "
+        "method's own settings (DRA-MPPI's K and density samples) and `samples` apply on top",
+    )
+    episode: EpisodeConfig = Field(default_factory=EpisodeConfig)
+
+    @field_validator("human_model")
+    @classmethod
+    def _known_crowd(cls, v: str) -> str:
+        from xrdt.sim.crowds import CROWDS
+
+        return CROWDS.check(v)
+
+    @field_validator("predictor")
+    @classmethod
+    def _known_predictor(cls, v: str) -> str:
+        from xrdt.experiments.predictors import LIVE_PREDICTORS
+
+        return LIVE_PREDICTORS.check(v)
+
+    @field_validator("planner")
+    @classmethod
+    def _valid_planner(cls, v: dict[str, Any]) -> dict[str, Any]:
+        from xrdt.planning.config import MPPIConfig
+
+        MPPIConfig.model_validate(v)  # errors name the field (planner.<field>)
+        return v
+
+    def mppi_config(self, **method: Any) -> Any:
+        """The MPPIConfig of one planner: `planner`, then `samples`, then the method's own."""
+        from xrdt.planning.config import MPPIConfig
+
+        return MPPIConfig.model_validate(
+            merged(merged(self.planner, {"num_samples": self.samples}), method)
+        )
+
+
+class ExperimentConfig(SetupConfig):
+    """A benchmark: scenario × pedestrian counts × methods × seeded trials."""
+
     peds: list[int] = Field(default_factory=lambda: [1, 2], min_length=1)
     trials: int = Field(30, ge=1)
     methods: list[str] = Field(default_factory=lambda: ["all"], min_length=1)
-    human_model: str = Field("social_force", description="a name of sim.crowds.CROWDS")
-    predictor: str = Field("kf", description="HA-MPPI's predictor: kf or atlas")
-    atlas_run: Path | None = None
-    seed: int = Field(0, description="first trial seed")
-    samples: int = Field(1024, ge=2, description="K of the MPPI planners (DRA-MPPI: 400)")
-    episode: EpisodeConfig = Field(default_factory=EpisodeConfig)
+
+
+class DemoConfig(SetupConfig):
+    """The demo: one planner, one pedestrian count, the figure's seed plus more seeds."""
+
+    method: str = Field("ha-mppi", description="a name of planning.PLANNERS")
+    peds: int = Field(2, ge=0)
+    plan_aware: bool = Field(True, description="people see the robot's plan (w/ XR-DT)")
+    seeds: int = Field(10, ge=1, description="seeds run (median and range reported)")
+    animate: bool = Field(True, description="also write demo.gif")
+    device: str = Field("cpu", description="torch device of the planner")
+
+    @field_validator("method")
+    @classmethod
+    def _known_planner(cls, v: str) -> str:
+        from xrdt.planning import PLANNERS
+
+        return PLANNERS.check(v)
 
 
 def load_experiment(path: str | Path) -> ExperimentConfig:
     return load_config(path, ExperimentConfig, what="experiment config")
+
+
+def load_demo(path: str | Path) -> DemoConfig:
+    return load_config(path, DemoConfig, what="demo config")

@@ -1,0 +1,78 @@
+"""The live predictors a closed-loop experiment can give HA-MPPI, by name (`xrdt bench
+--predictor`, `xrdt demo --predictor`): one line per predictor.
+
+Each entry builds, for one trial, the predictor the planner consumes and, when the predictor
+reads headsets, the sensor function the episode calls every step (`run_episode(sensors=...)`).
+The baselines always get the plain Kalman filter with its own covariance, as in the paper.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from xrdt.registry import Registry
+from xrdt.sim.scenario import Trial
+
+Sensors = Callable[[Any], dict[int, Any]]  # crowd -> {person index: EgoObservation}
+
+
+@dataclass(frozen=True)
+class LiveSetup:
+    """What a live predictor is built from: the scenario's name (or file), the trial, its seed
+    and the trained model run (None when the predictor needs none)."""
+
+    scenario: str
+    trial: Trial
+    seed: int
+    run: str | Path | None = None
+
+
+@dataclass(frozen=True)
+class LivePredictor:
+    """`build(setup)` -> (predictor, sensors or None); `check(run)` validates the model run
+    before any trial starts (raises ValueError)."""
+
+    build: Callable[[LiveSetup], tuple[Any, Sensors | None]]
+    check: Callable[[str | Path | None], None] = lambda run: None
+
+
+def _kf(s: LiveSetup) -> tuple[Any, Sensors | None]:
+    from xrdt.prediction import KalmanPredictor
+    from xrdt.prediction.residuals import CalibratedPredictor
+    from xrdt.sim.walks import kalman_residual_covariance
+
+    return CalibratedPredictor(KalmanPredictor(), kalman_residual_covariance(s.scenario)), None
+
+
+def _atlas(s: LiveSetup) -> tuple[Any, Sensors | None]:
+    from xrdt.prediction.atlas.predictor import ATLASPredictor
+    from xrdt.sim.sensing import EgocentricRig
+
+    _check_atlas(s.run)
+    assert s.run is not None
+    return ATLASPredictor.load(s.run), EgocentricRig(s.trial.world, seed=s.seed).observe
+
+
+def _check_atlas(run: str | Path | None) -> None:
+    if run is None:
+        raise ValueError("--predictor atlas needs --atlas-run RUN (a trained ATLAS run)")
+    from xrdt.prediction.atlas.run import load_run
+
+    load_run(run)  # fails early on an incomplete or damaged run
+
+
+LIVE_PREDICTORS: Registry[LivePredictor] = Registry("predictor")
+LIVE_PREDICTORS.register("kf", LivePredictor(_kf), "Kalman mean + Σ_h(t) measured on walks")
+LIVE_PREDICTORS.register(
+    "atlas", LivePredictor(_atlas, _check_atlas), "a trained ATLAS run fed by simulated headsets"
+)
+
+
+def baseline_predictor() -> Any:
+    """The baselines' predictor: the constant-velocity Kalman filter with its own Σ(t)."""
+    from xrdt.prediction import KalmanPredictor
+
+    return KalmanPredictor()
