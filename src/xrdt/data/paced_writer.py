@@ -3,7 +3,7 @@
 `python -m xrdt.data.paced_writer PATH [--rate 30] [--flush-interval 1.0|none]` writes a pose
 stamped t = k / rate at wall time t after start and prints each stamp once written (flushed),
 so whoever kills it knows what was written; used to measure what a SIGKILL loses
-(tests/test_recording.py, benchmarks/recording.py).
+(tests/data/test_recording.py, benchmarks/recording.py).
 """
 
 from __future__ import annotations

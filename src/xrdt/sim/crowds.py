@@ -14,14 +14,8 @@ from xrdt.sim.pedestrians import Walker
 
 
 @runtime_checkable
-class Crowd(Protocol):
-    """People the closed loop (`sim/episode.py`) moves: pos (H, 2) m, vel (H, 2) m/s, radii
-    (H,) m, the crowd's clock `time` (s), and `step`, which advances it by dt (s) given the
-    robot's position, velocity, radius and broadcast plan ((M, 2|3), spaced plan_dt) for the
-    people who react to it or see its plan. SocialForceCrowd, OrcaCrowd and
-    ScriptedPedestrians implement it."""
-
-    time: float
+class Bodies(Protocol):
+    """People as discs: pos (H, 2) m, vel (H, 2) m/s, radii (H,) m."""
 
     @property
     def pos(self) -> np.ndarray: ...
@@ -31,6 +25,16 @@ class Crowd(Protocol):
 
     @property
     def radii(self) -> np.ndarray: ...
+
+
+@runtime_checkable
+class Crowd(Bodies, Protocol):
+    """People the closed loop (`sim/episode.py`) moves: their bodies, the crowd's clock `time`
+    (s), and `step`, which advances it by dt (s) given the robot's position, velocity, radius and
+    broadcast plan ((M, 2|3), spaced plan_dt) for the people who react to it or see its plan.
+    SocialForceCrowd, OrcaCrowd and ScriptedPedestrians implement it."""
+
+    time: float
 
     def step(
         self,

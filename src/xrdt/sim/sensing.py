@@ -33,6 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from xrdt.data.schema import PersonKeypoints
 from xrdt.geometry import World
+from xrdt.sim.crowds import Bodies
 from xrdt.types import EgoObservation
 
 FLOOR, WALL, OBSTACLE, PERSON, DOOR, CEILING = range(6)
@@ -84,19 +85,10 @@ class Route(Protocol):
 
 
 @runtime_checkable
-class WalkerState(Protocol):
-    """What the headset rig reads of a crowd each frame: pos (n, 2) m, vel (n, 2) m/s, radii (n,)
-    m, each walker's route and the index of the waypoint it heads for (n,). SocialForceCrowd and
+class WalkerState(Bodies, Protocol):
+    """What the headset rig reads of a crowd each frame: the bodies (pos, vel, radii), each
+    walker's route and the index of the waypoint it heads for (n,). SocialForceCrowd and
     OrcaCrowd implement it."""
-
-    @property
-    def pos(self) -> np.ndarray: ...
-
-    @property
-    def vel(self) -> np.ndarray: ...
-
-    @property
-    def radii(self) -> np.ndarray: ...
 
     @property
     def walkers(self) -> Sequence[Route]: ...
