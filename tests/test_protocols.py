@@ -8,8 +8,8 @@ from xrdt.planning.protocol import Planner
 from xrdt.prediction import KalmanPredictor, Predictor
 from xrdt.prediction.residuals import CalibratedPredictor
 from xrdt.sim.crowds import CROWDS, Crowd
-from xrdt.sim.episode import ScriptedPedestrians
 from xrdt.sim.pedestrians import Walker
+from xrdt.sim.scripted import ScriptedPedestrians
 
 
 def test_every_bench_method_builds_a_planner():

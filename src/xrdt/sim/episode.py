@@ -2,8 +2,9 @@
 
 The planner runs at its own rate (10 Hz); the world advances in `sim_dt` substeps with the
 unicycle's exact motion, optional actuation noise on the applied (v, ω), and a crowd model:
-`ScriptedPedestrians` (constant velocity, ignoring the robot: a scripted encounter for planner
-tests) or `SocialForceCrowd` (reactive, optionally plan-aware; sim/pedestrians.py). The predictor
+any `Crowd`: `ScriptedPedestrians` (constant velocity, ignoring the robot: a scripted encounter for
+planner tests; sim/scripted.py), `SocialForceCrowd` (reactive, optionally plan-aware;
+sim/pedestrians.py) or `OrcaCrowd` (sim/orca.py). The predictor
 observes people at the planner's rate with optional Gaussian position noise. Every trajectory is
 kept.
 """
@@ -24,51 +25,8 @@ from xrdt.prediction.kalman import KalmanPredictor
 from xrdt.robot import Unicycle
 from xrdt.sim.crowds import Crowd
 from xrdt.sim.metrics import Trajectories, episode_metrics
+from xrdt.sim.scripted import ScriptedPedestrians
 from xrdt.types import Prediction
-
-
-@dataclass
-class ScriptedPedestrians:
-    """People walking at constant velocity, ignoring the robot (a scripted encounter).
-
-    starts: (H, 2) positions at t = 0 (m); velocities: (H, 2) (m/s); radius: body radius (m).
-    """
-
-    starts: np.ndarray
-    velocities: np.ndarray
-    radius: float = 0.3
-    time: float = 0.0  # the crowd's clock, s (negative during the tracking pre-roll)
-
-    def __post_init__(self) -> None:
-        self.starts = np.asarray(self.starts, dtype=np.float64).reshape(-1, 2)
-        self.velocities = np.asarray(self.velocities, dtype=np.float64).reshape(-1, 2)
-        if self.starts.shape != self.velocities.shape:
-            raise ValueError(
-                f"starts {self.starts.shape} and velocities {self.velocities.shape} must match"
-            )
-
-    def positions(self, t: float) -> np.ndarray:
-        """(H, 2) positions at time t (s)."""
-        return self.starts + t * self.velocities
-
-    # The crowd interface shared with SocialForceCrowd.
-    def reset(self) -> None:
-        self.time = 0.0
-
-    @property
-    def pos(self) -> np.ndarray:
-        return self.positions(self.time)
-
-    @property
-    def vel(self) -> np.ndarray:
-        return self.velocities
-
-    @property
-    def radii(self) -> np.ndarray:
-        return np.full(len(self.starts), self.radius)
-
-    def step(self, dt: float, **_: object) -> None:
-        self.time += dt
 
 
 @dataclass

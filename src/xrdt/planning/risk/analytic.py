@@ -15,7 +15,8 @@ from xrdt.planning.risk.base import RiskEvaluator, RiskResult, _is_isotropic, _r
 
 # kappa = r / s from 1e-2 (s = 100 r: P_coll < 5e-5) to 300 (s = r / 300, where the disc edge is
 # flat on the scale of s and the table's edge value is within 1e-3 of the limit). The log-kappa
-# step of 0.011 keeps bilinear interpolation within 1e-4 of the exact CDF (tests/planning/test_risk.py).
+# step of 0.011 keeps bilinear interpolation within 1e-4 of the exact CDF
+# (tests/planning/test_risk.py).
 _LOG_KAPPA = (math.log(1e-2), math.log(3e2), 961)
 _DELTA = (-8.0, 8.0, 641)  # delta = (d - r) / s
 
@@ -143,11 +144,11 @@ class AnalyticRisk(RiskEvaluator):
     """Collision probability without sampling noise (see the module docstring).
 
     Isotropic Σ: probabilities by bilinear lookup in a table of the exact noncentral-χ² CDF over
-    (log(r/s), (d − r)/s) (error < 1e-4; tests/planning/test_risk.py), decisions by the exact critical
-    distance d < r + s·δ*(r/s, σ). Anisotropic Σ: the quadrature `gaussian_disc_probability`, run
-    only where the bounds 1 − exp(−(r−d)²/2a²) ≤ P_coll ≤ exp(−(d−r)²/2a²) (a the major std) leave
-    the answer open; elsewhere those bounds decide and the probability is below 1e-7 or the
-    decision is certain.
+    (log(r/s), (d − r)/s) (error < 1e-4; tests/planning/test_risk.py), decisions by the exact
+    critical distance d < r + s·δ*(r/s, σ). Anisotropic Σ: the quadrature
+    `gaussian_disc_probability`, run only where the bounds 1 − exp(−(r−d)²/2a²) ≤ P_coll ≤
+    exp(−(d−r)²/2a²) (a the major std) leave the answer open; elsewhere those bounds decide and
+    the probability is below 1e-7 or the decision is certain.
     """
 
     name = "analytic"
