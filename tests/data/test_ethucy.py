@@ -7,7 +7,8 @@ from typer.testing import CliRunner
 from shared_data import SHARED
 from xrdt.cli import app
 from xrdt.data.ethucy import SCENES, load_split, read_file, resample, sequences
-from xrdt.prediction.evaluation import constant_velocity, evaluate
+from xrdt.prediction import ConstantVelocityPredictor
+from xrdt.prediction.evaluation import evaluate, predict_windows
 from xrdt.prediction.metrics import ade, best_of_k, fde, heading_error
 
 
@@ -35,7 +36,7 @@ def test_loader_counts_on_a_fixture(tmp_path):
     assert w.neighbours.shape[1] == 1
     np.testing.assert_allclose(w.neighbours[0, 0, 0], [0.0, -2.0])
     # Constant velocity is exact on straight lines.
-    pred = constant_velocity(w.obs, 12)
+    pred = predict_windows(ConstantVelocityPredictor, w.obs, 12, w.dt)
     assert ade(pred, w.future) == pytest.approx(0.0, abs=1e-9)
 
 

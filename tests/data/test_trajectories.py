@@ -11,7 +11,8 @@ from typer.testing import CliRunner
 from shared_data import SHARED
 from xrdt.cli import app
 from xrdt.data.trajectories import load_trajectories, read_table, sequences
-from xrdt.prediction.evaluation import constant_velocity, evaluate_trajectories
+from xrdt.prediction import ConstantVelocityPredictor
+from xrdt.prediction.evaluation import evaluate_trajectories, predict_windows
 from xrdt.prediction.metrics import ade
 
 runner = CliRunner()
@@ -37,7 +38,9 @@ def test_windows_never_span_a_time_gap(tmp_path):
     # 30 steps per leg give 30 − 20 + 1 = 11 windows each; none across the gap.
     assert len(w) == 22
     # Constant velocity is exact on each straight leg, so any gap-spanning window would show.
-    assert ade(constant_velocity(w.obs, 12), w.future) == pytest.approx(0.0, abs=1e-9)
+    assert ade(
+        predict_windows(ConstantVelocityPredictor, w.obs, 12, w.dt), w.future
+    ) == pytest.approx(0.0, abs=1e-9)
     res = evaluate_trajectories(csv, ["cv"])
     assert res["rows"]["gap"]["windows"] == 22
     assert res["rows"]["gap"]["cv"]["ade"] == pytest.approx(0.0, abs=1e-9)

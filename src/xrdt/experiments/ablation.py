@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,10 @@ from xrdt.prediction.atlas.evaluate import errors, predict, summary
 from xrdt.prediction.atlas.model import ABLATIONS, ablation_config
 from xrdt.prediction.atlas.run import load_run
 from xrdt.prediction.atlas.train import train
-from xrdt.prediction.evaluation import kalman
+from xrdt.prediction.base import Predictor
+from xrdt.prediction.constant_velocity import ConstantVelocityPredictor
+from xrdt.prediction.evaluation import predict_windows
+from xrdt.prediction.kalman import KalmanPredictor
 from xrdt.viz.atlas import turning_figure
 
 
@@ -41,10 +45,12 @@ def baselines(prepared: Prepared, dt: float, split: str = "test") -> dict[str, n
     """Predicted positions (W, T_pred, 2) of CV, CV-3 and KF."""
     obs = observed_positions(prepared, split)
     n = getattr(prepared, split).target.shape[1]
-    k = np.arange(1, n + 1)[None, :, None]
-    v1 = obs[:, -1] - obs[:, -2]
-    v3 = (obs[:, -1] - obs[:, -4]) / 3
-    return {"CV": v1[:, None] * k, "CV-3": v3[:, None] * k, "KF": kalman(obs, n, dt)}
+    makers: dict[str, Callable[[], Predictor]] = {
+        "CV": ConstantVelocityPredictor,
+        "CV-3": lambda: ConstantVelocityPredictor(window=3),
+        "KF": KalmanPredictor,
+    }
+    return {name: predict_windows(make, obs, n, dt) for name, make in makers.items()}
 
 
 def run_ablation(

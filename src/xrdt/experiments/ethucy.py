@@ -27,7 +27,8 @@ from xrdt.prediction.atlas.data import (
 from xrdt.prediction.atlas.evaluate import predict
 from xrdt.prediction.atlas.run import load_run
 from xrdt.prediction.atlas.train import train
-from xrdt.prediction.evaluation import constant_velocity
+from xrdt.prediction.constant_velocity import ConstantVelocityPredictor
+from xrdt.prediction.evaluation import predict_windows
 from xrdt.prediction.metrics import ade, fde
 
 
@@ -55,7 +56,7 @@ def run_ethucy(
         assert tens is not None
         rel = predict(run.model, tens, run.normaliser, c.eval_batch_size)
         pred = ethucy_to_world(rel, w.obs)
-        cv = constant_velocity(w.obs, w.future.shape[1])
+        cv = predict_windows(ConstantVelocityPredictor, w.obs, w.future.shape[1], w.dt)
         rows[scene] = {
             "atlas_hp": {"ade": ade(pred, w.future), "fde": fde(pred, w.future)},
             "cv": {"ade": ade(cv, w.future), "fde": fde(cv, w.future)},

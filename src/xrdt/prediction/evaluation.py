@@ -8,32 +8,36 @@ from typing import Any
 
 import numpy as np
 
+from xrdt.prediction.base import Predictor
+from xrdt.prediction.constant_velocity import ConstantVelocityPredictor
 from xrdt.prediction.kalman import KalmanPredictor
 from xrdt.prediction.metrics import ade, fde, heading_error
 from xrdt.registry import Registry
 
 
-def constant_velocity(obs: np.ndarray, pred_len: int) -> np.ndarray:
-    """Extrapolate the last observed displacement: obs (A, T_obs, 2) -> (A, pred_len, 2)."""
-    v = obs[:, -1] - obs[:, -2]
-    return obs[:, -1:, :] + v[:, None, :] * np.arange(1, pred_len + 1)[None, :, None]
+def predict_windows(
+    make: Callable[[], Predictor], obs: np.ndarray, pred_len: int, dt: float
+) -> np.ndarray:
+    """Run a live predictor over windows: window a's observed track obs[a] (A, T_obs, 2) is
+    track a, observed every dt; returns the predicted positions (A, pred_len, 2). The one
+    interface for offline evaluation and the closed loop (`Predictor`)."""
+    predictor = make()
+    A, T = obs.shape[:2]
+    for k in range(T):
+        predictor.observe(k * dt, {a: obs[a, k] for a in range(A)})
+    pred = predictor.predict(pred_len, dt)
+    mean = np.asarray(pred.mean)[..., :2]
+    ids = predictor.track_ids()
+    if ids != list(range(A)):  # restore window order
+        mean = mean[np.argsort(ids)]
+    return mean
 
 
-def kalman(obs: np.ndarray, pred_len: int, dt: float) -> np.ndarray:
-    """The constant-velocity Kalman filter run over each window's observations."""
-    out = np.empty((len(obs), pred_len, 2))
-    for a, track in enumerate(obs):
-        kf = KalmanPredictor()
-        for k, p in enumerate(track):
-            kf.observe(k * dt, {0: p})
-        out[a] = np.asarray(kf.predict(pred_len, dt).mean)[0]
-    return out
-
-
-# Offline predictors for windows: obs (A, T_obs, 2), pred_len, dt -> (A, pred_len, 2).
-PREDICTORS: Registry[Callable[[np.ndarray, int, float], np.ndarray]] = Registry("predictor")
-PREDICTORS.register("cv", lambda obs, n, dt: constant_velocity(obs, n), "constant velocity")
-PREDICTORS.register("kf", kalman, "constant-velocity Kalman filter")
+# Offline predictors by name (`xrdt eval --predictor`): factories of `Predictor`s, evaluated on
+# windows by `predict_windows`.
+PREDICTORS: Registry[Callable[[], Predictor]] = Registry("predictor")
+PREDICTORS.register("cv", ConstantVelocityPredictor, "constant velocity (last displacement)")
+PREDICTORS.register("kf", KalmanPredictor, "constant-velocity Kalman filter")
 
 
 def evaluate(name: str, obs: np.ndarray, future: np.ndarray, dt: float) -> dict[str, float]:
@@ -41,7 +45,7 @@ def evaluate(name: str, obs: np.ndarray, future: np.ndarray, dt: float) -> dict[
     check_predictors([name])
     if len(obs) == 0:
         raise ValueError("no windows to evaluate")
-    pred = PREDICTORS.get(name)(obs, future.shape[1], dt)
+    pred = predict_windows(PREDICTORS.get(name), obs, future.shape[1], dt)
     return {
         "ade": ade(pred, future),
         "fde": fde(pred, future),
