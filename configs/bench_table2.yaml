@@ -5,6 +5,7 @@ peds: [1, 2]
 trials: 30
 methods: [all]            # sh-mpc, vanilla, dra-mppi, ha-mppi, ha-mppi-xr
 human_model: social_force # or orca
+robot: husky              # husky (v in [-0.5, 1] m/s) or husky-forward (the paper's v in [0, 1])
 predictor: kf             # HA-MPPI's predictor: kf (Kalman + measured Σ_h) or atlas (+ atlas_run)
 seed: 0
 samples: 1024             # K of the MPPI planners (DRA-MPPI runs its authors' K = 400)

@@ -5,6 +5,7 @@ scenario: corridor
 peds: 2
 plan_aware: true          # people see the robot's plan (w/ XR-DT)
 human_model: social_force # or orca
+robot: husky              # husky (v in [-0.5, 1] m/s) or husky-forward (the paper's v in [0, 1])
 predictor: kf             # kf (Kalman + measured Σ_h) or atlas (+ atlas_run)
 seed: 0                   # the figure's seed; seeds seed .. seed+seeds-1 give the distribution
 seeds: 10

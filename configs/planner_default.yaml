@@ -10,6 +10,8 @@ planner:
   - 0.6
   iterations: 1
   arc_samples: 18
+  max_arc_turn: 3.141592653589793
+  hold_samples: 6
   sg_window: 9
   sg_order: 2
   u_init:
@@ -29,6 +31,7 @@ planner:
       weight: 1.0
       terminal_weight: 10.0
       yaw_weight: 20.0
+      geodesic: true
     control:
       effort_v: 0.0
       effort_omega: 0.05
@@ -42,9 +45,15 @@ planner:
       margin: 0.3
       collision: 1000.0
     obstacle:
-      weight: 50.0
+      weight: 20.0
       margin: 0.3
       collision: 1000.0
+      hard: true
+      hard_margin: null
+      hard_horizon: null
+      actuation_noise:
+      - 0.02
+      - 0.05
   risk:
     evaluator: analytic
     sigma: 0.05

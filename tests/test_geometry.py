@@ -47,3 +47,30 @@ def test_doors_are_visual_only_and_validated():
     assert float(w.sdf(torch.tensor([[0.0, 2.0]]))[0]) == pytest.approx(1.5)  # doors do not collide
     with pytest.raises(ValueError, match="door 0"):
         World(doors=[np.zeros(3)])
+
+
+def test_shortest_free_path_goes_around_obstacles():
+    import math
+
+    from xrdt.geometry import shortest_free_path
+
+    empty = World()
+    assert shortest_free_path(empty, [0, 0], [3, 4], 0.5) == pytest.approx(5.0)
+    corridor = World.corridor(length=12.0, width=2.5)
+    # Straight along the corridor's centre: exact up to the grid snapping of the end points.
+    assert shortest_free_path(corridor, [0, 0], [8, 0], 0.5) == pytest.approx(8.0, abs=0.05)
+    # A 1 m box on the centre line of a 4 m corridor: the path bends round it, keeping 0.5 m
+    # from it. Straight lines to the top of its 0.5 m-inflated outline at (3.5, 1) and (4.5, 1)
+    # clear it and are within a few mm of the true shortest path (which cuts the rounded corner).
+    boxed = World.corridor(length=12.0, width=4.0, obstacles=[World.box((4.0, 0.0), (1.0, 1.0))])
+    d = shortest_free_path(boxed, [0, 0], [8, 0], 0.5)
+    ref = 2 * math.hypot(3.5, 1.0) + 1.0
+    assert ref - 0.02 <= d <= ref * 1.027 + 0.1
+    # A path never leaves the mapped area (round the outside of the corridor's walls).
+    narrow = World.corridor(length=12.0, width=2.5, obstacles=[World.box((4.0, 0.0), (1.0, 1.0))])
+    with pytest.raises(ValueError, match="no path"):
+        shortest_free_path(narrow, [0, 0], [8, 0], 0.5)
+    # Blocked: a wall across the corridor.
+    blocked = World.corridor(length=12.0, width=2.5, obstacles=[World.box((4.0, 0.0), (0.4, 3.0))])
+    with pytest.raises(ValueError, match="no path"):
+        shortest_free_path(blocked, [0, 0], [8, 0], 0.5)

@@ -16,6 +16,7 @@ from xrdt.experiments.bench import BENCH_METHODS
 from xrdt.experiments.predictors import LIVE_PREDICTORS
 from xrdt.planning.planners import PLANNERS
 from xrdt.prediction.evaluation import PREDICTORS
+from xrdt.robot import ROBOTS
 from xrdt.sim.crowds import CROWDS
 
 app = typer.Typer(
@@ -71,6 +72,7 @@ def demo(
     peds: int = typer.Option(2, min=0, help="Pedestrians."),
     plan_aware: bool = typer.Option(True, help="People see the robot's plan (w/ XR-DT)."),
     human_model: str = typer.Option("social_force", help=f"{CROWDS.describe()}."),
+    robot: str = typer.Option("husky", help=f"Robot preset: {ROBOTS.describe()}."),
     predictor: str = typer.Option(
         "kf", help=f"The planner's predictor: {LIVE_PREDICTORS.describe()}."
     ),
@@ -105,6 +107,7 @@ def demo(
             peds=peds,
             plan_aware=plan_aware,
             human_model=human_model,
+            robot=robot,
             predictor=predictor,
             atlas_run=atlas_run,
             animate=animate,
@@ -160,6 +163,7 @@ def bench(
     methods: list[str] = typer.Option(["all"], help=f"{BENCH_METHODS.describe()}; or all."),
     out: Path = typer.Option(Path("out/bench"), help="Output folder."),
     human_model: str = typer.Option("social_force", help=f"{CROWDS.describe()}."),
+    robot: str = typer.Option("husky", help=f"Robot preset: {ROBOTS.describe()}."),
     workers: int = typer.Option(0, min=0, help="Processes (0: one per core)."),
     seed: int = typer.Option(0, help="First trial seed."),
     animations: bool = typer.Option(True, help="Write one GIF per method."),
@@ -212,7 +216,7 @@ def bench(
             exp.atlas_run,
             exp.seed,
         )
-        samples, episode, planner = exp.samples, exp.episode, exp.planner
+        samples, episode, planner, robot = exp.samples, exp.episode, exp.planner, exp.robot
 
     run_benchmark(
         scenario=scenario,
@@ -230,6 +234,7 @@ def bench(
         samples=samples,
         episode=episode,
         planner=planner,
+        robot=robot,
     )
 
 

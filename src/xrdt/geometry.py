@@ -8,8 +8,10 @@ for the planner's hot path and interpolates bilinearly (error below the grid res
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
@@ -183,3 +185,167 @@ class SDFGrid:
             align_corners=True,
         )
         return out.reshape(shape)
+
+
+# 16-connected moves (the 8 neighbours and the knight moves), with the cells each move crosses:
+# its worst-case excess over the Euclidean length is 2.7% (8-connected: 8.2%).
+_MOVES = (
+    ((1, 0), ()),
+    ((0, 1), ()),
+    ((1, 1), ((1, 0), (0, 1))),
+    ((1, -1), ((1, 0), (0, -1))),
+    ((2, 1), ((1, 0), (1, 1))),
+    ((1, 2), ((0, 1), (1, 1))),
+    ((2, -1), ((1, 0), (1, -1))),
+    ((1, -2), ((0, -1), (1, -1))),
+)
+
+
+@dataclass
+class FreeGrid:
+    """The free space of a world for a disc of radius `clearance`, as a graph: cell centres
+    xs (X,), ys (Y,), free (X, Y) bool, idx (X, Y) node index (−1: occupied) and the sparse
+    16-connected adjacency with edge lengths in m (scipy.sparse CSR)."""
+
+    xs: np.ndarray
+    ys: np.ndarray
+    free: np.ndarray
+    idx: np.ndarray
+    graph: Any
+
+    @staticmethod
+    def build(
+        world: World, clearance: float, res: float, extra: Sequence[np.ndarray] = ()
+    ) -> FreeGrid:
+        """Over the polygons' bounding box (a path may not leave the mapped area, or it would
+        go round a corridor's walls on the outside), grown to contain the points `extra`."""
+        from scipy.sparse import coo_matrix
+
+        x0, y0, x1, y1 = world.bounds()
+        for p in extra:
+            x0, y0 = min(x0, p[0] - res), min(y0, p[1] - res)
+            x1, y1 = max(x1, p[0] + res), max(y1, p[1] + res)
+        xs, ys = np.arange(x0, x1 + res, res), np.arange(y0, y1 + res, res)
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        free = world.sdf(np.stack([gx, gy], -1)).numpy() >= clearance  # (X, Y)
+        X, Y = free.shape
+        n = int(free.sum())
+        idx = np.full(free.shape, -1)
+        idx[free] = np.arange(n)
+        pad = 2  # shifted views of a padded grid: cell (i, j) + (dx, dy)
+        fp = np.zeros((X + 2 * pad, Y + 2 * pad), bool)
+        fp[pad:-pad, pad:-pad] = free
+        ip = np.full(fp.shape, -1)
+        ip[pad:-pad, pad:-pad] = idx
+
+        def shifted(arr: np.ndarray, d: tuple[int, int]) -> np.ndarray:
+            return arr[pad + d[0] : pad + d[0] + X, pad + d[1] : pad + d[1] + Y]
+
+        rows, cols, w = [], [], []
+        for move, crossed in _MOVES:
+            ok = free & shifted(fp, move)
+            for c in crossed:
+                ok &= shifted(fp, c)
+            rows.append(idx[ok])
+            cols.append(shifted(ip, move)[ok])
+            w.append(np.full(int(ok.sum()), res * math.hypot(*move)))
+        graph = coo_matrix(
+            (np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+        ).tocsr()
+        return FreeGrid(xs, ys, free, idx, graph)
+
+    def nearest(self, p: np.ndarray) -> tuple[int, float]:
+        """Node index of the free cell nearest to p (2,) and its distance, m."""
+        fx, fy = np.nonzero(self.free)
+        if not len(fx):
+            raise ValueError("the map has no free cell for this clearance")
+        d = np.hypot(self.xs[fx] - p[0], self.ys[fy] - p[1])
+        k = int(d.argmin())
+        return int(self.idx[fx[k], fy[k]]), float(d[k])
+
+    def distances_from(self, p: np.ndarray) -> np.ndarray:
+        """(X, Y) path length from p to every cell through free space, m (inf: occupied or
+        unreachable)."""
+        from scipy.sparse.csgraph import dijkstra
+
+        i, d0 = self.nearest(p)
+        dist = dijkstra(self.graph, directed=False, indices=i) + d0
+        out = np.full(self.free.shape, np.inf)
+        out[self.free] = dist
+        return out
+
+
+def shortest_free_path(
+    world: World,
+    start: Sequence[float] | np.ndarray,
+    goal: Sequence[float] | np.ndarray,
+    clearance: float,
+    res: float = 0.05,
+) -> float:
+    """Length (m) of the shortest path from start to goal (x, y) that keeps `clearance` from every
+    polygon: Dijkstra (scipy.sparse.csgraph) on a 16-connected grid of spacing `res` over the
+    polygons' bounding box (a path never leaves the mapped area), the end points joined to their
+    nearest free cell. It overestimates the true length by at most 2.7% plus about one grid
+    spacing; without polygons it is the straight-line distance. Raises ValueError when no free
+    path exists."""
+    a, b = np.asarray(start, dtype=np.float64)[:2], np.asarray(goal, dtype=np.float64)[:2]
+    if not world.polygons:
+        return float(np.linalg.norm(b - a))
+    grid = FreeGrid.build(world, clearance, res, (a, b))
+    ib, db = grid.nearest(b)
+    dist = float(grid.distances_from(a)[grid.idx == ib][0])
+    if not np.isfinite(dist):
+        raise ValueError(f"no path from {a.tolist()} to {b.tolist()} keeps {clearance} m clear")
+    return float(dist + db)
+
+
+class GeodesicField:
+    """Path length to a goal through the free space of a world (a navigation function), on a
+    grid, for batched lookups: the goal cost MPPI needs to go round obstacles instead of
+    stopping in front of them (a Euclidean distance has a local minimum there).
+
+    Cells a disc of radius `clearance` cannot occupy take the value of the nearest free cell plus
+    twice the distance to it, so the field still slopes towards free space. Lookups use bilinear
+    interpolation (`torch.nn.functional.grid_sample`) and the border value outside the grid."""
+
+    def __init__(
+        self,
+        world: World,
+        goal: Sequence[float] | np.ndarray,
+        clearance: float,
+        res: float = 0.1,
+        device: torch.device | str = "cpu",
+        dtype: torch.dtype = torch.float32,
+    ) -> None:
+        from scipy import ndimage
+
+        g = np.asarray(goal, dtype=np.float64)[:2]
+        grid = FreeGrid.build(world, clearance, res, (g,))
+        dist = grid.distances_from(g)
+        reachable = np.isfinite(dist)
+        if not reachable.any():
+            raise ValueError(f"the goal {g.tolist()} has no free cell around it")
+        # Unreachable cells: the nearest reachable cell's value + 2 × the distance to it.
+        edt, (ix, iy) = ndimage.distance_transform_edt(~reachable, return_indices=True)
+        filled = np.where(reachable, dist, dist[ix, iy] + 2.0 * edt * res)
+        self.goal = g
+        self.values = torch.as_tensor(filled.T, dtype=dtype, device=device)[None, None]
+        x0, y0 = float(grid.xs[0]), float(grid.ys[0])
+        x1, y1 = float(grid.xs[-1]), float(grid.ys[-1])
+        self._offset = torch.tensor([x0, y0], dtype=dtype, device=device)
+        self._scale = torch.tensor(
+            [2.0 / max(x1 - x0, 1e-9), 2.0 / max(y1 - y0, 1e-9)], dtype=dtype, device=device
+        )
+
+    def __call__(self, points: torch.Tensor) -> torch.Tensor:
+        """Path length to the goal (...,) at points (..., 2), m."""
+        shape = points.shape[:-1]
+        g = (points.reshape(1, 1, -1, 2) - self._offset) * self._scale - 1.0
+        out = F.grid_sample(
+            self.values,
+            g.to(self.values.dtype),
+            mode="bilinear",
+            padding_mode="border",
+            align_corners=True,
+        )
+        return out.reshape(shape).to(points.dtype)

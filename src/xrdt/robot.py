@@ -18,6 +18,8 @@ import math
 import torch
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from xrdt.registry import Registry
+
 
 class UnicycleLimits(BaseModel):
     """Velocity and acceleration limits of a unicycle robot (SI units)."""
@@ -42,10 +44,22 @@ class UnicycleLimits(BaseModel):
         return self
 
 
-#: Clearpath Husky A200 as configured in this project (PAPER.md, "ours"): v in [0, 1] m/s,
-#: |omega| <= 1.5 rad/s, footprint radius 0.5 m. Acceleration limits 3 m/s² and 6 rad/s² follow
-#: the husky_control package's diff-drive controller configuration.
-HUSKY = UnicycleLimits()
+#: Clearpath Husky A200: it drives 1.0 m/s forwards and backwards and turns in place
+#: (Clearpath's specification). Ours: reversing is limited to 0.5 m/s, because the robot backs
+#: into space only its map covers (no rear-facing sensing in the paper's set-up); |omega| <= 1.5
+#: rad/s, footprint radius 0.5 m. Acceleration limits 3 m/s² and 6 rad/s² follow the
+#: husky_control package's diff-drive controller configuration. Reversing lets the robot hold
+#: still: with v >= 0 the projection of MPPI's symmetric noise onto the limits biases the averaged
+#: speed upwards, and a robot that means to wait creeps forwards and circles.
+HUSKY = UnicycleLimits(v_min=-0.5)
+
+#: The paper's configuration (PAPER.md): forwards only, v in [0, 1] m/s; otherwise as HUSKY.
+HUSKY_FORWARD = UnicycleLimits(v_min=0.0)
+
+#: Robot presets by name (`robot:` in experiment files).
+ROBOTS: Registry[UnicycleLimits] = Registry("robot")
+ROBOTS.register("husky", HUSKY, "Clearpath Husky, v in [-0.5, 1] m/s (default)")
+ROBOTS.register("husky-forward", HUSKY_FORWARD, "the paper's Husky, v in [0, 1] m/s")
 
 
 def wrap_angle(theta: torch.Tensor) -> torch.Tensor:

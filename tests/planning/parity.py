@@ -1,5 +1,8 @@
-"""Planner-step parity: fixed-seed controls of every planner configuration, recorded before the
-restructuring of issue 11 (tests/fixtures/planner_parity.json) and compared after.
+"""Planner-step parity: fixed-seed controls of every planner configuration
+(tests/fixtures/planner_parity.json), so that a refactor can show it changes no behaviour. First
+recorded before the restructuring of issue 11; re-recorded for issue 12's deliberate changes
+(the reverse-capable Husky, stop-and-hold samples, walls as a hard constraint, the geodesic goal
+distance).
 
     python tests/planning/parity.py   # rewrite the record (only when behaviour should change)
 """

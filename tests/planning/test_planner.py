@@ -379,3 +379,61 @@ def test_a_new_cost_term_is_one_class_plus_one_registry_line():
         assert set(plan.info["cost_terms"]) == {"goal", "comfort_test"}
     finally:
         COST_TERMS.unregister("comfort_test")
+
+
+def test_wall_margin_is_derived_from_the_hold_the_grid_and_the_noise():
+    from xrdt.planning.costs.obstacle import hard_window, wall_margin
+
+    # Husky at 10 Hz, 2 cm grid, the benchmark's noise: 0.05 (hold) + 0.014 (grid) + 0.006.
+    assert wall_margin(1.0, 0.1, 0.02 * 0.7072, (0.02, 0.05)) == pytest.approx(0.0702, abs=1e-3)
+    assert wall_margin(1.0, 0.1, 0.0, (0.0, 0.0)) == pytest.approx(0.05)
+    assert hard_window(0.1, 1.0, 3.0) == pytest.approx(2 * (0.1 + 1 / 3))
+
+
+def test_walls_are_a_hard_constraint_and_a_blocked_robot_brakes():
+    # Driving at 1 m/s straight at a wall 1.2 m ahead: the plan keeps the derived margin.
+    wall = World(polygons=[World.box((2.1, 0.0), (0.2, 6.0))])
+    p = VanillaMPPI(SMALL, world=wall, seed=0)
+    p.last_control = torch.tensor([1.0, 0.0])
+    plan = p.step([0.4, 0.0, 0.0], [6.0, 0.0])
+    term = next(t for t in p.terms if t.name == "obstacle")
+    clear = wall.sdf(plan.trajectory[1 : 1 + term.hard_steps, :2].double()) - 0.5
+    assert float(clear.min()) >= term.hard_margin - 1e-3 and not plan.info["all_blocked"]
+    # Boxed in, 5 cm from every wall and moving: every sample breaks the margin (none can stop
+    # without closing in), so the robot brakes and holds.
+    box = World(
+        polygons=[
+            World.box((0, 0.65), (3, 0.2)),
+            World.box((0, -0.65), (3, 0.2)),
+            World.box((0.65, 0), (0.2, 3)),
+            World.box((-0.65, 0), (0.2, 3)),
+        ]
+    )
+    p = VanillaMPPI(SMALL, world=box, seed=0)
+    p.last_control = torch.tensor([0.5, 0.0])
+    plan = p.step([0.0, 0.0, 0.0], [6.0, 0.0])
+    assert plan.info["all_blocked"] and "braking" in plan.info["warning"]
+    assert float(plan.control[0]) < 0.5 - 0.2  # decelerating at the limit (3 m/s² · 0.1 s)
+    # The soft-only configuration (hard: false) has no such guard.
+    soft = SMALL.model_copy(deep=True)
+    soft.cost_params["obstacle"].hard = False
+    assert not VanillaMPPI(soft, world=box, seed=0).step([0, 0, 0], [6, 0]).info["all_blocked"]
+
+
+def test_goal_distance_goes_round_obstacles():
+    from xrdt.geometry import GeodesicField, shortest_free_path
+
+    world = World.corridor(length=14.0, width=4.0, x0=-2.0, obstacles=[World.box((4, 0), (1, 1.2))])
+    field = GeodesicField(world, [8.0, 0.0], 0.5)
+    behind = torch.tensor([[2.5, 0.0], [8.0, 0.0]])
+    d = field(behind)
+    assert float(d[1]) == pytest.approx(0.0, abs=0.1)
+    ref = shortest_free_path(world, [2.5, 0.0], [8.0, 0.0], 0.5)
+    assert float(d[0]) == pytest.approx(ref, rel=0.03) and ref > 5.5 + 0.5  # longer than straight
+    # HA-MPPI drives round the box rather than stopping in front of it.
+    from xrdt.sim import run_episode
+
+    res = run_episode(
+        HAMPPI(MPPIConfig(num_samples=512), world=world, seed=0), [0, 0, 0], [8, 0], max_time=25
+    )
+    assert res.outcome == "goal"

@@ -56,3 +56,42 @@ def test_passes_oncoming_people_without_contact_over_seeds(starts, vels):
         assert res.min_clearance > 0.0, f"seed {seed}: clearance {res.min_clearance:.3f}"
         # The robot really passed them: everyone ends up behind it.
         assert np.all(res.people[-1, :, 0] < res.robot[-1, 0])
+
+
+def test_results_say_what_was_hit():
+    # Walls soft and free (no margin cost, no hard constraint): the robot drives into the box.
+    cfg = CFG.model_copy(deep=True)
+    cfg.cost_params["obstacle"].hard = False
+    cfg.cost_params["obstacle"].weight = 0.0
+    cfg.cost_params["obstacle"].collision = 0.0
+    cfg.cost_params["goal"].geodesic = False
+    world = _corridor([World.box((4.0, 0.0), (0.4, 3.4))])
+    res = run_episode(VanillaMPPI(cfg, world=world, seed=0), [0, 0, 0], [8, 0], max_time=10)
+    assert res.outcome == "collision" and res.collision_with == "wall"
+    assert res.metrics()["collision_with"] == "wall"
+    # A scripted person walking into the robot's path at walking speed, unpredicted.
+    peds = ScriptedPedestrians([[3.0, 0.0]], [[-1.5, 0.0]])
+    res = run_episode(
+        VanillaMPPI(cfg, world=_corridor(), seed=0),
+        [0, 0, 0],
+        [12, 0],
+        pedestrians=peds,
+        predictor=_Blind(),
+        max_time=10,
+    )
+    assert res.outcome == "collision" and res.collision_with == "person:0"
+
+
+class _Blind:
+    """A predictor that sees nobody."""
+
+    def observe(self, stamp, positions, ego=None):
+        pass
+
+    def predict(self, horizon, dt):
+        from xrdt.types import Prediction
+
+        return Prediction.empty(horizon)
+
+    def track_ids(self):
+        return []

@@ -68,3 +68,36 @@ def test_outcomes_are_exclusive_and_no_people():
     m = episode_metrics(tr)
     assert (m["success"], m["collision"], m["timeout"]) == (0.0, 0.0, 1.0)
     assert math.isinf(m["min_distance_m"]) and m["spl"] == 0.0
+
+
+def test_waiting_turn_tells_holding_from_circling():
+    from xrdt.sim.metrics import waiting_turn
+
+    dt = 0.1
+    t = np.arange(0, 10.0, dt)
+    # Drive 2 s, hold 4 s, drive on: no turning while waiting.
+    x = np.clip(t, 0, 2) + np.clip(t - 6, 0, None)
+    hold = np.stack([x, 0 * t, 0 * t], -1)
+    turn, waited = waiting_turn(hold, dt)
+    assert turn == pytest.approx(0.0) and 4.0 <= waited <= 6.1  # the hold and 1 m each side
+    # The same wait spent driving one 0.3 m-radius loop at 0.5 m/s: 2π of turning.
+    loop = hold.copy()
+    w = (t >= 2) & (t < 2 + 2 * np.pi * 0.3 / 0.5)
+    phase = np.where(w, (t - 2) * 0.5 / 0.3, np.where(t >= 2, 2 * np.pi, 0.0))
+    loop[:, 0] = x + 0.3 * np.sin(phase)
+    loop[:, 1] = 0.3 * (1 - np.cos(phase))
+    loop[:, 2] = phase
+    turn, _ = waiting_turn(loop, dt)
+    assert turn > 1.5 * np.pi
+    # A straight drive never waits.
+    assert waiting_turn(np.stack([t, 0 * t, 0 * t], -1), dt) == (0.0, 0.0)
+
+
+def test_path_ratio_uses_the_shortest_free_path():
+    t = np.arange(0, 10.01, 0.1)
+    robot = np.stack([0.8 * t, 0.0 * t, 0 * t], -1)
+    tr = Trajectories(t, robot, np.zeros((len(t), 0, 2)), 0.5, 0.3, np.array([8.0, 0.0]), "goal")
+    m = episode_metrics(tr, shortest_path=10.0)
+    assert m["path_ratio"] == pytest.approx(0.8) and m["spl"] == pytest.approx(1.0)
+    m = episode_metrics(tr, shortest_path=4.0)
+    assert m["path_ratio"] == pytest.approx(2.0) and m["spl"] == pytest.approx(0.5)

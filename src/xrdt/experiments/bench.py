@@ -41,9 +41,22 @@ from xrdt.registry import Registry
 
 
 class PlannerFactory(Protocol):
+    """(world, seed, K, MPPI settings, robot preset name) -> planner."""
+
     def __call__(
-        self, world: Any, seed: int, samples: int, settings: dict[str, Any] | None = None
+        self,
+        world: Any,
+        seed: int,
+        samples: int,
+        settings: dict[str, Any] | None = None,
+        robot: str = "husky",
     ) -> Any: ...
+
+
+def _robot(name: str) -> Any:
+    from xrdt.robot import ROBOTS, Unicycle
+
+    return Unicycle(ROBOTS.get(name))
 
 
 @dataclass(frozen=True)
@@ -59,19 +72,32 @@ class Method:
     human_aware: bool = False
 
 
-def _sh_mpc(world: Any, seed: int, samples: int, settings: dict[str, Any] | None = None) -> Any:
+def _sh_mpc(
+    world: Any,
+    seed: int,
+    samples: int,
+    settings: dict[str, Any] | None = None,
+    robot: str = "husky",
+) -> Any:
     from xrdt.planning.shmpc import SHMPC
 
-    return SHMPC(world=world, seed=seed)  # its own config; the MPPI settings do not apply
+    # Its own config: the MPPI settings do not apply.
+    return SHMPC(world=world, seed=seed, robot=_robot(robot))
 
 
 def _mppi(name: str, **cfg: Any) -> PlannerFactory:
-    def make(world: Any, seed: int, samples: int, settings: dict[str, Any] | None = None) -> Any:
+    def make(
+        world: Any,
+        seed: int,
+        samples: int,
+        settings: dict[str, Any] | None = None,
+        robot: str = "husky",
+    ) -> Any:
         from xrdt.planning import PLANNERS, MPPIConfig
 
         base = merged(settings or {}, {"num_samples": samples})
         c = MPPIConfig.model_validate(merged(base, cfg))
-        return PLANNERS.get(name)(c, world=world, seed=seed)
+        return PLANNERS.get(name)(c, world=world, seed=seed, robot=_robot(robot))
 
     return make
 
@@ -119,6 +145,7 @@ class Job:
     atlas_run: str | None = None
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
     planner: dict[str, Any] = field(default_factory=dict)  # MPPIConfig settings of every MPPI
+    robot: str = "husky"  # a name of robot.ROBOTS
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -141,7 +168,7 @@ def run_job(job: Job) -> dict[str, Any]:
         predictor, sensors = live.build(setup)
     else:
         predictor, sensors = baseline_predictor(), None
-    planner = method.planner(trial.world, job.seed, job.samples, job.planner)
+    planner = method.planner(trial.world, job.seed, job.samples, job.planner, job.robot)
     t0 = time.perf_counter()
     res = episode.run(planner, trial, crowd, predictor, job.seed, sensors=sensors)
     goals = np.array([w.waypoints[-1] for w in trial.walkers]).reshape(-1, 2)
@@ -152,6 +179,7 @@ def run_job(job: Job) -> dict[str, Any]:
         "seed": job.seed,
         "human_model": job.human_model,
         "predictor": job.predictor if method.human_aware else "kf",
+        "robot": job.robot,
         **res.metrics(goals),
         "wall_s": time.perf_counter() - t0,
     }

@@ -24,6 +24,7 @@ from xrdt.experiments.bench import (
 from xrdt.experiments.config import EpisodeConfig
 from xrdt.experiments.predictors import LIVE_PREDICTORS
 from xrdt.planning.config import MPPIConfig
+from xrdt.robot import ROBOTS
 from xrdt.sim.crowds import CROWDS
 from xrdt.sim.scenario import load_scenario
 
@@ -58,6 +59,7 @@ def run_benchmark(
     samples: int = 1024,
     episode: EpisodeConfig | None = None,
     planner: dict[str, Any] | None = None,
+    robot: str = "husky",
 ) -> dict[str, Any]:
     console = console or Console()
     check_output_folder(out)  # before any trial runs
@@ -72,6 +74,7 @@ def run_benchmark(
             spec.sample(seed + k, n)  # the pedestrian count, and every trial's geometry
     CROWDS.check(human_model)
     LIVE_PREDICTORS.get(predictor).check(atlas_run)  # fails early on a bad name or model run
+    ROBOTS.check(robot)
     planner = dict(planner or {})
     MPPIConfig.model_validate(planner)  # fails early on bad planner settings
     workers = workers or default_workers()
@@ -89,6 +92,7 @@ def run_benchmark(
             samples=samples,
             episode=episode or EpisodeConfig(),
             planner=planner,
+            robot=robot,
         )
         for n in peds
         for k in range(trials)
@@ -118,6 +122,7 @@ def run_benchmark(
         "samples": samples,
         "episode": (episode or EpisodeConfig()).model_dump(),
         "planner": planner,
+        "robot": robot,
         "first_seed": seed,
         "wall_time_s": wall,
         "python": platform.python_version(),

@@ -74,6 +74,7 @@ class SetupConfig(BaseModel):
     atlas_run: Path | None = Field(None, description="trained ATLAS run (predictor: atlas)")
     seed: int = Field(0, description="first seed")
     samples: int = Field(1024, ge=2, description="K of the MPPI planners (DRA-MPPI: 400)")
+    robot: str = Field("husky", description="robot preset, a name of robot.ROBOTS")
     planner: dict[str, Any] = Field(
         default_factory=dict,
         description="MPPIConfig settings for every MPPI planner (e.g. cost_params, risk); a "
@@ -87,6 +88,13 @@ class SetupConfig(BaseModel):
         from xrdt.sim.crowds import CROWDS
 
         return CROWDS.check(v)
+
+    @field_validator("robot")
+    @classmethod
+    def _known_robot(cls, v: str) -> str:
+        from xrdt.robot import ROBOTS
+
+        return ROBOTS.check(v)
 
     @field_validator("predictor")
     @classmethod

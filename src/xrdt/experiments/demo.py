@@ -23,6 +23,7 @@ import numpy as np
 from xrdt.experiments.config import DemoConfig
 from xrdt.experiments.predictors import LIVE_PREDICTORS, LiveSetup
 from xrdt.planning import PLANNERS
+from xrdt.robot import ROBOTS, Unicycle
 from xrdt.sim.crowds import CROWDS
 from xrdt.sim.episode import EpisodeResult
 from xrdt.sim.scenario import Trial, load_scenario
@@ -63,6 +64,7 @@ def run_demo(
         "samples": cfg.samples,
         "predictor": cfg.predictor,
         "human_model": cfg.human_model,
+        "robot": cfg.robot,
         **result.metrics(goals),
         "figure": str(figure),
         "config": cfg.model_dump(mode="json"),
@@ -120,7 +122,11 @@ def _episode(cfg: DemoConfig, seed: int, *, snapshots: bool) -> tuple[EpisodeRes
     """One demo episode (the same set-up for the figure run and the seed sweep)."""
     trial = load_scenario(cfg.scenario).sample(seed, cfg.peds, plan_aware=cfg.plan_aware)
     planner = PLANNERS.get(cfg.method)(
-        cfg.mppi_config(), world=trial.world, seed=seed, device=cfg.device
+        cfg.mppi_config(),
+        world=trial.world,
+        seed=seed,
+        device=cfg.device,
+        robot=Unicycle(ROBOTS.get(cfg.robot)),
     )
     predictor, sensors = LIVE_PREDICTORS.get(cfg.predictor).build(
         LiveSetup(cfg.scenario, trial, seed, cfg.atlas_run)

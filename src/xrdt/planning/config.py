@@ -7,6 +7,7 @@ does not (shared/PAPER.md, "HA-MPPI"): K = 1024, N = 40, dt = 0.1 s, λ = 1, Σ_
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -98,6 +99,20 @@ class MPPIConfig(BaseModel):
         description="extra samples replaced by constant-curvature arcs (v in {v_max/2, v_max} × "
         "evenly spaced yaw rates): i.i.d. per-step noise averages out over the horizon, so "
         "without them MPPI rarely explores a detour around an obstacle ahead (ours)",
+    )
+    max_arc_turn: float = Field(
+        math.pi,
+        gt=0,
+        description="largest total turn of an arc sample over the horizon, rad: the arcs' yaw "
+        "rates are capped at this / (N dt), so no arc is a closed loop (ours)",
+    )
+    hold_samples: int = Field(
+        6,
+        ge=0,
+        description="extra samples that follow the nominal sequence for k steps and then stop "
+        "and hold (v = ω = 0), k evenly spaced over the horizon (k = 0 is the stop sample, always "
+        "present): waiting for people is then a sampled choice rather than the average of noisy "
+        "motions (ours)",
     )
     sg_window: int = Field(9, ge=0, description="Savitzky–Golay window (odd; 0 disables)")
     sg_order: int = Field(2, ge=0, description="Savitzky–Golay polynomial order")

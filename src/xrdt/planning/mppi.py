@@ -151,6 +151,10 @@ class MPPIPlanner:
             robot_radius=self.robot.radius,
             safety_radius=self.robot.radius + cfg.human_radius,
             names=cfg.costs,
+            v_max=self.robot.limits.v_max,
+            dt=cfg.dt,
+            accel_max=self.robot.limits.accel_max,
+            world=world,
         )
         self.chance: ChanceConstraintCost | None = None
         if chance is not None:
@@ -180,17 +184,36 @@ class MPPIPlanner:
         self._u_init = torch.tensor(cfg.u_init, dtype=self.dtype, device=self.device)
         self._sg = SavitzkyGolay(cfg.sg_window, cfg.sg_order) if cfg.sg_window > 1 else None
         self._arcs = self._arc_controls(min(cfg.arc_samples, cfg.num_samples - 2))
+        room = cfg.num_samples - 2 - (0 if self._arcs is None else self._arcs.shape[0])
+        n_hold = max(0, min(cfg.hold_samples, room))
+        # Hold after k = N/(n+1), 2N/(n+1), ... steps of the nominal sequence: (n, N, 1) masks.
+        holds = torch.tensor([round(cfg.horizon * (j + 1) / (n_hold + 1)) for j in range(n_hold)])
+        steps = torch.arange(cfg.horizon)
+        self._hold_mask = (
+            (steps[None, :, None] < holds[:, None, None]).to(self.dtype).to(self.device)
+            if n_hold
+            else None
+        )
         self.reset()
 
     def _arc_controls(self, count: int) -> torch.Tensor | None:
-        """(count, 2) constant controls: two speeds × evenly spaced yaw rates."""
+        """(count, 2) constant controls: two forward speeds × evenly spaced yaw rates, the rates
+        capped so that an arc turns at most π over the horizon (`max_arc_turn`), and, for a robot
+        that can reverse, two straight back-offs in their place at the ends.
+
+        Full-rate arcs (1.5 rad/s for 4 s) are closed loops: when every sample is unsafe they
+        are often the least unsafe ones, and the robot circled while waiting for people."""
         if count <= 0:
             return None
         lim = self.robot.limits
-        n_w = max(1, (count + 1) // 2)
-        omegas = torch.linspace(-lim.omega_max, lim.omega_max, n_w, dtype=self.dtype)
-        arcs = [(v, float(w)) for v in (lim.v_max, 0.5 * lim.v_max) for w in omegas]
-        return torch.tensor(arcs[:count], dtype=self.dtype, device=self.device)
+        cfg = self.config
+        w_max = min(lim.omega_max, cfg.max_arc_turn / (cfg.horizon * cfg.dt))
+        backs = [(lim.v_min, 0.0), (0.5 * lim.v_min, 0.0)] if lim.v_min < 0 and count >= 4 else []
+        forward = count - len(backs)
+        n_w = max(1, (forward + 1) // 2)
+        omegas = torch.linspace(-w_max, w_max, n_w, dtype=self.dtype)
+        arcs = [(v, float(w)) for v in (lim.v_max, 0.5 * lim.v_max) for w in omegas][:forward]
+        return torch.tensor(arcs + backs, dtype=self.dtype, device=self.device)
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -254,7 +277,7 @@ class MPPIPlanner:
         t_in = time.perf_counter()
         K, N = cfg.num_samples, cfg.horizon
         timings: dict[str, float] = {"inputs_ms": 1e3 * (t_in - t0)}
-        all_unsafe = False
+        all_unsafe = all_blocked = False
         fallback: dict[str, Any] = {}
         for _ in range(cfg.iterations):
             ta = time.perf_counter()
@@ -264,21 +287,36 @@ class MPPIPlanner:
             perturbed = torch.addcmul(self.U, noise, self._noise_std)
             perturbed[0] = self.U  # the nominal sequence itself
             perturbed[1] = 0.0  # stop: brake as hard as the limits allow
+            row = 2
             if self._arcs is not None:
-                perturbed[2 : 2 + self._arcs.shape[0]] = self._arcs[:, None, :]
+                perturbed[row : row + self._arcs.shape[0]] = self._arcs[:, None, :]
+                row += self._arcs.shape[0]
+            if self._hold_mask is not None:  # the nominal for k steps, then stop and hold
+                perturbed[row : row + self._hold_mask.shape[0]] = self.U[None] * self._hold_mask
             applied = self.robot.clamp_controls(perturbed, cfg.dt, previous=self.last_control)
             batch = self._batch(s, applied, g, mean, cov)
             tb = time.perf_counter()
             breakdown = total_cost(self.terms, batch)
             costs = breakdown.total
             tc = time.perf_counter()
+            feasible = None if breakdown.infeasible is None else ~breakdown.infeasible
+            if feasible is not None and bool(feasible.any()):
+                costs = torch.where(feasible, costs, torch.full_like(costs, float("inf")))
+            blocked = feasible is not None and not bool(feasible.any())
             weights = importance_weights(costs, cfg.temperature)
             new_U = torch.einsum("k,knm->nm", weights, applied)
-            if self.chance is not None and breakdown.risk is not None:
+            if blocked:
+                # No sample keeps the wall margin: brake and hold rather than squeeze through.
+                new_U = torch.zeros_like(new_U)
+            elif self.chance is not None and breakdown.risk is not None:
                 per_step = self.chance.violations(breakdown.risk)  # (K, N)
-                if bool((per_step.sum(-1) > 0).all()):
+                unsafe = per_step.sum(-1) > 0
+                if bool((unsafe if feasible is None else unsafe[feasible]).all()):
                     all_unsafe = True
-                    new_U, fallback = self._safest(per_step, costs, applied, breakdown.chance_stage)
+                    new_U, fallback = self._safest(
+                        per_step, costs, applied, breakdown.chance_stage, feasible
+                    )
+            all_blocked = all_blocked or blocked
             self.U = new_U
             td = time.perf_counter()
             timings["sample_rollout_ms"] = timings.get("sample_rollout_ms", 0.0) + 1e3 * (tb - ta)
@@ -303,6 +341,9 @@ class MPPIPlanner:
         timings["smooth_ms"] = 1e3 * (tf - te)
         timings["diagnostics_ms"] = 1e3 * (time.perf_counter() - tf)
         info["all_unsafe"] = all_unsafe
+        info["all_blocked"] = all_blocked
+        if all_blocked:
+            info["warning"] = "no sample keeps the wall margin; braking and holding"
         if all_unsafe:
             info["warning"] = (
                 "every sample violates the chance constraint; applied the safest samples "
@@ -324,6 +365,7 @@ class MPPIPlanner:
         costs: torch.Tensor,
         applied: torch.Tensor,
         chance_stage: torch.Tensor | None,
+        feasible: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, dict[str, Any]]:
         """Update used when every sample violates the chance constraint somewhere.
 
@@ -337,6 +379,8 @@ class MPPIPlanner:
         assert self.chance is not None
         W = max(1, min(cfg.horizon, round(cfg.risk.fallback_horizon / cfg.dt)))
         near = per_step[:, :W].sum(-1)
+        if feasible is not None:  # never a sample that breaks a hard constraint
+            near = torch.where(feasible, near, torch.full_like(near, torch.iinfo(near.dtype).max))
         best = near.min()
         relaxed = costs
         if chance_stage is not None and W < cfg.horizon:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from xrdt.geometry import World
+from xrdt.geometry import World, shortest_free_path
 from xrdt.planning.protocol import Planner
 from xrdt.prediction.base import Predictor
 from xrdt.prediction.kalman import KalmanPredictor
@@ -60,6 +60,7 @@ class EpisodeResult:
     plan_ms: np.ndarray
     snapshots: list[Snapshot] = field(default_factory=list)
     world: World | None = None
+    collision_with: str = ""  # what the robot hit: "wall" or "person:<index>" ("": nothing)
     _metrics: dict[str, float | str] | None = field(default=None, repr=False, compare=False)
 
     def trajectories(self, people_goals: np.ndarray | None = None) -> Trajectories:
@@ -80,7 +81,17 @@ class EpisodeResult:
         for the default (no people goals) and reused by the shorthand properties."""
         if people_goals is None and self._metrics is not None:
             return dict(self._metrics)
-        m = episode_metrics(self.trajectories(people_goals))
+        shortest = None
+        if self.world is not None and self.world.polygons:
+            try:
+                # To where the robot stopped (within the goal tolerance on success).
+                shortest = shortest_free_path(
+                    self.world, self.robot[0], self.robot[-1], self.robot_radius
+                )
+            except ValueError:
+                shortest = None  # walled in: the straight line stands in
+        m = episode_metrics(self.trajectories(people_goals), shortest_path=shortest)
+        m["collision_with"] = self.collision_with
         m["plan_ms_median"] = float(np.median(self.plan_ms)) if self.plan_ms.size else 0.0
         if people_goals is None:
             self._metrics = dict(m)
@@ -151,7 +162,8 @@ def run_episode(
     observed positions get std `observation_noise` (m). `sensors(crowd)`, when given, returns
     each person's headset frame (e.g. `EgocentricRig.observe`), passed to the predictor as
     `observe(t, positions, ego=...)` (ATLAS). A collision is a robot–person centre
-    distance below the sum of radii, or the robot disc overlapping a static obstacle.
+    distance below the sum of radii, or the robot disc overlapping a static obstacle, checked at
+    every world step; `collision_with` says which ("wall" or "person:<index>").
     """
     cfg = planner.config
     dt, N = cfg.dt, cfg.horizon
@@ -192,6 +204,8 @@ def run_episode(
     snapshots: list[Snapshot] = []
     pending = sorted(snapshot_times)
     outcome = "timeout"
+    collision_with = ""  # "wall" or "person:<index>" once the robot touches one
+    walls = world is not None and bool(world.polygons)
     steps = round(max_time / dt)
     for i in range(steps):
         t = i * dt
@@ -216,7 +230,6 @@ def run_episode(
         if actuation_noise[0] or actuation_noise[1]:
             u = u + rng.normal(0.0, 1.0, 2) * np.asarray(actuation_noise)
         u_t = torch.as_tensor(u)
-        collided = False
         for _ in range(sub):
             v_world = u[0] * np.array([np.cos(state[2]), np.sin(state[2])])
             crowd.step(
@@ -228,21 +241,23 @@ def run_episode(
                 plan_dt=dt,
             )
             state = Unicycle.step(torch.as_tensor(state), u_t, h).numpy()
+            # Contacts are checked at every world step, not only at the planner's.
             ped = crowd.pos
-            if len(ped) and (np.linalg.norm(ped - state[:2], axis=1) < r_robot + crowd.radii).any():
-                collided = True
+            if len(ped) and not collision_with:
+                hit = np.nonzero(np.linalg.norm(ped - state[:2], axis=1) < r_robot + crowd.radii)
+                if hit[0].size:
+                    collision_with = f"person:{int(hit[0][0])}"
+            if world is not None and walls and not collision_with:
+                if float(world.sdf(torch.as_tensor(state[None, :2]))[0]) < r_robot:
+                    collision_with = "wall"
         t_next = (i + 1) * dt
         times.append(t_next)
         states.append(state.copy())
         controls.append(u)
         people.append(crowd.pos.copy())
-        if collided:
+        if collision_with:
             outcome = "collision"
             break
-        if world is not None and world.polygons:
-            if float(world.sdf(torch.as_tensor(state[None, :2]))[0]) < r_robot:
-                outcome = "collision"
-                break
         if np.linalg.norm(state[:2] - goal[:2]) < goal_tolerance:
             outcome = "goal"
             break
@@ -258,4 +273,5 @@ def run_episode(
         plan_ms=np.asarray(plan_ms),
         snapshots=snapshots,
         world=world,
+        collision_with=collision_with,
     )

@@ -77,6 +77,29 @@ def spl(success: bool, shortest: float, taken: float) -> float:
     return float(shortest / max(shortest, taken, 1e-9))
 
 
+def waiting_turn(
+    robot: np.ndarray, dt: float, radius: float = 1.0, after: float = 3.0
+) -> tuple[float, float]:
+    """Cumulative |heading change| (rad) while the robot waits, and the time it waits (s).
+
+    robot (T, 3) states every dt. The robot waits at step k when it is within `radius` m of where
+    it is at least `after` s earlier or later: it holds, loiters or circles there instead of
+    moving on (a robot driving on faster than radius / after = 0.33 m/s never waits). A robot
+    that holds still or backs off turns little while waiting; one that circles turns about 2π
+    per loop."""
+    T = len(robot)
+    if T < 2:
+        return 0.0, 0.0
+    xy = robot[:, :2]
+    lag = max(1, round(after / dt))
+    d = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=-1)  # (T, T)
+    k = np.arange(T)
+    apart = np.abs(k[:, None] - k[None, :]) >= lag  # |t_j - t_k| >= after
+    waiting = ((d < radius) & apart).any(axis=1)[:-1]
+    turn = np.abs(np.angle(np.exp(1j * np.diff(robot[:, 2]))))
+    return float(turn[waiting].sum()), float(waiting.sum() * dt)
+
+
 def human_durations(tr: Trajectories, tol: float = 0.3) -> np.ndarray:
     """(H,) time each person needs to reach their final goal, s (nan if they do not)."""
     H = tr.people.shape[1]
@@ -99,7 +122,10 @@ def episode_metrics(tr: Trajectories, shortest_path: float | None = None) -> dic
     (nan if none arrives) and of their mean speed while moving; min_distance_m (centres) and
     min_clearance_m (surfaces); collision/success/timeout (exclusive); path length and
     irregularity; jerk; minimum time to collision; shares of time with the nearest person's
-    clearance inside each intrusion band; SPL.
+    clearance inside each intrusion band; SPL. With `shortest_path` (the shortest collision-free
+    path, m; `geometry.shortest_free_path`) also path_ratio = path length / shortest path, and SPL
+    uses it (otherwise the straight-line distance). waiting_turn_rad / waiting_s: the turning
+    while waiting and the waiting time (`waiting_turn`).
     """
     dt = float(np.median(np.diff(tr.times))) if len(tr.times) > 1 else 0.1
     xy = tr.robot[:, :2]
@@ -116,10 +142,13 @@ def episode_metrics(tr: Trajectories, shortest_path: float | None = None) -> dic
         "path_irregularity_rad": path_irregularity(xy, tr.goal),
         "jerk_mps3": jerk(xy, dt),
     }
+    out["waiting_turn_rad"], out["waiting_s"] = waiting_turn(tr.robot, dt)
     shortest = (
         shortest_path if shortest_path is not None else float(np.linalg.norm(tr.goal[:2] - xy[0]))
     )
     out["spl"] = spl(tr.outcome == "goal", shortest, length)
+    out["shortest_path_m"] = shortest
+    out["path_ratio"] = length / max(shortest, 1e-9)
     H = tr.people.shape[1]
     if H == 0:
         out.update(

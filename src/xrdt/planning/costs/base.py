@@ -10,7 +10,7 @@ from typing import Any, ClassVar
 import torch
 from pydantic import BaseModel, ConfigDict
 
-from xrdt.geometry import SDFGrid
+from xrdt.geometry import SDFGrid, World
 from xrdt.planning.risk import RiskResult
 
 
@@ -64,12 +64,14 @@ class RolloutBatch:
 
 @dataclass
 class TermCost:
-    """What one term costs a batch: stage (K, T) and terminal (K,) parts (None: none), and for
-    the chance constraint the risk evaluation behind its stage cost."""
+    """What one term costs a batch: stage (K, T) and terminal (K,) parts (None: none), for the
+    chance constraint the risk evaluation behind its stage cost, and for a hard constraint the
+    (K,) samples that break it."""
 
     stage: torch.Tensor | None
     terminal: torch.Tensor | None
     risk: RiskResult | None = None
+    infeasible: torch.Tensor | None = None
 
 
 class TermParams(BaseModel):
@@ -108,22 +110,30 @@ class CostTerm:
 @dataclass(frozen=True)
 class CostContext:
     """What a cost term is built from besides its parameters: the static world's SDF (None: no
-    obstacles) and the robot's radius and the robot + human collision radius (m)."""
+    obstacles), the robot's radius and the robot + human collision radius (m), the robot's top
+    speed (m/s), the planner's step (s), the robot's acceleration limit (m/s², None: none) and
+    the static world itself (None: none)."""
 
     sdf: SDFGrid | None
     robot_radius: float
     safety_radius: float
+    v_max: float = 1.0
+    dt: float = 0.1
+    accel_max: float | None = 3.0
+    world: World | None = None
 
 
 @dataclass
 class CostBreakdown:
     """Costs of a batch: total (K,), per term name (K,) (stage summed over steps + terminal),
-    and the chance constraint's risk evaluation and stage cost (K, T) when it ran."""
+    the chance constraint's risk evaluation and stage cost (K, T) when it ran, and the (K,)
+    samples that break a hard constraint (None: no term has one)."""
 
     total: torch.Tensor
     terms: dict[str, torch.Tensor]
     risk: RiskResult | None = None
     chance_stage: torch.Tensor | None = None
+    infeasible: torch.Tensor | None = None
 
 
 def total_cost(terms: list[CostTerm], batch: RolloutBatch) -> CostBreakdown:
@@ -144,5 +154,9 @@ def total_cost(terms: list[CostTerm], batch: RolloutBatch) -> CostBreakdown:
             total = total + part
         if c.risk is not None:
             out.risk, out.chance_stage = c.risk, c.stage
+        if c.infeasible is not None:
+            out.infeasible = (
+                c.infeasible if out.infeasible is None else out.infeasible | c.infeasible
+            )
     out.total = total
     return out

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from pydantic import Field
 
+from xrdt.geometry import GeodesicField
 from xrdt.planning.costs.base import CostContext, CostTerm, RolloutBatch, TermParams
 
 
@@ -16,25 +18,47 @@ class GoalParams(TermParams):
         ge=0,
         description="terminal cost × (1 − cos Δyaw) when the goal has a yaw (a (3,) goal)",
     )
+    geodesic: bool = Field(
+        True,
+        description="with a static world, measure the distance to the goal along the shortest "
+        "free path round obstacles (geometry.GeodesicField) instead of the straight line, so "
+        "that the cost has no local minimum in front of an obstacle (ours)",
+    )
 
 
 class GoalCost(CostTerm):
-    """w · ‖p_t − g‖ per step, w_T · ‖p_N − g‖ + w_yaw · (1 − cos(yaw_N − yaw_g)) at the end."""
+    """w · D(p_t) per step, w_T · D(p_N) + w_yaw · (1 − cos(yaw_N − yaw_g)) at the end, with D the
+    distance to the goal: along free space round the world's obstacles (`geodesic`, the field
+    built once per goal) or ‖p − g‖."""
 
     name = "goal"
     Params = GoalParams
 
     def __init__(self, params: GoalParams, ctx: CostContext | None = None) -> None:
         self.p = params
+        self.world = ctx.world if ctx is not None and params.geodesic else None
+        self.clearance = ctx.robot_radius if ctx is not None else 0.0
+        self._field: GeodesicField | None = None
+
+    def _distance(self, batch: RolloutBatch, points: torch.Tensor) -> torch.Tensor:
+        if self.world is None or not self.world.polygons:
+            return torch.linalg.vector_norm(points - batch.goal[:2], dim=-1)
+        goal = batch.goal[:2].detach().cpu().numpy()
+        f = self._field
+        if f is None or not np.allclose(f.goal, goal) or f.values.device != points.device:
+            f = self._field = GeodesicField(
+                self.world, goal, self.clearance, device=points.device, dtype=points.dtype
+            )
+        return f(points)
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor:
-        return self.p.weight * batch.goal_distance
+        if self.world is None or not self.world.polygons:
+            return self.p.weight * batch.goal_distance
+        return self.p.weight * self._distance(batch, batch.positions)
 
     def terminal(self, batch: RolloutBatch) -> torch.Tensor:
         end = batch.states[:, -1]
-        cost = self.p.terminal_weight * torch.linalg.vector_norm(
-            end[:, :2] - batch.goal[:2], dim=-1
-        )
+        cost = self.p.terminal_weight * self._distance(batch, end[:, :2])
         if self.p.yaw_weight > 0 and batch.has_goal_yaw:
             cost = cost + self.p.yaw_weight * (1.0 - torch.cos(end[:, 2] - batch.goal[2]))
         return cost

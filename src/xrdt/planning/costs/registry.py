@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from xrdt.geometry import SDFGrid
+from xrdt.geometry import SDFGrid, World
 from xrdt.planning.costs.base import CostContext, CostTerm, TermParams
 from xrdt.planning.costs.control import ControlCost
 from xrdt.planning.costs.goal import GoalCost
@@ -60,10 +60,14 @@ def default_cost_terms(
     robot_radius: float,
     safety_radius: float,
     names: Sequence[str] | None = None,
+    v_max: float = 1.0,
+    dt: float = 0.1,
+    accel_max: float | None = 3.0,
+    world: World | None = None,
 ) -> list[CostTerm]:
     """The named cost terms (default: all of COST_TERMS, in order) built from their parameters
     (default: each term's defaults); the chance constraint is added per planner."""
-    ctx = CostContext(sdf, robot_radius, safety_radius)
+    ctx = CostContext(sdf, robot_radius, safety_radius, v_max, dt, accel_max, world)
     p = term_params(params)
     names = COST_TERMS.names() if names is None else names
     terms = [COST_TERMS.get(n).build(p[n], ctx) for n in names]
