@@ -31,3 +31,17 @@ class Predictor(Protocol):
     def predict(self, horizon: int, dt: float) -> Prediction: ...
 
     def track_ids(self) -> list[int]: ...
+
+
+def checked_positions(stamp: float, positions: Mapping[int, np.ndarray]) -> dict[int, np.ndarray]:
+    """The observation as float64 (2,) arrays by track id; ValueError naming the track (or the
+    stamp) when a value is not finite or not a (2,) position. Shared by the predictors."""
+    if not np.isfinite(stamp):
+        raise ValueError(f"stamp must be finite, got {stamp}")
+    out = {}
+    for tid, pos in positions.items():
+        p = np.asarray(pos, dtype=np.float64)
+        if p.shape != (2,) or not np.isfinite(p).all():
+            raise ValueError(f"position of track {tid} must be a finite (2,) array, got {pos!r}")
+        out[tid] = p
+    return out

@@ -9,6 +9,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from xrdt.prediction.base import checked_positions
 from xrdt.types import EgoObservation, Prediction
 
 
@@ -33,14 +34,7 @@ class ConstantVelocityPredictor:
         positions: Mapping[int, np.ndarray],
         ego: Mapping[int, EgoObservation] | None = None,
     ) -> None:
-        if not np.isfinite(stamp):
-            raise ValueError(f"stamp must be finite, got {stamp}")
-        for tid, pos in positions.items():
-            p = np.asarray(pos, dtype=np.float64)
-            if p.shape != (2,) or not np.isfinite(p).all():
-                raise ValueError(
-                    f"position of track {tid} must be a finite (2,) array, got {pos!r}"
-                )
+        for tid, p in checked_positions(stamp, positions).items():
             track = self.tracks.setdefault(tid, deque(maxlen=self.window + 1))
             track.append((float(stamp), p))
         self.stamp = float(stamp)

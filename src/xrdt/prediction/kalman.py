@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from xrdt.prediction.base import checked_positions
 from xrdt.types import EgoObservation, Prediction
 
 
@@ -95,14 +96,7 @@ class KalmanPredictor:
         positions: Mapping[int, np.ndarray],
         ego: Mapping[int, EgoObservation] | None = None,
     ) -> None:
-        if not np.isfinite(stamp):
-            raise ValueError(f"stamp must be finite, got {stamp}")
-        for tid, pos in positions.items():
-            p = np.asarray(pos, dtype=np.float64)
-            if p.shape != (2,) or not np.isfinite(p).all():
-                raise ValueError(
-                    f"position of track {tid} must be a finite (2,) array, got {pos!r}"
-                )
+        for tid, p in checked_positions(stamp, positions).items():
             if tid in self.tracks:
                 self.tracks[tid].update(stamp, p)
             else:
