@@ -68,3 +68,10 @@ def test_demo_from_a_config_file(tmp_path):
         assert r.exit_code == 2 and field in r.output, r.output
     r = runner.invoke(app, ["demo", "--predictor", "atlas", "--out", str(tmp_path / "o")])
     assert r.exit_code == 2 and "--atlas-run" in r.output, r.output
+
+
+def test_unknown_robot_preset_is_a_clear_error(tmp_path):
+    r = runner.invoke(app, ["demo", "--robot", "segway", "--out", str(tmp_path)])
+    assert r.exit_code == 2 and "unknown robot 'segway'" in r.output, r.output
+    r = runner.invoke(app, ["bench", "--robot", "segway", "--out", str(tmp_path), "--trials", "1"])
+    assert r.exit_code == 2 and "unknown robot 'segway'" in r.output, r.output

@@ -300,9 +300,9 @@ class MPPIPlanner:
             costs = breakdown.total
             tc = time.perf_counter()
             feasible = None if breakdown.infeasible is None else ~breakdown.infeasible
-            if feasible is not None and bool(feasible.any()):
+            blocked = feasible is not None and not bool(feasible.any())  # one device sync
+            if feasible is not None and not blocked:
                 costs = torch.where(feasible, costs, torch.full_like(costs, float("inf")))
-            blocked = feasible is not None and not bool(feasible.any())
             weights = importance_weights(costs, cfg.temperature)
             new_U = torch.einsum("k,knm->nm", weights, applied)
             if blocked:
