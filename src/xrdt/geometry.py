@@ -175,16 +175,20 @@ class SDFGrid:
 
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
         """Signed distance (...,) at points (..., 2) by bilinear interpolation."""
-        shape = points.shape[:-1]
-        g = (points.reshape(1, 1, -1, 2) - self._offset) * self._scale - 1.0
-        out = F.grid_sample(
-            self.values,
-            g.to(self.values.dtype),
-            mode="bilinear",
-            padding_mode="border",
-            align_corners=True,
-        )
-        return out.reshape(shape)
+        return _bilinear(self.values, self._offset, self._scale, points)
+
+
+def _bilinear(
+    values: torch.Tensor, offset: torch.Tensor, scale: torch.Tensor, points: torch.Tensor
+) -> torch.Tensor:
+    """Bilinear lookup (...,) at points (..., 2) in a (1, 1, Y, X) grid whose first cell centre is
+    `offset` and whose extent maps to [−1, 1] by `scale`; the border value outside."""
+    shape = points.shape[:-1]
+    g = (points.reshape(1, 1, -1, 2) - offset) * scale - 1.0
+    out = F.grid_sample(
+        values, g.to(values.dtype), mode="bilinear", padding_mode="border", align_corners=True
+    )
+    return out.reshape(shape)
 
 
 # 16-connected moves (the 8 neighbours and the knight moves), with the cells each move crosses:
@@ -339,13 +343,4 @@ class GeodesicField:
 
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
         """Path length to the goal (...,) at points (..., 2), m."""
-        shape = points.shape[:-1]
-        g = (points.reshape(1, 1, -1, 2) - self._offset) * self._scale - 1.0
-        out = F.grid_sample(
-            self.values,
-            g.to(self.values.dtype),
-            mode="bilinear",
-            padding_mode="border",
-            align_corners=True,
-        )
-        return out.reshape(shape).to(points.dtype)
+        return _bilinear(self.values, self._offset, self._scale, points).to(points.dtype)
