@@ -5,9 +5,10 @@ runs `--trials` seeded trials through the benchmark's job runner (the same physi
 predictors as `xrdt bench`) and reports per (scenario, method):
 
 * contacts: wall and person contacts (`collision_with` of each trial) and timeouts;
-* waiting: the largest cumulative heading change while waiting (`waiting_turn_rad`; a loop is
-  2π) and the largest path length / shortest collision-free path (`path_ratio`, successful trials);
-  the issue's bounds are π/2 and 1.1.
+* waiting: the largest heading range swept in one wait (`waiting_sweep_rad`; a loop is 2π,
+  jitter cancels), the largest cumulative heading change while waiting (`waiting_turn_rad`;
+  jitter adds up) and the largest path length / shortest collision-free path (`path_ratio`,
+  successful trials); the issue's bounds are π/2 and 1.1.
 
     python benchmarks/behaviour.py --trials 10 --out out/behaviour
     python benchmarks/behaviour.py --scenarios corridor_narrow doorway --methods ha-mppi vanilla
@@ -26,7 +27,8 @@ from rich.console import Console
 from rich.table import Table
 
 from machine import cpu_name  # benchmarks/machine.py, next to this script
-from xrdt.experiments.bench import METHODS, Job, default_workers, run_jobs
+from xrdt.experiments.bench import METHODS, Job, run_jobs
+from xrdt.experiments.executors import default_workers
 from xrdt.sim.scenario import list_scenarios
 
 console = Console()
@@ -75,6 +77,10 @@ def main() -> None:
                     "median_waiting_turn_rad": float(
                         np.median([r["waiting_turn_rad"] for r in sel])
                     ),
+                    "max_waiting_sweep_rad": max(r["waiting_sweep_rad"] for r in sel),
+                    "median_waiting_sweep_rad": float(
+                        np.median([r["waiting_sweep_rad"] for r in sel])
+                    ),
                     "max_path_ratio": max((r["path_ratio"] for r in ok), default=float("nan")),
                     "min_clearance_m": min(r["min_clearance_m"] for r in sel),
                 }
@@ -89,6 +95,7 @@ def main() -> None:
         "person",
         "timeout",
         "turn waiting max (rad)",
+        "sweep waiting max / median (rad)",
         "path ratio max",
     ):
         table.add_column(col, justify="left" if col in ("scenario", "method") else "right")
@@ -103,6 +110,9 @@ def main() -> None:
             str(s["timeouts"]),
             f"{s['max_waiting_turn_rad']:.2f}"
             + (" !" if s["max_waiting_turn_rad"] > math.pi / 2 else ""),
+            f"{s['max_waiting_sweep_rad']:.2f}"
+            + (" !" if s["max_waiting_sweep_rad"] > math.pi / 2 else "")
+            + f" / {s['median_waiting_sweep_rad']:.2f}",
             f"{s['max_path_ratio']:.2f}" + (" !" if s["max_path_ratio"] > 1.1 else ""),
         )
     console.print(table)

@@ -13,6 +13,7 @@ from rich.table import Table
 
 from xrdt import __version__
 from xrdt.experiments.bench import BENCH_METHODS
+from xrdt.experiments.executors import EXECUTORS
 from xrdt.experiments.predictors import LIVE_PREDICTORS
 from xrdt.planning.planners import PLANNERS
 from xrdt.prediction.evaluation import PREDICTORS
@@ -164,7 +165,13 @@ def bench(
     out: Path = typer.Option(Path("out/bench"), help="Output folder."),
     human_model: str = typer.Option("social_force", help=f"{CROWDS.describe()}."),
     robot: str = typer.Option("husky", help=f"Robot preset: {ROBOTS.describe()}."),
-    workers: int = typer.Option(0, min=0, help="Processes (0: one per core)."),
+    workers: int = typer.Option(
+        0, min=0, help="Trials at a time (0: one per core, or every CPU of a Ray cluster)."
+    ),
+    executor: str = typer.Option("local", help=f"Where trials run: {EXECUTORS.describe()}."),
+    address: str | None = typer.Option(
+        None, help="Ray cluster address HOST:PORT for --executor ray (default: a local Ray)."
+    ),
     seed: int = typer.Option(0, help="First trial seed."),
     animations: bool = typer.Option(True, help="Write one GIF per method."),
     predictor: str = typer.Option("kf", help=f"HA-MPPI's predictor: {LIVE_PREDICTORS.describe()}."),
@@ -235,7 +242,169 @@ def bench(
         episode=episode,
         planner=planner,
         robot=robot,
+        executor=executor,
+        address=address,
     )
+
+
+@app.command()
+@clean_errors
+def sweep(
+    file: Path = typer.Argument(
+        ..., help="Sweep file (YAML, TOML or JSON), e.g. configs/sweep_example.yaml."
+    ),
+    out: Path = typer.Option(Path("out/sweep"), help="Output folder (cells/ hold finished cells)."),
+    workers: int = typer.Option(
+        0, min=0, help="Trials at a time (0: one per core, or every CPU of a Ray cluster)."
+    ),
+    executor: str = typer.Option("local", help=f"Where trials run: {EXECUTORS.describe()}."),
+    address: str | None = typer.Option(
+        None, help="Ray cluster address HOST:PORT for --executor ray (default: a local Ray)."
+    ),
+) -> None:
+    """A resumable grid of closed-loop trials (scenario × method × human model × peds × σ × K ×
+    predictor); finished cells are skipped on restart. Writes results.json and table.md."""
+    from xrdt.experiments.sweeps import load_sweep, sweep_outputs
+
+    cfg = load_sweep(file)
+    with _trial_progress() as (ex_progress, make):
+        ex = make(executor, workers, address)
+        result = sweep_outputs(cfg, out, ex, ex_progress, _cell_log)
+    table = Table(title=f"xrdt sweep — {file}")
+    for col in (
+        "cell",
+        "trials",
+        "succ/coll/time",
+        "robot dur. (s)",
+        "human dur. (s)",
+        "trial (s)",
+    ):
+        table.add_column(col, justify="left" if col == "cell" else "right", overflow="fold")
+    for c in result["cells"]:
+        rd, hd = c["robot_duration_s"], c["human_duration_s"]
+        table.add_row(
+            c["name"],
+            str(c["trials"]),
+            f"{c['success_rate']:.2f}/{c['collision_rate']:.2f}/{c['timeout_rate']:.2f}",
+            "–" if rd["n"] == 0 else f"{rd['mean']:.2f} ± {rd['ci95']:.2f}",
+            f"{hd['mean']:.2f} ± {hd['ci95']:.2f}",
+            f"{c['wall_s']['mean']:.2f}",
+        )
+    console.print(table)
+    console.print(
+        f"ran {result['ran']} trials in {result['wall_time_s']:.1f} s on {result['workers']} "
+        f"workers ({result['executor']}); {result['skipped_cells']} cells were finished already"
+    )
+    console.print(f"wrote {out / 'results.json'}, {out / 'table.md'}")
+
+
+def _cell_log(name: str, done: int, total: int) -> None:
+    """A plain line per finished cell when the output is not a terminal (CI, a log file)."""
+    if not console.is_terminal:
+        console.print(f"cell {done}/{total} written: {name}")
+
+
+def _trial_progress() -> Any:
+    """A context giving (progress callback, executor factory) with a rich progress bar; the
+    executor it made is closed on exit."""
+    import contextlib
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from xrdt.experiments.executors import close, make_executor
+
+    @contextlib.contextmanager
+    def ctx() -> Any:
+        made: list[Any] = []
+        with Progress(
+            "[progress.description]{task.description}",
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            console=console,
+        ) as prog:
+            task = prog.add_task("trials", total=None)
+
+            def update(*args: Any) -> None:
+                *label, i, n = args
+                desc = f"{label[0]}: trials" if label else "trials"
+                prog.update(task, completed=i, total=n, description=desc)
+
+            def make(name: str, workers: int, address: str | None) -> Any:
+                ex = make_executor(name, workers, address)
+                made.append(ex)
+                return ex
+
+            try:
+                yield update, make
+            finally:
+                for ex in made:
+                    close(ex)
+
+    return ctx()
+
+
+@app.command()
+@clean_errors
+def calibrate(
+    out: Path = typer.Option(Path("out/calibrate"), help="Output folder."),
+    config: Path | None = typer.Option(
+        None, help="A calibration file (experiments/calibrate.py CalibrateConfig fields)."
+    ),
+    trials: int | None = typer.Option(None, min=1, help="Evaluation episodes per row."),
+    fit_trials: int | None = typer.Option(None, min=1, help="Held-out episodes for the fit."),
+    predictors: list[str] | None = typer.Option(
+        None, help=f"HA-MPPI's predictors (repeat): {LIVE_PREDICTORS.describe()}."
+    ),
+    sigmas: list[float] | None = typer.Option(None, help="Risk levels σ (repeat)."),
+    atlas_run: Path | None = typer.Option(None, help="Trained ATLAS run (predictor atlas)."),
+    workers: int = typer.Option(
+        0, min=0, help="Trials at a time (0: one per core, or every CPU of a Ray cluster)."
+    ),
+    executor: str = typer.Option("local", help=f"Where trials run: {EXECUTORS.describe()}."),
+    address: str | None = typer.Option(None, help="Ray cluster address for --executor ray."),
+) -> None:
+    """The chance constraint's calibration in closed loop: violation rate among the triples the
+    executed plan counted safe, per predictor and σ; reliability diagram; 95%-ellipse coverage;
+    a per-axis covariance scaling fitted on held-out episodes and measured again. Resumable."""
+    from xrdt.config_files import load_config
+    from xrdt.experiments.calibrate import CalibrateConfig, run_calibration
+
+    cfg = (
+        load_config(config, CalibrateConfig, what="calibration config")
+        if config
+        else CalibrateConfig()
+    )
+    update: dict[str, Any] = {}
+    if trials is not None:
+        update["trials"] = trials
+    if fit_trials is not None:
+        update["fit_trials"] = fit_trials
+    if predictors:
+        update["predictors"] = [LIVE_PREDICTORS.check(p) for p in predictors]
+    if sigmas:
+        update["sigmas"] = list(sigmas)
+    if atlas_run is not None:
+        update["atlas_run"] = str(atlas_run)
+    cfg = CalibrateConfig.model_validate({**cfg.model_dump(), **update})
+    if "atlas" in cfg.predictors:
+        LIVE_PREDICTORS.get("atlas").check(cfg.atlas_run)
+    with _trial_progress() as (progress, make):
+        ex = make(executor, workers, address)
+        result = run_calibration(cfg, out, ex, progress, _cell_log)
+    from xrdt.experiments.calibrate import calibration_markdown
+
+    console.print(calibration_markdown(result))
+    wt = result["wall_time_s"]
+    console.print(
+        f"wall time: fit {wt['fit']:.0f} s, raw {wt['raw']:.0f} s, variance-scaled "
+        f"{wt['variance-scaled']:.0f} s, σ-calibrated {wt['σ-calibrated']:.0f} s "
+        f"({result['trials_run']} trials run now; a trial takes "
+        f"{result['trial_s_mean']:.1f} s of one core)"
+    )
+    for f in result["figures"]:
+        console.print(f"figure: {f}")
+    console.print(f"wrote {out / 'calibration.json'}, {out / 'calibration.md'}")
 
 
 @app.command()

@@ -26,10 +26,8 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -37,6 +35,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from xrdt.experiments.config import EpisodeConfig, merged
+from xrdt.experiments.executors import Executor, LocalExecutor
 from xrdt.registry import Registry
 
 
@@ -146,6 +145,9 @@ class Job:
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
     planner: dict[str, Any] = field(default_factory=dict)  # MPPIConfig settings of every MPPI
     robot: str = "husky"  # a name of robot.ROBOTS
+    record: tuple[str, ...] = ()  # extra records: "calibration" (experiments/calibration.py)
+    # (along, cross) variance factors per horizon step on HA-MPPI's predicted covariance
+    cov_scale: tuple[tuple[float, float], ...] | None = None
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -166,11 +168,18 @@ def run_job(job: Job) -> dict[str, Any]:
     if method.human_aware:
         setup = LiveSetup(job.scenario, trial, job.seed, job.atlas_run)
         predictor, sensors = live.build(setup)
+        if job.cov_scale is not None:
+            from xrdt.prediction.residuals import ScaledCovariance
+
+            predictor = ScaledCovariance(predictor, np.asarray(job.cov_scale))
     else:
         predictor, sensors = baseline_predictor(), None
     planner = method.planner(trial.world, job.seed, job.samples, job.planner, job.robot)
     t0 = time.perf_counter()
-    res = episode.run(planner, trial, crowd, predictor, job.seed, sensors=sensors)
+    calibration = "calibration" in job.record
+    res = episode.run(
+        planner, trial, crowd, predictor, job.seed, sensors=sensors, record_plans=calibration
+    )
     goals = np.array([w.waypoints[-1] for w in trial.walkers]).reshape(-1, 2)
     row: dict[str, Any] = {
         "method": job.method,
@@ -183,6 +192,10 @@ def run_job(job: Job) -> dict[str, Any]:
         **res.metrics(goals),
         "wall_s": time.perf_counter() - t0,
     }
+    if calibration:
+        from xrdt.experiments.calibration import episode_calibration
+
+        row["calibration"] = episode_calibration(res, planner)
     if job.keep_trajectory:
         row["trajectory"] = {
             "times": res.times.tolist(),
@@ -193,23 +206,19 @@ def run_job(job: Job) -> dict[str, Any]:
 
 
 def run_jobs(
-    jobs: Sequence[Job], workers: int, progress: Callable[[int, int], None] | None = None
+    jobs: Sequence[Job],
+    executor: Executor | int = 0,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run jobs in parallel over `workers` processes (1: in this process)."""
-    rows: list[dict[str, Any]] = []
-    if workers <= 1:
-        for i, job in enumerate(jobs):
-            rows.append(run_job(job))
-            if progress:
-                progress(i + 1, len(jobs))
-        return rows
-    with ProcessPoolExecutor(max_workers=workers) as ex:
-        futs = [ex.submit(run_job, j) for j in jobs]
-        for i, f in enumerate(as_completed(futs)):
-            rows.append(f.result())
-            if progress:
-                progress(i + 1, len(jobs))
-    return rows
+    """Every job's row, in the order of `jobs`. `executor`: an `experiments.executors` executor,
+    or a count of local processes (0: one per core; 1: in this process)."""
+    ex = LocalExecutor(executor) if isinstance(executor, int) else executor
+    rows: list[dict[str, Any] | None] = [None] * len(jobs)
+    for done, (i, row) in enumerate(ex.map(run_job, jobs), start=1):
+        rows[i] = row
+        if progress:
+            progress(done, len(jobs))
+    return [r for r in rows if r is not None]
 
 
 # --------------------------------------------------------------------------- statistics
@@ -365,7 +374,3 @@ def write_results(out: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -
         )
     (out / "table.md").write_text(md)
     return summary
-
-
-def default_workers() -> int:
-    return max(1, os.cpu_count() or 1)

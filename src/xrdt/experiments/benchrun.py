@@ -17,11 +17,11 @@ from xrdt.experiments.bench import (
     METHODS,
     PAPER_METRICS,
     Job,
-    default_workers,
     run_jobs,
     write_results,
 )
 from xrdt.experiments.config import EpisodeConfig
+from xrdt.experiments.executors import close, make_executor
 from xrdt.experiments.predictors import LIVE_PREDICTORS
 from xrdt.planning.config import MPPIConfig
 from xrdt.robot import ROBOTS
@@ -60,11 +60,18 @@ def run_benchmark(
     episode: EpisodeConfig | None = None,
     planner: dict[str, Any] | None = None,
     robot: str = "husky",
+    executor: str = "local",
+    address: str | None = None,
 ) -> dict[str, Any]:
+    """Run every (pedestrian count, trial, method) of `scenario` on `executor` (a name of
+    `experiments.executors.EXECUTORS`; `address`: a Ray cluster's) and write results.json,
+    table.md and the figures into `out`; returns the summary."""
     console = console or Console()
     check_output_folder(out)  # before any trial runs
     if workers < 0:
         raise ValueError(f"--workers must be 0 (one per core) or a positive count, got {workers}")
+    if address and executor != "ray":
+        raise ValueError("--address applies to --executor ray only")
     spec = load_scenario(scenario)  # fails early on a bad name or file
     chosen = list(METHODS) if methods in (["all"], ("all",)) else methods
     for m in chosen:
@@ -77,7 +84,6 @@ def run_benchmark(
     ROBOTS.check(robot)
     planner = dict(planner or {})
     MPPIConfig.model_validate(planner)  # fails early on bad planner settings
-    workers = workers or default_workers()
     run_arg = None if atlas_run is None else str(atlas_run)
     jobs = [
         Job(
@@ -98,6 +104,7 @@ def run_benchmark(
         for k in range(trials)
         for m in chosen
     ]
+    ex = make_executor(executor, workers, address)
     t0 = time.perf_counter()
     with Progress(
         "[progress.description]{task.description}",
@@ -106,8 +113,13 @@ def run_benchmark(
         TimeElapsedColumn(),
         console=console,
     ) as prog:
-        task = prog.add_task(f"{len(jobs)} trials on {workers} processes", total=len(jobs))
-        rows = run_jobs(jobs, workers, lambda i, n: prog.update(task, completed=i))
+        task = prog.add_task(
+            f"{len(jobs)} trials, {ex.workers} at a time ({ex.name})", total=len(jobs)
+        )
+        try:
+            rows = run_jobs(jobs, ex, lambda i, n: prog.update(task, completed=i))
+        finally:
+            close(ex)
     wall = time.perf_counter() - t0
     rows.sort(key=lambda r: (r["peds"], METHODS.index(r["method"]), r["seed"]))
     meta = {
@@ -118,7 +130,8 @@ def run_benchmark(
         "human_model": human_model,
         "predictor": predictor,
         "atlas_run": run_arg,
-        "workers": workers,
+        "workers": ex.workers,
+        "executor": executor,
         "samples": samples,
         "episode": (episode or EpisodeConfig()).model_dump(),
         "planner": planner,
