@@ -47,6 +47,10 @@ def _kf(s: LiveSetup) -> tuple[Any, Sensors | None]:
     return CalibratedPredictor(KalmanPredictor(), kalman_residual_covariance(s.scenario)), None
 
 
+def _kf_own(s: LiveSetup) -> tuple[Any, Sensors | None]:
+    return baseline_predictor(), None
+
+
 def _atlas(s: LiveSetup) -> tuple[Any, Sensors | None]:
     from xrdt.prediction.atlas.predictor import ATLASPredictor
     from xrdt.sim.sensing import EgocentricRig
@@ -66,6 +70,7 @@ def _check_atlas(run: str | Path | None) -> None:
 
 LIVE_PREDICTORS: Registry[LivePredictor] = Registry("predictor")
 LIVE_PREDICTORS.register("kf", LivePredictor(_kf), "Kalman mean + Σ_h(t) measured on walks")
+LIVE_PREDICTORS.register("kf-own", LivePredictor(_kf_own), "Kalman mean + its own Σ(t)")
 LIVE_PREDICTORS.register(
     "atlas", LivePredictor(_atlas, _check_atlas), "a trained ATLAS run fed by simulated headsets"
 )

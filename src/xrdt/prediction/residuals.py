@@ -90,3 +90,47 @@ class CalibratedPredictor:
             covs.append(R @ self.cov[:horizon] @ R.T)
         cov = np.stack(covs) if covs else np.zeros((0, horizon, 2, 2))
         return Prediction(mean=mean, cov=cov)
+
+
+class ScaledCovariance:
+    """Wraps a predictor with a covariance: its mean, and its Σ(t) scaled per horizon step in each
+    person's walking frame, Σ' = R D Rᵀ Σ R D Rᵀ with D = diag(√a_t, √c_t) (a: along-track,
+    c: cross-track variance factor). `scales`: (T, 2); factors fitted on closed-loop residuals
+    (experiments/calibration.py) make the predicted spread match what people did."""
+
+    def __init__(self, base: Predictor, scales: np.ndarray) -> None:
+        sc = np.asarray(scales, dtype=np.float64)
+        if sc.ndim != 2 or sc.shape[1] != 2:
+            raise ValueError(f"scales must have shape (T, 2), got {sc.shape}")
+        if not np.isfinite(sc).all() or (sc <= 0).any():
+            raise ValueError("scales must be finite and positive")
+        self.base, self.scales = base, sc
+        self._last: dict[int, np.ndarray] = {}
+
+    def observe(
+        self,
+        stamp: float,
+        positions: Mapping[int, np.ndarray],
+        ego: Mapping[int, EgoObservation] | None = None,
+    ) -> None:
+        self.base.observe(stamp, positions, ego)
+        self._last.update({k: np.asarray(v, dtype=np.float64) for k, v in positions.items()})
+
+    def track_ids(self) -> list[int]:
+        return self.base.track_ids()
+
+    def predict(self, horizon: int, dt: float) -> Prediction:
+        if horizon > len(self.scales):
+            raise ValueError(f"scales cover {len(self.scales)} steps, asked for {horizon}")
+        p = self.base.predict(horizon, dt)
+        if p.cov is None:
+            raise ValueError("ScaledCovariance needs a predictor with a covariance")
+        mean = np.asarray(p.mean, dtype=np.float64)
+        cov = np.array(p.cov, dtype=np.float64)
+        root = np.sqrt(self.scales[:horizon])
+        for h, tid in enumerate(self.track_ids()):
+            R = _frame(mean[h, :, :2], self._last.get(tid, mean[h, 0, :2]))
+            D = root[:, :, None] * np.eye(2)  # (T, 2, 2)
+            S = R @ D @ R.T  # (T, 2, 2)
+            cov[h] = S @ cov[h] @ np.swapaxes(S, -1, -2)
+        return Prediction(mean=mean, cov=cov)

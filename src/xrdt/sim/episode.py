@@ -42,6 +42,18 @@ class Snapshot:
 
 
 @dataclass
+class PlanRecord:
+    """The executed plan of one planner step and the prediction it was planned against, for
+    judging the chance constraint afterwards (experiments/calibration.py)."""
+
+    step: int  # planner step index: the plan starts at times[step]
+    positions: np.ndarray  # (N, 2) planned robot positions at steps 1..N, m
+    track_ids: list[int]  # prediction row h is person track_ids[h]
+    mean: np.ndarray  # (H, N, 2) predicted positions, m
+    cov: np.ndarray | None  # (H, N, 2, 2) predicted covariance, m²
+
+
+@dataclass
 class EpisodeResult:
     """Trajectories and outcome of one episode.
 
@@ -61,6 +73,8 @@ class EpisodeResult:
     snapshots: list[Snapshot] = field(default_factory=list)
     world: World | None = None
     collision_with: str = ""  # what the robot hit: "wall" or "person:<index>" ("": nothing)
+    plans: list[PlanRecord] = field(default_factory=list)  # with record_plans=True
+    crowd_stats: dict[str, float] = field(default_factory=dict)  # the crowd's own counts
     _metrics: dict[str, float | str] | None = field(default=None, repr=False, compare=False)
 
     def trajectories(self, people_goals: np.ndarray | None = None) -> Trajectories:
@@ -92,6 +106,7 @@ class EpisodeResult:
                 shortest = None  # walled in: the straight line stands in
         m = episode_metrics(self.trajectories(people_goals), shortest_path=shortest)
         m["collision_with"] = self.collision_with
+        m.update(self.crowd_stats)
         m["plan_ms_median"] = float(np.median(self.plan_ms)) if self.plan_ms.size else 0.0
         if people_goals is None:
             self._metrics = dict(m)
@@ -151,6 +166,7 @@ def run_episode(
     observation_noise: float = 0.0,
     seed: int = 0,
     sensors: Callable[[Any], Mapping[int, Any]] | None = None,
+    record_plans: bool = False,
 ) -> EpisodeResult:
     """Run the planner in closed loop until the goal, a collision or `max_time` (s).
 
@@ -164,6 +180,7 @@ def run_episode(
     `observe(t, positions, ego=...)` (ATLAS). A collision is a robot–person centre
     distance below the sum of radii, or the robot disc overlapping a static obstacle, checked at
     every world step; `collision_with` says which ("wall" or "person:<index>").
+    `record_plans` keeps every step's executed plan and prediction (`EpisodeResult.plans`).
     """
     cfg = planner.config
     dt, N = cfg.dt, cfg.horizon
@@ -202,6 +219,7 @@ def run_episode(
             crowd.step(h, robot_pos=state[:2], robot_vel=np.zeros(2), robot_radius=r_robot)
     times, states, controls, people, plan_ms = [0.0], [state.copy()], [], [crowd.pos.copy()], []
     snapshots: list[Snapshot] = []
+    plans: list[PlanRecord] = []
     pending = sorted(snapshot_times)
     outcome = "timeout"
     collision_with = ""  # "wall" or "person:<index>" once the robot touches one
@@ -214,6 +232,16 @@ def run_episode(
         plan = planner.step(state, goal, pred)
         plan_ms.append(plan.info["timings"]["total_ms"])
         traj = plan.trajectory.detach().cpu().numpy().astype(np.float64)
+        if record_plans:
+            plans.append(
+                PlanRecord(
+                    step=i,
+                    positions=traj[1:, :2].copy(),
+                    track_ids=list(predictor.track_ids()),
+                    mean=np.asarray(pred.mean, dtype=np.float64)[..., :2],
+                    cov=None if pred.cov is None else np.asarray(pred.cov, dtype=np.float64),
+                )
+            )
         if pending and t >= pending[0] - 1e-9:
             pending.pop(0)
             snapshots.append(
@@ -274,4 +302,6 @@ def run_episode(
         snapshots=snapshots,
         world=world,
         collision_with=collision_with,
+        plans=plans,
+        crowd_stats=dict(stats()) if callable(stats := getattr(crowd, "stats", None)) else {},
     )

@@ -1,0 +1,187 @@
+"""The chance constraint's calibration measure: counted-safe triples, events, bins, coverage and the
+fitted per-axis scaling."""
+
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from xrdt.cli import app
+from xrdt.experiments.calibration import (
+    EDGES,
+    episode_calibration,
+    fit_scales,
+    summarise_calibration,
+)
+from xrdt.prediction.residuals import ScaledCovariance
+from xrdt.sim.episode import EpisodeResult, PlanRecord
+from xrdt.types import Prediction
+
+SHORT = str(Path(__file__).parents[1] / "fixtures" / "scenarios" / "short_corridor.yaml")
+N, DT, R = 40, 0.1, 0.8
+
+
+def _planner(sigma=0.05):
+    cfg = SimpleNamespace(dt=DT, horizon=N, risk=SimpleNamespace(sigma=sigma))
+    return SimpleNamespace(config=cfg, safety_radius=R, robot=SimpleNamespace(radius=0.5))
+
+
+def _result(people, plans):
+    T = len(people)
+    return EpisodeResult(
+        times=np.arange(T) * DT,
+        robot=np.zeros((T, 3)),
+        controls=np.zeros((T - 1, 2)),
+        people=np.asarray(people, dtype=float),
+        outcome="timeout",
+        robot_radius=0.5,
+        human_radius=0.3,
+        goal=np.zeros(2),
+        plan_ms=np.zeros(T - 1),
+        plans=plans,
+    )
+
+
+def test_counted_safe_triples_and_their_events_are_counted_exactly():
+    # One person walks along +x at 1 m/s; the prediction puts them 3 m further left (y = 3), so
+    # every triple looks safe, but the plan drives through where they really are for 5 steps.
+    T = N + 1
+    truth = np.stack([np.arange(T) * DT, np.zeros(T)], 1)[:, None, :]  # (T, 1, 2)
+    mean = truth[1:, 0] + np.array([0.0, 3.0])
+    cov = np.broadcast_to(0.04 * np.eye(2), (N, 2, 2)).copy()
+    plan = truth[1:, 0] + np.array([0.0, -2.0])  # 2 m from the person: no event ...
+    plan[10:15] = truth[11:16, 0]  # ... except for these 5 steps
+    rec = PlanRecord(0, plan, [0], mean[None], cov[None])
+    c = episode_calibration(_result(truth, [rec]), _planner())
+    assert sum(c["bins"]["n"]) == N
+    assert sum(c["bins"]["events"]) == 5
+    assert c["safe"]["0.05"] == {"n": N, "events": 5}
+    assert c["expected_safe_events"] < 1e-3  # the model was sure
+    # Nobody is inside the 95% ellipse: the prediction is 3 m off with σ = 0.2 m.
+    assert sum(c["coverage"]["inside"]) == 0 and sum(c["coverage"]["n"]) == N
+    s = summarise_calibration([c])
+    assert s["violation_rate"] == pytest.approx(5 / N)
+    assert s["episodes"] == 1 and len(s["reliability"]["n"]) == len(EDGES) - 1
+    # Triples after the episode's end are not counted.
+    short = _result(truth[:21], [rec])
+    assert sum(episode_calibration(short, _planner())["bins"]["n"]) == 20
+
+
+def test_fitted_scales_recover_the_true_along_and_cross_variance_ratio():
+    rng = np.random.default_rng(0)
+    s2 = 0.01
+    T = 400 + N + 1
+    truth = np.stack([np.arange(T) * DT, np.zeros(T)], 1)[:, None, :]
+    plans = []
+    for step in range(0, 400, 2):
+        e = rng.normal(0, 1, (N, 2)) * np.sqrt([4 * s2, 0.25 * s2])  # along x, cross y
+        mean = truth[step + 1 : step + 1 + N, 0] - e
+        cov = np.broadcast_to(s2 * np.eye(2), (N, 2, 2)).copy()
+        plan = mean + np.array([0.0, 5.0])
+        plans.append(PlanRecord(step, plan, [0], mean[None], cov[None]))
+    c = episode_calibration(_result(truth, plans), _planner())
+    sc = fit_scales([c])
+    assert sc.shape == (N, 2)
+    assert np.median(sc[:, 0]) == pytest.approx(4.0, rel=0.15)
+    assert np.median(sc[:, 1]) == pytest.approx(0.25, rel=0.15)
+    with pytest.raises(ValueError, match="no residuals"):
+        fit_scales([episode_calibration(_result(truth, []), _planner())])
+
+
+class _Walker:
+    """A predictor stub: one person walking along +y with covariance diag(sx², sy²)."""
+
+    def observe(self, stamp, positions, ego=None):
+        self.p = np.asarray(positions[0], dtype=float)
+
+    def track_ids(self):
+        return [0]
+
+    def predict(self, horizon, dt):
+        steps = np.arange(1, horizon + 1)[:, None] * dt
+        mean = (self.p + steps * np.array([0.0, 1.0]))[None]
+        cov = np.broadcast_to(np.diag([0.01, 0.04]), (1, horizon, 2, 2)).copy()
+        return Prediction(mean=mean, cov=cov)
+
+
+def test_scaled_covariance_scales_along_and_across_the_walking_direction():
+    scales = np.tile([[4.0, 0.5]], (N, 1))  # along ×4, cross ×0.5
+    p = ScaledCovariance(_Walker(), scales)
+    p.observe(0.0, {0: np.zeros(2)})
+    cov = np.asarray(p.predict(N, DT).cov)[0]
+    # Walking along +y: along-track is y (0.04 × 4), cross-track is x (0.01 × 0.5).
+    np.testing.assert_allclose(cov[5], np.diag([0.005, 0.16]), atol=1e-12)
+    with pytest.raises(ValueError, match="shape"):
+        ScaledCovariance(_Walker(), np.ones(N))
+    with pytest.raises(ValueError, match="positive"):
+        ScaledCovariance(_Walker(), -scales)
+    with pytest.raises(ValueError, match="cover"):
+        p.predict(N + 1, DT)
+
+
+@pytest.mark.slow
+def test_xrdt_calibrate_writes_its_table_figures_and_scales(tmp_path):
+    cfg = tmp_path / "cal.json"
+    cfg.write_text(
+        json.dumps(
+            {
+                "scenario": SHORT,
+                "peds": 1,
+                "predictors": ["kf"],
+                "sigmas": [0.05],
+                "trials": 1,
+                "fit_trials": 1,
+                "fit_sigmas": [0.05, 0.2],
+                "samples": 64,
+            }
+        )
+    )
+    out = tmp_path / "o"
+    r = CliRunner().invoke(app, ["calibrate", "--config", str(cfg), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    for f in (
+        "calibration.json",
+        "calibration.md",
+        "reliability.png",
+        "coverage.png",
+        "scales.json",
+    ):
+        assert (out / f).is_file(), f
+    res = json.loads((out / "calibration.json").read_text())
+    variants = [(t["predictor"], t["variant"]) for t in res["table"]]
+    assert variants[:2] == [("kf", "raw"), ("kf", "variance-scaled")]
+    assert set(variants) <= {("kf", "raw"), ("kf", "variance-scaled"), ("kf", "σ-calibrated")}
+    picked = json.loads((out / "nominal_sigma.json").read_text())["kf"]["0.05"]
+    assert picked in (None, 0.05, 0.2)
+    assert len(res["fit"]) == 2
+    assert res["table"][0]["safe_triples"] > 0
+    scales = json.loads((out / "scales.json").read_text())["kf"]
+    assert len(scales) == 40 and all(a > 0 and c > 0 for a, c in scales)
+    # Resumed: nothing runs again.
+    r = CliRunner().invoke(app, ["calibrate", "--config", str(cfg), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert json.loads((out / "calibration.json").read_text())["trials_run"] == 0
+
+
+def test_the_sigma_calibration_picks_the_largest_nominal_that_kept_its_promise():
+    from xrdt.experiments.calibrate import pick_nominal
+
+    def fit(rate, hi, coll=0, n=1000):
+        return {
+            "calibration": {"violation_rate": rate, "violation_ci95": [0.0, hi], "safe_triples": n},
+            "collisions": coll,
+        }
+
+    fits = {
+        0.05: fit(0.0, 0.0),
+        0.1: fit(0.001, 0.004),
+        0.3: fit(0.02, 0.06),
+        0.5: fit(0.0, 0.0, 1),
+    }
+    assert pick_nominal(fits, 0.01) == 0.1  # 0.3's CI reaches past 0.01; 0.5 collided
+    assert pick_nominal(fits, 0.1) == 0.3
+    assert pick_nominal(fits, 0.001) == 0.05
+    assert pick_nominal({0.05: fit(0.2, 0.3)}, 0.05) is None
