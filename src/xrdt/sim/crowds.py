@@ -59,6 +59,26 @@ def _orca(walkers: Sequence[Walker], world: World) -> Crowd:
     return OrcaCrowd(list(walkers), world)
 
 
+def _social_force_negotiating(walkers: Sequence[Walker], world: World) -> Crowd:
+    from xrdt.sim.negotiation import NegotiationParams
+    from xrdt.sim.pedestrians import SocialForceCrowd
+
+    return SocialForceCrowd(list(walkers), world, negotiation=NegotiationParams())
+
+
+def _orca_negotiating(walkers: Sequence[Walker], world: World) -> Crowd:
+    from xrdt.sim.negotiation import NegotiationParams
+    from xrdt.sim.orca import OrcaCrowd
+
+    return OrcaCrowd(list(walkers), world, negotiation=NegotiationParams())
+
+
 CROWDS: Registry[Callable[[Sequence[Walker], World], Crowd]] = Registry("human model")
 CROWDS.register("social_force", _social_force, "social force + time-to-collision, reactive")
 CROWDS.register("orca", _orca, "ORCA through pyrvo")
+CROWDS.register(
+    "social_force_negotiating",
+    _social_force_negotiating,
+    "social force + a passing-side decision towards the robot (sim/negotiation.py)",
+)
+CROWDS.register("orca_negotiating", _orca_negotiating, "ORCA + the same passing-side decision")

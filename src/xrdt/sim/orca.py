@@ -19,7 +19,8 @@ import pyrvo
 from pydantic import BaseModel, ConfigDict, Field
 
 from xrdt.geometry import World
-from xrdt.sim.pedestrians import SocialForceCrowd, Walker, robot_velocity_seen
+from xrdt.sim.negotiation import NegotiationParams, PassingSides, crowd_seed
+from xrdt.sim.pedestrians import SocialForceCrowd, Walker, _segments, robot_velocity_seen
 
 
 class OrcaParams(BaseModel):
@@ -46,9 +47,18 @@ class OrcaCrowd:
     walkers: list[Walker]
     world: World | None = None
     params: OrcaParams | None = None
+    negotiation: NegotiationParams | None = None  # passing-side decision (sim/negotiation.py)
 
     def __post_init__(self) -> None:
         self.params = self.params or OrcaParams()
+        starts = np.array([w.start for w in self.walkers], dtype=np.float64).reshape(-1, 2)
+        self.sides = (
+            None
+            if self.negotiation is None
+            else PassingSides(
+                len(self.walkers), _segments(self.world), crowd_seed(starts), self.negotiation
+            )
+        )
         # Waypoint / stop bookkeeping is shared with the social force crowd.
         self._intent = SocialForceCrowd(self.walkers, None)
         self.sim = pyrvo.RVOSimulator()
@@ -93,6 +103,10 @@ class OrcaCrowd:
         out = np.array([[(v := self.sim.get_agent_velocity(i)).x, v.y] for i in self.ids])
         return out.reshape(-1, 2)
 
+    def stats(self) -> dict[str, float]:
+        """The negotiation's counts (side switches, decisions, time stopped); {} without one."""
+        return {} if self.sides is None else self.sides.stats()
+
     @property
     def radii(self) -> np.ndarray:
         return np.array([w.radius for w in self.walkers], dtype=np.float64)
@@ -125,8 +139,26 @@ class OrcaCrowd:
         intent = self._intent
         intent.pos, intent.vel = self.pos, self.vel
         e, active = intent._desired_direction()
+        v0 = intent.v0
+        if self.sides is not None:
+            e, factor = self.sides.adjust(
+                intent.time,
+                dt,
+                intent.pos,
+                e,
+                intent.v0,
+                intent.radius,
+                active,
+                intent.aware,
+                robot_pos,
+                robot_vel,
+                robot_radius,
+                robot_plan,
+                plan_dt,
+            )
+            v0 = intent.v0 * factor
         for j, i in enumerate(self.ids):
-            v = e[j] * intent.v0[j] if active[j] else np.zeros(2)
+            v = e[j] * v0[j] if active[j] else np.zeros(2)
             self.sim.set_agent_pref_velocity(i, (float(v[0]), float(v[1])))
         if robot_pos is not None:
             rv = np.zeros(2) if robot_vel is None else np.asarray(robot_vel, dtype=np.float64)

@@ -36,6 +36,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from xrdt.geometry import World
+from xrdt.sim.negotiation import NegotiationParams, PassingSides, crowd_seed
 
 
 class SocialForceParams(BaseModel):
@@ -163,6 +164,8 @@ class SocialForceCrowd:
     walkers: list[Walker]
     world: World | None = None
     params: SocialForceParams = field(default_factory=SocialForceParams)
+    # A passing-side decision towards the robot (sim/negotiation.py); None: no decision.
+    negotiation: NegotiationParams | None = None
 
     def __post_init__(self) -> None:
         H = len(self.walkers)
@@ -174,6 +177,15 @@ class SocialForceCrowd:
         self.done = np.zeros(H, dtype=bool)
         self.segs = _segments(self.world)
         self.time = 0.0
+        self.sides = (
+            None
+            if self.negotiation is None
+            else PassingSides(H, self.segs, crowd_seed(self.pos), self.negotiation)
+        )
+
+    def stats(self) -> dict[str, float]:
+        """The negotiation's counts (side switches, decisions, time stopped); {} without one."""
+        return {} if self.sides is None else self.sides.stats()
 
     @property
     def size(self) -> int:
@@ -230,7 +242,25 @@ class SocialForceCrowd:
             self.time += dt
             return
         e, active = self._desired_direction()
-        acc = (self.v0[:, None] * e * active[:, None] - self.vel) / p.tau
+        v0 = self.v0
+        if self.sides is not None:
+            e, factor = self.sides.adjust(
+                self.time,
+                dt,
+                self.pos,
+                e,
+                self.v0,
+                self.radius,
+                active,
+                self.aware,
+                robot_pos,
+                robot_vel,
+                robot_radius,
+                robot_plan,
+                plan_dt,
+            )
+            v0 = self.v0 * factor
+        acc = (v0[:, None] * e * active[:, None] - self.vel) / p.tau
         # People.
         x = self.pos[:, None, :] - self.pos[None, :, :]  # (H, H, 2) x_i − x_j
         d = np.linalg.norm(x, axis=-1)
