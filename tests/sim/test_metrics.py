@@ -71,7 +71,7 @@ def test_outcomes_are_exclusive_and_no_people():
 
 
 def test_waiting_turn_tells_holding_from_circling():
-    from xrdt.sim.metrics import waiting_turn
+    from xrdt.sim.metrics import waiting_sweep, waiting_turn
 
     dt = 0.1
     t = np.arange(0, 10.0, dt)
@@ -89,6 +89,16 @@ def test_waiting_turn_tells_holding_from_circling():
     loop[:, 2] = phase
     turn, _ = waiting_turn(loop, dt)
     assert turn > 1.5 * np.pi
+    assert waiting_sweep(loop, dt) > 1.8 * np.pi
+    # Heading jitter while holding adds up in the cumulative turn but sweeps almost nothing.
+    jitter = hold.copy()
+    jitter[:, 2] = 0.03 * (-1.0) ** np.arange(len(t))
+    assert waiting_turn(jitter, dt)[0] > 1.0
+    assert waiting_sweep(jitter, dt) == pytest.approx(0.06, abs=1e-9)
+    # Turning 90° to face a side and back sweeps 90°.
+    face = hold.copy()
+    face[:, 2] = np.where((t > 3) & (t < 5), np.pi / 2, 0.0)
+    assert waiting_sweep(face, dt) == pytest.approx(np.pi / 2)
     # A straight drive never waits.
     assert waiting_turn(np.stack([t, 0 * t, 0 * t], -1), dt) == (0.0, 0.0)
 

@@ -77,6 +77,16 @@ def spl(success: bool, shortest: float, taken: float) -> float:
     return float(shortest / max(shortest, taken, 1e-9))
 
 
+def _waiting_mask(robot: np.ndarray, dt: float, radius: float, after: float) -> np.ndarray:
+    """(T−1,) bool: the robot waits during step k (see `waiting_turn`)."""
+    xy = robot[:, :2]
+    lag = max(1, round(after / dt))
+    d = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=-1)  # (T, T)
+    k = np.arange(len(robot))
+    apart = np.abs(k[:, None] - k[None, :]) >= lag  # |t_j - t_k| >= after
+    return ((d < radius) & apart).any(axis=1)[:-1]
+
+
 def waiting_turn(
     robot: np.ndarray, dt: float, radius: float = 1.0, after: float = 3.0
 ) -> tuple[float, float]:
@@ -86,18 +96,36 @@ def waiting_turn(
     it is at least `after` s earlier or later: it holds, loiters or circles there instead of
     moving on (a robot driving on faster than radius / after = 0.33 m/s never waits). A robot
     that holds still or backs off turns little while waiting; one that circles turns about 2π
-    per loop."""
-    T = len(robot)
-    if T < 2:
+    per loop. Heading jitter (left–right–left) adds up here too: `waiting_sweep` does not."""
+    if len(robot) < 2:
         return 0.0, 0.0
-    xy = robot[:, :2]
-    lag = max(1, round(after / dt))
-    d = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=-1)  # (T, T)
-    k = np.arange(T)
-    apart = np.abs(k[:, None] - k[None, :]) >= lag  # |t_j - t_k| >= after
-    waiting = ((d < radius) & apart).any(axis=1)[:-1]
+    waiting = _waiting_mask(robot, dt, radius, after)
     turn = np.abs(np.angle(np.exp(1j * np.diff(robot[:, 2]))))
     return float(turn[waiting].sum()), float(waiting.sum() * dt)
+
+
+def waiting_sweep(robot: np.ndarray, dt: float, radius: float = 1.0, after: float = 3.0) -> float:
+    """The widest heading range (rad) the robot sweeps within one stretch of waiting (gaps in the
+    waiting shorter than `after` bridged): the peak to peak of its unwrapped heading there. A loop
+    sweeps 2π, turning to face a side and back its angle, and jitter almost nothing (it cancels,
+    unlike in `waiting_turn`)."""
+    if len(robot) < 2:
+        return 0.0
+    waiting = _waiting_mask(robot, dt, radius, after)
+    dpsi = np.angle(np.exp(1j * np.diff(robot[:, 2])))
+    # Stretches of waiting, with gaps shorter than `after` bridged: the middle of a wide loop can
+    # be more than `radius` from where the robot was `after` s before and after.
+    idx = np.nonzero(waiting)[0]
+    if idx.size == 0:
+        return 0.0
+    breaks = np.nonzero(np.diff(idx) > max(1, round(after / dt)))[0]
+    starts = np.concatenate(([idx[0]], idx[breaks + 1]))
+    ends = np.concatenate((idx[breaks], [idx[-1]])) + 1
+    best = 0.0
+    for k, j in zip(starts, ends, strict=True):
+        heading = np.concatenate(([0.0], np.cumsum(dpsi[k:j])))
+        best = max(best, float(heading.max() - heading.min()))
+    return best
 
 
 def human_durations(tr: Trajectories, tol: float = 0.3) -> np.ndarray:
@@ -125,7 +153,8 @@ def episode_metrics(tr: Trajectories, shortest_path: float | None = None) -> dic
     clearance inside each intrusion band; SPL. With `shortest_path` (the shortest collision-free
     path, m; `geometry.shortest_free_path`) also path_ratio = path length / shortest path, and SPL
     uses it (otherwise the straight-line distance). waiting_turn_rad / waiting_s: the turning
-    while waiting and the waiting time (`waiting_turn`).
+    while waiting and the waiting time (`waiting_turn`); waiting_sweep_rad: the widest heading
+    range swept in one wait (`waiting_sweep`; a loop is 2π).
     """
     dt = float(np.median(np.diff(tr.times))) if len(tr.times) > 1 else 0.1
     xy = tr.robot[:, :2]
@@ -143,6 +172,7 @@ def episode_metrics(tr: Trajectories, shortest_path: float | None = None) -> dic
         "jerk_mps3": jerk(xy, dt),
     }
     out["waiting_turn_rad"], out["waiting_s"] = waiting_turn(tr.robot, dt)
+    out["waiting_sweep_rad"] = waiting_sweep(tr.robot, dt)
     shortest = (
         shortest_path if shortest_path is not None else float(np.linalg.norm(tr.goal[:2] - xy[0]))
     )
