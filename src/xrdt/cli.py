@@ -125,6 +125,8 @@ def demo(
         ("robot speed (m/s)", f"{summary['robot_speed_mps']:.2f}"),
         ("min distance (centres) (m)", f"{summary['min_distance_m']:.2f}"),
         ("min clearance (surfaces) (m)", f"{summary['min_clearance_m']:.2f}"),
+        ("turning while waiting (rad)", f"{summary['waiting_turn_rad']:.2f}"),
+        ("heading swept in one wait (rad)", f"{summary['waiting_sweep_rad']:.2f}"),
         ("planner step, median (ms)", f"{summary['plan_ms_median']:.2f}"),
     ]
     for k, v in rows:
@@ -138,6 +140,8 @@ def demo(
             "human_duration_s": "human duration (s)",
             "min_distance_m": "min distance (centres) (m)",
             "min_clearance_m": "min clearance (surfaces) (m)",
+            "waiting_turn_rad": "turning while waiting (rad)",
+            "waiting_sweep_rad": "heading swept in one wait (rad)",
             "plan_ms_median": "planner step, median (ms)",
         }
         d = Table(title=f"over {len(dist['seeds'])} seeds ({seed}–{seed + len(dist['seeds']) - 1})")
@@ -309,20 +313,13 @@ def _trial_progress() -> Any:
     executor it made is closed on exit."""
     import contextlib
 
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
-
+    from xrdt.experiments.benchrun import progress_bar
     from xrdt.experiments.executors import close, make_executor
 
     @contextlib.contextmanager
     def ctx() -> Any:
         made: list[Any] = []
-        with Progress(
-            "[progress.description]{task.description}",
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            console=console,
-        ) as prog:
+        with progress_bar(console) as prog:
             task = prog.add_task("trials", total=None)
 
             def update(*args: Any) -> None:
@@ -366,7 +363,8 @@ def calibrate(
 ) -> None:
     """The chance constraint's calibration in closed loop: violation rate among the triples the
     executed plan counted safe, per predictor and σ; reliability diagram; 95%-ellipse coverage;
-    a per-axis covariance scaling fitted on held-out episodes and measured again. Resumable."""
+    a per-axis covariance scaling and a σ calibration fitted on held-out episodes, and measured
+    again. Resumable."""
     from xrdt.config_files import load_config
     from xrdt.experiments.calibrate import CalibrateConfig, run_calibration
 

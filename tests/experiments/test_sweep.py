@@ -53,6 +53,9 @@ def test_sweep_files_are_validated_with_errors_naming_the_field(tmp_path):
     (damaged / f"{cell_name(cfg.cells()[0])}.json").write_text("{not json")
     with pytest.raises(ValueError, match="damaged"):
         run_sweep(cfg, tmp_path / "out", LocalExecutor(1))
+    (tmp_path / "file").write_text("")
+    with pytest.raises(ValueError, match="not a folder"):
+        run_sweep(cfg, tmp_path / "file", LocalExecutor(1))
 
 
 def test_executor_names_and_arguments_are_checked():

@@ -29,6 +29,17 @@ from xrdt.sim.crowds import CROWDS
 from xrdt.sim.scenario import load_scenario
 
 
+def progress_bar(console: Console) -> Progress:
+    """The progress bar of trial runs (bench, sweeps, calibration)."""
+    return Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+    )
+
+
 def check_output_folder(out: Path) -> None:
     """Raise ValueError unless `out` is (or can be made) a writable folder."""
     if out.exists() and not out.is_dir():
@@ -106,13 +117,7 @@ def run_benchmark(
     ]
     ex = make_executor(executor, workers, address)
     t0 = time.perf_counter()
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-    ) as prog:
+    with progress_bar(console) as prog:
         task = prog.add_task(
             f"{len(jobs)} trials, {ex.workers} at a time ({ex.name})", total=len(jobs)
         )

@@ -24,7 +24,14 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from xrdt.experiments.calibration import SIGMAS, summarise_calibration
-from xrdt.experiments.config import EpisodeConfig
+from xrdt.experiments.config import (
+    CrowdName,
+    EpisodeConfig,
+    MethodName,
+    PlannerSettings,
+    PredictorName,
+    RobotName,
+)
 from xrdt.experiments.sweeps import SweepConfig, SweepGrid, cell_name, run_sweep
 
 
@@ -35,9 +42,9 @@ class CalibrateConfig(BaseModel):
 
     scenario: str = "corridor"
     peds: int = Field(2, ge=1)
-    human_model: str = "social_force"
-    method: str = "ha-mppi"
-    predictors: list[str] = Field(default_factory=lambda: ["kf", "kf-own"], min_length=1)
+    human_model: CrowdName = "social_force"
+    method: MethodName = "ha-mppi"
+    predictors: list[PredictorName] = Field(default_factory=lambda: ["kf", "kf-own"], min_length=1)
     sigmas: list[float] = Field(default_factory=lambda: list(SIGMAS), min_length=1)
     trials: int = Field(10, ge=1, description="evaluation episodes per (predictor, σ)")
     seed: int = 0
@@ -50,9 +57,9 @@ class CalibrateConfig(BaseModel):
         description="nominal σ run on the fit seeds, from which the σ calibration picks",
     )
     samples: int = Field(1024, ge=2, description="K")
-    robot: str = "husky"
+    robot: RobotName = "husky"
     atlas_run: str | None = None
-    planner: dict[str, Any] = Field(default_factory=dict)
+    planner: PlannerSettings = Field(default_factory=dict)
     episode: EpisodeConfig = Field(default_factory=EpisodeConfig)
 
     def sweep(self, sigmas: list[float], trials: int, seed: int, **extra: Any) -> SweepConfig:
@@ -121,9 +128,10 @@ def run_calibration(
     on_cell: Callable[[str, int, int], None] | None = None,
 ) -> dict[str, Any]:
     """The three sweeps, the fit, the table and the figures; returns calibration.json's content."""
+    from xrdt.experiments.benchrun import check_output_folder
     from xrdt.viz.calibration import coverage_plot, reliability_diagram
 
-    out.mkdir(parents=True, exist_ok=True)
+    check_output_folder(out)
 
     def stage(name: str, sweep: SweepConfig) -> dict[str, Any]:
         cb = None if progress is None else (lambda i, n: progress(name, i, n))

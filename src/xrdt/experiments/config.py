@@ -6,10 +6,11 @@ planner settings, physics), and the two experiments as files — a benchmark
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from xrdt.config_files import load_config
 from xrdt.planning.protocol import Planner
@@ -52,6 +53,34 @@ class EpisodeConfig(BaseModel):
         )
 
 
+def _registered(path: str) -> AfterValidator:
+    """A field validator: the value must be a name in the registry at `path` ("module:NAME"),
+    imported when first used (the registries import the parts they name)."""
+
+    def check(value: str) -> str:
+        module, name = path.split(":")
+        registry = getattr(importlib.import_module(module), name)
+        return str(registry.check(value))
+
+    return AfterValidator(check)
+
+
+def _valid_planner(value: dict[str, Any]) -> dict[str, Any]:
+    from xrdt.planning.config import MPPIConfig
+
+    MPPIConfig.model_validate(value)  # errors name the field (planner.<field>)
+    return value
+
+
+# Names of registered parts, and MPPI planner settings, as validated config field types.
+CrowdName = Annotated[str, _registered("xrdt.sim.crowds:CROWDS")]
+RobotName = Annotated[str, _registered("xrdt.robot:ROBOTS")]
+PredictorName = Annotated[str, _registered("xrdt.experiments.predictors:LIVE_PREDICTORS")]
+MethodName = Annotated[str, _registered("xrdt.experiments.bench:BENCH_METHODS")]
+PlannerName = Annotated[str, _registered("xrdt.planning:PLANNERS")]
+PlannerSettings = Annotated[dict[str, Any], AfterValidator(_valid_planner)]
+
+
 def merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     """`base` updated by `over`, nested mappings merged key by key."""
     out = dict(base)
@@ -67,49 +96,20 @@ class SetupConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
     scenario: str = Field("corridor", description="shipped scenario name or a file path")
-    human_model: str = Field("social_force", description="a name of sim.crowds.CROWDS")
-    predictor: str = Field(
+    human_model: CrowdName = Field("social_force", description="a name of sim.crowds.CROWDS")
+    predictor: PredictorName = Field(
         "kf", description="HA-MPPI's predictor, a name of experiments.predictors.LIVE_PREDICTORS"
     )
     atlas_run: Path | None = Field(None, description="trained ATLAS run (predictor: atlas)")
     seed: int = Field(0, description="first seed")
     samples: int = Field(1024, ge=2, description="K of the MPPI planners (DRA-MPPI: 400)")
-    robot: str = Field("husky", description="robot preset, a name of robot.ROBOTS")
-    planner: dict[str, Any] = Field(
+    robot: RobotName = Field("husky", description="robot preset, a name of robot.ROBOTS")
+    planner: PlannerSettings = Field(
         default_factory=dict,
         description="MPPIConfig settings for every MPPI planner (e.g. cost_params, risk); a "
         "method's own settings (DRA-MPPI's K and density samples) and `samples` apply on top",
     )
     episode: EpisodeConfig = Field(default_factory=EpisodeConfig)
-
-    @field_validator("human_model")
-    @classmethod
-    def _known_crowd(cls, v: str) -> str:
-        from xrdt.sim.crowds import CROWDS
-
-        return CROWDS.check(v)
-
-    @field_validator("robot")
-    @classmethod
-    def _known_robot(cls, v: str) -> str:
-        from xrdt.robot import ROBOTS
-
-        return ROBOTS.check(v)
-
-    @field_validator("predictor")
-    @classmethod
-    def _known_predictor(cls, v: str) -> str:
-        from xrdt.experiments.predictors import LIVE_PREDICTORS
-
-        return LIVE_PREDICTORS.check(v)
-
-    @field_validator("planner")
-    @classmethod
-    def _valid_planner(cls, v: dict[str, Any]) -> dict[str, Any]:
-        from xrdt.planning.config import MPPIConfig
-
-        MPPIConfig.model_validate(v)  # errors name the field (planner.<field>)
-        return v
 
     def mppi_config(self, **method: Any) -> Any:
         """The MPPIConfig of one planner: `planner`, then `samples`, then the method's own."""
@@ -131,19 +131,12 @@ class ExperimentConfig(SetupConfig):
 class DemoConfig(SetupConfig):
     """The demo: one planner, one pedestrian count, the figure's seed plus more seeds."""
 
-    method: str = Field("ha-mppi", description="a name of planning.PLANNERS")
+    method: PlannerName = Field("ha-mppi", description="a name of planning.PLANNERS")
     peds: int = Field(2, ge=0)
     plan_aware: bool = Field(True, description="people see the robot's plan (w/ XR-DT)")
     seeds: int = Field(10, ge=1, description="seeds run (median and range reported)")
     animate: bool = Field(True, description="also write demo.gif")
     device: str = Field("cpu", description="torch device of the planner")
-
-    @field_validator("method")
-    @classmethod
-    def _known_planner(cls, v: str) -> str:
-        from xrdt.planning import PLANNERS
-
-        return PLANNERS.check(v)
 
 
 def load_experiment(path: str | Path) -> ExperimentConfig:

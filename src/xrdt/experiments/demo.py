@@ -35,6 +35,8 @@ DISTRIBUTION_METRICS = (
     "human_duration_s",
     "min_distance_m",
     "min_clearance_m",
+    "waiting_turn_rad",
+    "waiting_sweep_rad",
     "plan_ms_median",
 )
 

@@ -26,7 +26,15 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from xrdt.config_files import load_config
-from xrdt.experiments.config import EpisodeConfig, merged
+from xrdt.experiments.config import (
+    CrowdName,
+    EpisodeConfig,
+    MethodName,
+    PlannerSettings,
+    PredictorName,
+    RobotName,
+    merged,
+)
 
 AXES = ("scenario", "method", "human_model", "peds", "sigma", "samples", "predictor")
 
@@ -37,37 +45,16 @@ class SweepGrid(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     scenario: list[str] = Field(default_factory=lambda: ["corridor"], min_length=1)
-    method: list[str] = Field(default_factory=lambda: ["ha-mppi"], min_length=1)
-    human_model: list[str] = Field(default_factory=lambda: ["social_force"], min_length=1)
+    method: list[MethodName] = Field(default_factory=lambda: ["ha-mppi"], min_length=1)
+    human_model: list[CrowdName] = Field(default_factory=lambda: ["social_force"], min_length=1)
     peds: list[int] = Field(default_factory=lambda: [2], min_length=1)
     sigma: list[float] = Field(
         default_factory=lambda: [0.05], min_length=1, description="risk.sigma of the planners"
     )
     samples: list[int] = Field(default_factory=lambda: [1024], min_length=1, description="K")
-    predictor: list[str] = Field(
+    predictor: list[PredictorName] = Field(
         default_factory=lambda: ["kf"], min_length=1, description="HA-MPPI's live predictor"
     )
-
-    @field_validator("method")
-    @classmethod
-    def _methods(cls, v: list[str]) -> list[str]:
-        from xrdt.experiments.bench import BENCH_METHODS
-
-        return [BENCH_METHODS.check(m) for m in v]
-
-    @field_validator("human_model")
-    @classmethod
-    def _crowds(cls, v: list[str]) -> list[str]:
-        from xrdt.sim.crowds import CROWDS
-
-        return [CROWDS.check(m) for m in v]
-
-    @field_validator("predictor")
-    @classmethod
-    def _predictors(cls, v: list[str]) -> list[str]:
-        from xrdt.experiments.predictors import LIVE_PREDICTORS
-
-        return [LIVE_PREDICTORS.check(p) for p in v]
 
     @field_validator("sigma")
     @classmethod
@@ -93,9 +80,9 @@ class SweepConfig(BaseModel):
     grid: SweepGrid = Field(default_factory=SweepGrid)
     trials: int = Field(10, ge=1, description="seeded trials per cell")
     seed: int = Field(0, description="first trial seed (trials use seed, seed+1, …)")
-    robot: str = Field("husky", description="a name of robot.ROBOTS")
+    robot: RobotName = Field("husky", description="a name of robot.ROBOTS")
     atlas_run: str | None = Field(None, description="trained ATLAS run (predictor: atlas)")
-    planner: dict[str, Any] = Field(default_factory=dict, description="MPPIConfig settings")
+    planner: PlannerSettings = Field(default_factory=dict, description="MPPIConfig settings")
     episode: EpisodeConfig = Field(default_factory=EpisodeConfig)
     record: list[Literal["calibration"]] = Field(
         default_factory=list,
@@ -107,21 +94,6 @@ class SweepConfig(BaseModel):
         description="per predictor name: (along, cross) variance factors per horizon step "
         "applied to HA-MPPI's predicted covariance (xrdt calibrate fits them)",
     )
-
-    @field_validator("robot")
-    @classmethod
-    def _robot(cls, v: str) -> str:
-        from xrdt.robot import ROBOTS
-
-        return ROBOTS.check(v)
-
-    @field_validator("planner")
-    @classmethod
-    def _planner(cls, v: dict[str, Any]) -> dict[str, Any]:
-        from xrdt.planning.config import MPPIConfig
-
-        MPPIConfig.model_validate(v)
-        return v
 
     def cells(self) -> list[dict[str, Any]]:
         """Every grid point as {axis: value}, in axis order."""
@@ -217,8 +189,9 @@ def run_sweep(
     rows in cell order, "ran": trials run now, "skipped_cells": cells found finished,
     "wall_time_s": this run's time}."""
     from xrdt.experiments.bench import run_job
+    from xrdt.experiments.benchrun import check_output_folder
 
-    out.mkdir(parents=True, exist_ok=True)
+    check_output_folder(out)  # a clear error before any trial runs
     (out / "cells").mkdir(exist_ok=True)
     _write_atomic(out / "sweep.json", cfg.model_dump(mode="json"))
     done = finished_cells(cfg, out)

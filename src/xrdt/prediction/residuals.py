@@ -55,16 +55,13 @@ def measure_residual_covariance(
     return cov, len(e)
 
 
-class CalibratedPredictor:
-    """Wraps a predictor: its mean, with Σ_h(t) from measured residuals (walking frame) rotated
-    along each person's predicted direction."""
+class _WalkingFrameWrapper:
+    """A predictor wrapped to rework its covariance in each person's walking frame: passes
+    observations on, remembers each track's last position, and gives the (2, 2) rotation whose
+    first column is each track's predicted walking direction (`frames`)."""
 
-    def __init__(self, base: Predictor, cov_walking_frame: np.ndarray) -> None:
-        cov = np.asarray(cov_walking_frame, dtype=np.float64)
-        if cov.ndim != 3 or cov.shape[1:] != (2, 2):
-            raise ValueError(f"cov_walking_frame must have shape (T, 2, 2), got {cov.shape}")
+    def __init__(self, base: Predictor) -> None:
         self.base = base
-        self.cov = cov
         self._last: dict[int, np.ndarray] = {}
 
     def observe(
@@ -79,20 +76,36 @@ class CalibratedPredictor:
     def track_ids(self) -> list[int]:
         return self.base.track_ids()
 
+    def frames(self, mean: np.ndarray) -> list[np.ndarray]:
+        """Walking-frame rotations of the tracks, from their predicted mean (H, T, 2)."""
+        return [
+            _frame(mean[h, :, :2], self._last.get(tid, mean[h, 0, :2]))
+            for h, tid in enumerate(self.track_ids())
+        ]
+
+
+class CalibratedPredictor(_WalkingFrameWrapper):
+    """Wraps a predictor: its mean, with Σ_h(t) from measured residuals (walking frame) rotated
+    along each person's predicted direction."""
+
+    def __init__(self, base: Predictor, cov_walking_frame: np.ndarray) -> None:
+        cov = np.asarray(cov_walking_frame, dtype=np.float64)
+        if cov.ndim != 3 or cov.shape[1:] != (2, 2):
+            raise ValueError(f"cov_walking_frame must have shape (T, 2, 2), got {cov.shape}")
+        super().__init__(base)
+        self.cov = cov
+
     def predict(self, horizon: int, dt: float) -> Prediction:
         if horizon > len(self.cov):
             raise ValueError(f"Σ_h(t) was measured for {len(self.cov)} steps, asked for {horizon}")
         p = self.base.predict(horizon, dt)
         mean = np.asarray(p.mean, dtype=np.float64)
-        covs = []
-        for h, tid in enumerate(self.track_ids()):
-            R = _frame(mean[h, :, :2], self._last.get(tid, mean[h, 0, :2]))
-            covs.append(R @ self.cov[:horizon] @ R.T)
+        covs = [R @ self.cov[:horizon] @ R.T for R in self.frames(mean)]
         cov = np.stack(covs) if covs else np.zeros((0, horizon, 2, 2))
         return Prediction(mean=mean, cov=cov)
 
 
-class ScaledCovariance:
+class ScaledCovariance(_WalkingFrameWrapper):
     """Wraps a predictor with a covariance: its mean, and its Σ(t) scaled per horizon step in each
     person's walking frame, Σ' = R D Rᵀ Σ R D Rᵀ with D = diag(√a_t, √c_t) (a: along-track,
     c: cross-track variance factor). `scales`: (T, 2); factors fitted on closed-loop residuals
@@ -104,20 +117,8 @@ class ScaledCovariance:
             raise ValueError(f"scales must have shape (T, 2), got {sc.shape}")
         if not np.isfinite(sc).all() or (sc <= 0).any():
             raise ValueError("scales must be finite and positive")
-        self.base, self.scales = base, sc
-        self._last: dict[int, np.ndarray] = {}
-
-    def observe(
-        self,
-        stamp: float,
-        positions: Mapping[int, np.ndarray],
-        ego: Mapping[int, EgoObservation] | None = None,
-    ) -> None:
-        self.base.observe(stamp, positions, ego)
-        self._last.update({k: np.asarray(v, dtype=np.float64) for k, v in positions.items()})
-
-    def track_ids(self) -> list[int]:
-        return self.base.track_ids()
+        super().__init__(base)
+        self.scales = sc
 
     def predict(self, horizon: int, dt: float) -> Prediction:
         if horizon > len(self.scales):
@@ -128,8 +129,7 @@ class ScaledCovariance:
         mean = np.asarray(p.mean, dtype=np.float64)
         cov = np.array(p.cov, dtype=np.float64)
         root = np.sqrt(self.scales[:horizon])
-        for h, tid in enumerate(self.track_ids()):
-            R = _frame(mean[h, :, :2], self._last.get(tid, mean[h, 0, :2]))
+        for h, R in enumerate(self.frames(mean)):
             D = root[:, :, None] * np.eye(2)  # (T, 2, 2)
             S = R @ D @ R.T  # (T, 2, 2)
             cov[h] = S @ cov[h] @ np.swapaxes(S, -1, -2)

@@ -19,8 +19,8 @@ import pyrvo
 from pydantic import BaseModel, ConfigDict, Field
 
 from xrdt.geometry import World
-from xrdt.sim.negotiation import NegotiationParams, PassingSides, crowd_seed
-from xrdt.sim.pedestrians import SocialForceCrowd, Walker, _segments, robot_velocity_seen
+from xrdt.sim.negotiation import NegotiationParams
+from xrdt.sim.pedestrians import SocialForceCrowd, Walker, robot_velocity_seen
 
 
 class OrcaParams(BaseModel):
@@ -51,16 +51,9 @@ class OrcaCrowd:
 
     def __post_init__(self) -> None:
         self.params = self.params or OrcaParams()
-        starts = np.array([w.start for w in self.walkers], dtype=np.float64).reshape(-1, 2)
-        self.sides = (
-            None
-            if self.negotiation is None
-            else PassingSides(
-                len(self.walkers), _segments(self.world), crowd_seed(starts), self.negotiation
-            )
-        )
-        # Waypoint / stop bookkeeping is shared with the social force crowd.
-        self._intent = SocialForceCrowd(self.walkers, None)
+        # Waypoint / stop bookkeeping and the passing-side decision are shared with the social
+        # force crowd (its world only tells the decision where the walls are).
+        self._intent = SocialForceCrowd(self.walkers, self.world, negotiation=self.negotiation)
         self.sim = pyrvo.RVOSimulator()
         self.sim.set_time_step(0.02)
         p = self.params
@@ -105,7 +98,7 @@ class OrcaCrowd:
 
     def stats(self) -> dict[str, float]:
         """The negotiation's counts (side switches, decisions, time stopped); {} without one."""
-        return {} if self.sides is None else self.sides.stats()
+        return self._intent.stats()
 
     @property
     def radii(self) -> np.ndarray:
@@ -138,25 +131,7 @@ class OrcaCrowd:
         params = self.params or OrcaParams()  # set in __post_init__
         intent = self._intent
         intent.pos, intent.vel = self.pos, self.vel
-        e, active = intent._desired_direction()
-        v0 = intent.v0
-        if self.sides is not None:
-            e, factor = self.sides.adjust(
-                intent.time,
-                dt,
-                intent.pos,
-                e,
-                intent.v0,
-                intent.radius,
-                active,
-                intent.aware,
-                robot_pos,
-                robot_vel,
-                robot_radius,
-                robot_plan,
-                plan_dt,
-            )
-            v0 = intent.v0 * factor
+        e, active, v0 = intent.intended(dt, robot_pos, robot_vel, robot_radius, robot_plan, plan_dt)
         for j, i in enumerate(self.ids):
             v = e[j] * v0[j] if active[j] else np.zeros(2)
             self.sim.set_agent_pref_velocity(i, (float(v[0]), float(v[1])))

@@ -221,6 +221,38 @@ class SocialForceCrowd:
             active[i] = True
         return e, active
 
+    def intended(
+        self,
+        dt: float,
+        robot_pos: np.ndarray | None,
+        robot_vel: np.ndarray | None,
+        robot_radius: float,
+        robot_plan: np.ndarray | None,
+        plan_dt: float,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where each person wants to go now: unit directions (H, 2), the active mask (H,) and
+        desired speeds (H,) m/s — to the current waypoint, bent by the passing-side decision
+        when the crowd negotiates (shared with the ORCA crowd, whose intent this is)."""
+        e, active = self._desired_direction()
+        if self.sides is None or robot_pos is None:
+            return e, active, self.v0
+        e, factor = self.sides.adjust(
+            self.time,
+            dt,
+            self.pos,
+            e,
+            self.v0,
+            self.radius,
+            active,
+            self.aware,
+            robot_pos,
+            robot_vel,
+            robot_radius,
+            robot_plan,
+            plan_dt,
+        )
+        return e, active, self.v0 * factor
+
     @property
     def aware(self) -> np.ndarray:
         return np.array([w.plan_aware for w in self.walkers], dtype=bool)
@@ -241,25 +273,7 @@ class SocialForceCrowd:
         if H == 0:
             self.time += dt
             return
-        e, active = self._desired_direction()
-        v0 = self.v0
-        if self.sides is not None:
-            e, factor = self.sides.adjust(
-                self.time,
-                dt,
-                self.pos,
-                e,
-                self.v0,
-                self.radius,
-                active,
-                self.aware,
-                robot_pos,
-                robot_vel,
-                robot_radius,
-                robot_plan,
-                plan_dt,
-            )
-            v0 = self.v0 * factor
+        e, active, v0 = self.intended(dt, robot_pos, robot_vel, robot_radius, robot_plan, plan_dt)
         acc = (v0[:, None] * e * active[:, None] - self.vel) / p.tau
         # People.
         x = self.pos[:, None, :] - self.pos[None, :, :]  # (H, H, 2) x_i − x_j
