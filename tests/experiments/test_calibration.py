@@ -185,3 +185,18 @@ def test_the_sigma_calibration_picks_the_largest_nominal_that_kept_its_promise()
     assert pick_nominal(fits, 0.1) == 0.3
     assert pick_nominal(fits, 0.001) == 0.05
     assert pick_nominal({0.05: fit(0.2, 0.3)}, 0.05) is None
+
+
+def test_calibration_settings_are_checked_before_anything_runs(tmp_path):
+    from xrdt.experiments.calibrate import CalibrateConfig
+
+    with pytest.raises(ValueError, match="fit_sigma"):
+        CalibrateConfig(fit_sigma=0.07)
+    with pytest.raises(ValueError, match="σ must lie"):
+        CalibrateConfig(sigmas=[0.05, 1.5])
+    with pytest.raises(ValueError, match="predictor"):
+        CalibrateConfig(predictors=["oracle"])
+    bad = tmp_path / "cal.yaml"
+    bad.write_text("trials: 0\n")
+    r = CliRunner().invoke(app, ["calibrate", "--config", str(bad), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "trials" in r.output

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from xrdt.experiments.calibration import SIGMAS, summarise_calibration
 from xrdt.experiments.config import (
@@ -61,6 +61,17 @@ class CalibrateConfig(BaseModel):
     atlas_run: str | None = None
     planner: PlannerSettings = Field(default_factory=dict)
     episode: EpisodeConfig = Field(default_factory=EpisodeConfig)
+
+    @model_validator(mode="after")
+    def _fit_sigma_is_run(self) -> CalibrateConfig:
+        if self.fit_sigma not in self.fit_sigmas:
+            raise ValueError(
+                f"fit_sigma {self.fit_sigma} must be one of fit_sigmas {self.fit_sigmas}"
+            )
+        for s in (*self.sigmas, *self.fit_sigmas):
+            if not 0.0 < s < 1.0:
+                raise ValueError(f"every σ must lie in (0, 1), got {s}")
+        return self
 
     def sweep(self, sigmas: list[float], trials: int, seed: int, **extra: Any) -> SweepConfig:
         return SweepConfig(
@@ -137,8 +148,6 @@ def run_calibration(
         cb = None if progress is None else (lambda i, n: progress(name, i, n))
         return run_sweep(sweep, out / name, executor, cb, on_cell)
 
-    if cfg.fit_sigma not in cfg.fit_sigmas:
-        raise ValueError(f"fit_sigma {cfg.fit_sigma} must be one of fit_sigmas {cfg.fit_sigmas}")
     fit_cfg = cfg.sweep(cfg.fit_sigmas, cfg.fit_trials, cfg.fit_seed)
     fit = stage("fit", fit_cfg)
     scales: dict[str, list[tuple[float, float]]] = {}
