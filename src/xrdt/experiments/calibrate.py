@@ -268,7 +268,8 @@ def run_calibration(
         "figures": [str(f) for f in figures],
     }
     every = fit["rows"] + raw["rows"] + cal["rows"]
-    every += [r for run, _ in runs_nominal.values() for r in run["rows"] if r not in raw["rows"]]
+    in_raw = {r["cell"] for r in raw["rows"]}  # nominal cells the raw sweep already holds
+    every += [r for run, _ in runs_nominal.values() for r in run["rows"] if r["cell"] not in in_raw]
     core_s = float(sum(r["wall_s"] for r in every))
     result["core_s"] = core_s
     result["trials_total"] = len(every)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import socket
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, Protocol
@@ -127,13 +128,13 @@ class RayExecutor:
     def map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
         ray = self._ray
         remote = ray.remote(num_cpus=1, max_retries=0)(fn)
-        todo = list(enumerate(items))
+        todo = deque(enumerate(items))
         running: dict[Any, int] = {}
         try:
             while todo or running:
                 # Bounded submission: results stream back while later trials wait their turn.
                 while todo and len(running) < 2 * self.workers:
-                    i, item = todo.pop(0)
+                    i, item = todo.popleft()
                     running[remote.remote(item)] = i
                 done, _ = ray.wait(list(running), num_returns=1)
                 for ref in done:
