@@ -26,6 +26,7 @@ planner:
   - preference
   - pedestrian
   - obstacle
+  - lane
   cost_params:
     goal:
       weight: 1.0
@@ -40,6 +41,9 @@ planner:
       speed: 0.0
       preferred_speed: 1.0
       heading: 0.2
+      reverse: 2.0
+      spin: 2.0
+      spin_speed: 0.5
     pedestrian:
       weight: 50.0
       margin: 0.3
@@ -54,6 +58,12 @@ planner:
       actuation_noise:
       - 0.02
       - 0.05
+    lane:
+      weight: 10.0
+      gap: 0.1
+      reach: 1.5
+      near: 8.0
+      fade: 3.0
   risk:
     evaluator: analytic
     sigma: 0.05
@@ -62,6 +72,8 @@ planner:
     penalty: 1000.0
     constraint_horizon: null
     fallback_horizon: 1.5
+    passive_safety: true
+    rest_speed: 0.05
     soft_weight: 100.0
     hard_weight: 1000.0
   dtype: float32

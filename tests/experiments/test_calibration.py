@@ -148,12 +148,22 @@ def test_xrdt_calibrate_writes_its_table_figures_and_scales(tmp_path):
         "reliability.png",
         "coverage.png",
         "scales.json",
+        "recalibration.json",
     ):
         assert (out / f).is_file(), f
     res = json.loads((out / "calibration.json").read_text())
     variants = [(t["predictor"], t["variant"]) for t in res["table"]]
     assert variants[:2] == [("kf", "raw"), ("kf", "variance-scaled")]
-    assert set(variants) <= {("kf", "raw"), ("kf", "variance-scaled"), ("kf", "σ-calibrated")}
+    assert ("kf", "isotonic") in variants
+    assert set(variants) <= {
+        ("kf", "raw"),
+        ("kf", "variance-scaled"),
+        ("kf", "σ-calibrated"),
+        ("kf", "isotonic"),
+    }
+    recal = json.loads((out / "recalibration.json").read_text())["kf"]
+    assert 0 < recal["nominal"]["0.05"] < 1
+    assert np.all(np.diff(recal["map"]["g"]) >= 0)  # the map is non-decreasing
     picked = json.loads((out / "nominal_sigma.json").read_text())["kf"]["0.05"]
     assert picked in (None, 0.05, 0.2)
     assert len(res["fit"]) == 2
@@ -185,6 +195,54 @@ def test_the_sigma_calibration_picks_the_largest_nominal_that_kept_its_promise()
     assert pick_nominal(fits, 0.1) == 0.3
     assert pick_nominal(fits, 0.001) == 0.05
     assert pick_nominal({0.05: fit(0.2, 0.3)}, 0.05) is None
+
+
+def _fine(p, events, n):
+    """A record with n triples at predicted p per entry and the given event counts."""
+    from xrdt.experiments.calibration import FINE_EDGES
+
+    nf = len(FINE_EDGES) - 1
+    bn, bp, be = np.zeros(nf), np.zeros(nf), np.zeros(nf)
+    for pi, ei, ni in zip(p, events, n, strict=True):
+        i = int(np.searchsorted(FINE_EDGES, pi, side="right") - 1)
+        bn[i] += ni
+        bp[i] += pi * ni
+        be[i] += ei
+    return {"fine": {"n": bn.tolist(), "p_sum": bp.tolist(), "events": be.tolist()}}
+
+
+def test_the_isotonic_recalibration_maps_predicted_to_observed_and_inverts_for_sigma():
+    from xrdt.experiments.calibration import (
+        fit_recalibration,
+        recalibrate,
+        recalibrated_nominal,
+        recalibrated_reliability,
+    )
+
+    # The model says 1e-3, 0.01, 0.1, 0.4; events happen at 0, 0, 0.02 and 0.2 of those rates,
+    # except a non-monotone blip at 0.01 that the isotonic fit pools with its neighbour.
+    p = [1e-3, 0.01, 0.1, 0.4]
+    n = [100_000, 20_000, 5_000, 1_000]
+    ev = [0, 60, 10, 200]
+    fit = fit_recalibration([_fine(p, ev, n)])
+    g = np.asarray(fit["g"])
+    assert np.all(np.diff(g) >= 0)
+    assert g[0] == 0.0 and g[-1] == pytest.approx(0.2)
+    assert g[1] == pytest.approx(g[2]) == pytest.approx(70 / 25_000)  # pooled
+    assert recalibrate(np.array([0.4, 1.0]), fit).tolist() == pytest.approx([0.2, 0.2])
+    # σ' for σ = 0.1: interpolated between the knots at 0.1 (g = 0.0028) and 0.4 (g = 0.2).
+    expected = 0.1 + (0.1 - 70 / 25_000) / (0.2 - 70 / 25_000) * 0.3
+    assert recalibrated_nominal(fit, 0.1) == pytest.approx(expected)
+    # g never exceeds 0.5 in the data: the largest P observed, not an extrapolation.
+    assert recalibrated_nominal(fit, 0.5) == pytest.approx(0.4)
+    # On the fitting data the recalibrated reliability lies on the diagonal.
+    rel = recalibrated_reliability([_fine(p, ev, n)], fit)
+    have = np.asarray(rel["n"]) > 0
+    pred = np.asarray(rel["predicted"])[have]
+    obs = np.asarray(rel["observed"])[have]
+    assert obs == pytest.approx(pred)
+    with pytest.raises(ValueError, match="fine reliability bins"):
+        fit_recalibration([{"bins": {}}])
 
 
 def test_calibration_settings_are_checked_before_anything_runs(tmp_path):

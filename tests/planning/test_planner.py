@@ -324,7 +324,14 @@ def test_cost_terms_are_chosen_by_name():
 
 def test_each_cost_term_declares_and_validates_its_own_parameters(tmp_path: Path):
     cfg = MPPIConfig()
-    assert set(cfg.cost_params) == {"goal", "control", "preference", "pedestrian", "obstacle"}
+    assert set(cfg.cost_params) == {
+        "goal",
+        "control",
+        "preference",
+        "pedestrian",
+        "obstacle",
+        "lane",
+    }
     with pytest.raises(ValueError, match="weight"):
         cfg.cost_params["goal"].weight = -1.0  # validated on assignment
     with pytest.raises(ValueError, match="unknown cost term 'comfort'"):
@@ -335,11 +342,14 @@ def test_each_cost_term_declares_and_validates_its_own_parameters(tmp_path: Path
     f.write_text("planner:\n  cost_params:\n    pedestrian: {margin: -0.1, weigth: 3}\n")
     with pytest.raises(ValueError, match=r"pedestrian\.margin.*pedestrian\.weigth"):
         MPPIConfig.from_file(f)
-    # A term's parameters change what it costs: a wider pedestrian margin costs more.
+    # A term's parameters change what it costs: a wider pedestrian margin costs more (without
+    # passive safety, under which the wide margin makes the robot hold, at no pedestrian cost).
     enc = oncoming_encounter(horizon=20)
-    wide = SMALL.model_copy(deep=True)
+    narrow = SMALL.model_copy(deep=True)
+    narrow.risk.passive_safety = False
+    wide = narrow.model_copy(deep=True)
     wide.cost_params["pedestrian"].margin = 1.5
-    a = VanillaMPPI(SMALL, world=enc.world, seed=0).step(enc.state, enc.goal, enc.prediction)
+    a = VanillaMPPI(narrow, world=enc.world, seed=0).step(enc.state, enc.goal, enc.prediction)
     b = VanillaMPPI(wide, world=enc.world, seed=0).step(enc.state, enc.goal, enc.prediction)
     assert (
         b.info["cost_terms"]["pedestrian"]["weighted"]

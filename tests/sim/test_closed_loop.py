@@ -46,11 +46,18 @@ def test_passes_static_obstacle():
     ids=["one", "two"],
 )
 def test_passes_oncoming_people_without_contact_over_seeds(starts, vels):
+    # Scripted people never yield. The defaults rely on people avoiding a robot that keeps right
+    # and holds still (passive safety, the lane convention); with them the robot is walked into
+    # by the person in its lane (seed 0 of "two": person 1 at 10.3 s, README Limitations). A robot
+    # among people who never yield has to evade them itself: neither convention.
+    cfg = CFG.model_copy(deep=True)
+    cfg.risk.passive_safety = False
+    cfg.costs = [c for c in cfg.costs if c != "lane"]
     world = _corridor()
     peds = ScriptedPedestrians(starts, vels)
     for seed in range(10):
         res = run_episode(
-            HAMPPI(CFG, world=world, seed=seed), [0, 0, 0], [15, 0], peds, max_time=40
+            HAMPPI(cfg, world=world, seed=seed), [0, 0, 0], [15, 0], peds, max_time=40
         )
         assert res.outcome == "goal", f"seed {seed}: {res.outcome}"
         assert res.min_clearance > 0.0, f"seed {seed}: clearance {res.min_clearance:.3f}"

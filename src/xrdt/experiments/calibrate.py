@@ -9,6 +9,12 @@ Three resumable sweeps (experiments/sweeps.py) under the output folder:
 2. `raw/`: every predictor × σ on the evaluation seeds, as shipped.
 3. `calibrated/`: the same trials with the fitted scaling (`residuals.ScaledCovariance`).
 
+Two calibrations of σ itself run in `raw/` at other nominal σ': the largest nominal whose fit
+episodes kept the observed rate ≤ the target ("σ-calibrated"), and the isotonic recalibration of
+the predicted probability fitted on every fit episode ("isotonic", `fit_recalibration`: the
+constraint g(P) ≤ σ is P ≤ σ'; its reliability diagram is drawn in g(P)), written to
+`recalibration.json`.
+
 Writes `calibration.json` (everything), `calibration.md` (the table), `reliability.png` and
 `coverage.png`.
 """
@@ -23,7 +29,13 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from xrdt.experiments.calibration import SIGMAS, summarise_calibration
+from xrdt.experiments.calibration import (
+    SIGMAS,
+    fit_recalibration,
+    recalibrated_nominal,
+    recalibrated_reliability,
+    summarise_calibration,
+)
 from xrdt.experiments.config import (
     CrowdName,
     EpisodeConfig,
@@ -152,6 +164,8 @@ def run_calibration(
     fit = stage("fit", fit_cfg)
     scales: dict[str, list[tuple[float, float]]] = {}
     nominal: dict[str, dict[float, float | None]] = {}
+    recal: dict[str, dict[str, list[float]]] = {}
+    iso_nominal: dict[str, dict[float, float]] = {}
     fit_table: list[dict[str, Any]] = []
     for pred in cfg.predictors:
         fits: dict[float, dict[str, Any]] = {}
@@ -175,6 +189,21 @@ def run_calibration(
             if c["sigma"] == cfg.fit_sigma:
                 scales[pred] = [(float(a), float(c2)) for a, c2 in summary["scales"]]
         nominal[pred] = {t: pick_nominal(fits, t) for t in cfg.sigmas}
+        recal[pred] = fit_recalibration(
+            [r["calibration"] for r in fit["rows"] if r["predictor"] == pred]
+        )
+        iso_nominal[pred] = {
+            t: float(f"{recalibrated_nominal(recal[pred], t):.3g}") for t in cfg.sigmas
+        }
+    (out / "recalibration.json").write_text(
+        json.dumps(
+            {
+                p: {"map": recal[p], "nominal": {f"{t:g}": v for t, v in iso_nominal[p].items()}}
+                for p in cfg.predictors
+            },
+            indent=1,
+        )
+    )
     (out / "scales.json").write_text(json.dumps(scales, indent=1))
     (out / "nominal_sigma.json").write_text(
         json.dumps({p: {f"{t:g}": v for t, v in m.items()} for p, m in nominal.items()}, indent=1)
@@ -193,6 +222,11 @@ def run_calibration(
                 chosen, cfg.trials, cfg.seed
             )
             runs_nominal[pred] = (stage("raw", sweep), sweep)
+    runs_iso = {}
+    for pred in cfg.predictors:
+        chosen = sorted(set(iso_nominal[pred].values()))
+        sweep = cfg.model_copy(update={"predictors": [pred]}).sweep(chosen, cfg.trials, cfg.seed)
+        runs_iso[pred] = (stage("raw", sweep), sweep)
 
     table: list[dict[str, Any]] = []
     pooled: dict[str, dict[str, dict[str, Any]]] = {p: {} for p in cfg.predictors}
@@ -235,6 +269,19 @@ def run_calibration(
                 seen.add(nom)
                 recs_all += recs
         pooled[pred]["σ-calibrated"] = summarise_calibration(recs_all)
+    for pred, (run, sweep) in runs_iso.items():
+        recs_all, seen = [], set()
+        for target in cfg.sigmas:
+            nom = iso_nominal[pred][target]
+            cell = next(c for c in sweep.cells() if c["sigma"] == nom)
+            recs = row_of(pred, "isotonic", run, cell, target)
+            table[-1]["recalibrated"] = recalibrated_reliability(recs, recal[pred])
+            if nom not in seen:
+                seen.add(nom)
+                recs_all += recs
+        iso = summarise_calibration(recs_all)
+        iso["reliability"] = recalibrated_reliability(recs_all, recal[pred])
+        pooled[pred]["isotonic (in g(P))"] = iso
     figures = [reliability_diagram(pooled, out), coverage_plot(pooled, out)]
     fit_scales_summary = {
         p: {
@@ -250,6 +297,9 @@ def run_calibration(
         "table": table,
         "fit": fit_table,
         "nominal_sigma": {p: {f"{t:g}": v for t, v in m.items()} for p, m in nominal.items()},
+        "isotonic_nominal_sigma": {
+            p: {f"{t:g}": v for t, v in m.items()} for p, m in iso_nominal.items()
+        },
         "pooled": pooled,
         "scales": fit_scales_summary,
         "wall_time_s": {
@@ -257,11 +307,13 @@ def run_calibration(
             "raw": raw["wall_time_s"],
             "variance-scaled": cal["wall_time_s"],
             "σ-calibrated": sum(r["wall_time_s"] for r, _ in runs_nominal.values()),
+            "isotonic": sum(r["wall_time_s"] for r, _ in runs_iso.values()),
         },
         "trials_run": fit["ran"]
         + raw["ran"]
         + cal["ran"]
-        + sum(r["ran"] for r, _ in runs_nominal.values()),
+        + sum(r["ran"] for r, _ in runs_nominal.values())
+        + sum(r["ran"] for r, _ in runs_iso.values()),
         "trial_s_mean": float(
             np.mean([r["wall_s"] for r in fit["rows"] + raw["rows"] + cal["rows"]])
         ),
@@ -269,7 +321,15 @@ def run_calibration(
     }
     every = fit["rows"] + raw["rows"] + cal["rows"]
     in_raw = {r["cell"] for r in raw["rows"]}  # nominal cells the raw sweep already holds
-    every += [r for run, _ in runs_nominal.values() for r in run["rows"] if r["cell"] not in in_raw]
+    # Cells of the σ calibrations the raw sweep does not hold, each trial once (both σ
+    # calibrations may pick the same nominal σ').
+    extra = {
+        (r["cell"], r["seed"]): r
+        for run, _ in (*runs_nominal.values(), *runs_iso.values())
+        for r in run["rows"]
+        if r["cell"] not in in_raw
+    }
+    every += list(extra.values())
     core_s = float(sum(r["wall_s"] for r in every))
     result["core_s"] = core_s
     result["trials_total"] = len(every)
@@ -295,7 +355,9 @@ def calibration_markdown(result: dict[str, Any]) -> str:
         "the executed plan counted safe (P ≤ nominal σ'), 95% CI by episode bootstrap; expected: "
         "Σ P over those triples (what the model itself expects). raw: nominal σ' = target σ; "
         "variance-scaled: Σ scaled per axis and horizon step by the fitted factors; σ-calibrated: "
-        "the largest nominal σ' whose fit episodes kept the observed rate (CI included) ≤ target.",
+        "the largest nominal σ' whose fit episodes kept the observed rate (CI included) ≤ target; "
+        "isotonic: σ' = the largest P whose isotonic recalibration g(P), fitted on all fit "
+        "episodes, is ≤ target.",
         "",
         "| predictor | variant | target σ | nominal σ' | counted-safe triples | events | "
         "observed rate [95% CI] | expected events | success / coll. / timeout | "
@@ -329,7 +391,11 @@ def calibration_markdown(result: dict[str, Any]) -> str:
         f"{p}: " + ", ".join(f"σ {t} → {v if v is not None else 'none'}" for t, v in m.items())
         for p, m in result.get("nominal_sigma", {}).items()
     )
-    lines += ["", f"Chosen nominal σ' per target: {picks}.", ""]
+    iso = "; ".join(
+        f"{p}: " + ", ".join(f"σ {t} → {v}" for t, v in m.items())
+        for p, m in result.get("isotonic_nominal_sigma", {}).items()
+    )
+    lines += ["", f"Chosen nominal σ' per target: σ-calibrated {picks}; isotonic {iso}.", ""]
     lines += ["95%-ellipse coverage per horizon second (all σ of a variant pooled):", ""]
     lines.append("| predictor | variant | 1 s | 2 s | 3 s | 4 s |")
     lines.append("|---|---|---|---|---|---|")

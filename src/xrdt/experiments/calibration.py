@@ -27,6 +27,8 @@ import torch
 # Predicted-probability bins of the reliability diagram (log-spaced: almost all triples are far).
 EDGES = (0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.03, 0.1, 0.3, 1.0 + 1e-9)
 SIGMAS = (0.01, 0.05, 0.1, 0.2)
+# Fine log-spaced bins (and P = 0 in the first) from which the isotonic recalibration is fitted.
+FINE_EDGES = (0.0, *(float(x) for x in np.geomspace(1e-9, 1.0, 46)[:-1]), 1.0 + 1e-9)
 CHI2_95 = 5.991464547107979  # chi²(2) 95% quantile: the 95% ellipse
 NEAR_M = 3.0  # residual direction is measured for people closer than this to the plan, m
 
@@ -55,6 +57,8 @@ def episode_calibration(result: Any, planner: Any) -> dict[str, Any]:
     seconds = int(np.ceil(N * dt - 1e-9))
     nb = len(EDGES) - 1
     bins_n, bins_p, bins_e = np.zeros(nb), np.zeros(nb), np.zeros(nb)
+    nf = len(FINE_EDGES) - 1
+    fine_n, fine_p, fine_e = np.zeros(nf), np.zeros(nf), np.zeros(nf)
     safe_n = {s: 0 for s in (*SIGMAS, sigma)}
     safe_e = {s: 0 for s in (*SIGMAS, sigma)}
     expected_safe = 0.0
@@ -86,6 +90,10 @@ def episode_calibration(result: Any, planner: Any) -> dict[str, Any]:
         np.add.at(bins_n, idx, 1)
         np.add.at(bins_p, idx, p)
         np.add.at(bins_e, idx, event)
+        fi = np.clip(np.searchsorted(FINE_EDGES, p, side="right") - 1, 0, nf - 1)
+        np.add.at(fine_n, fi, 1)
+        np.add.at(fine_p, fi, p)
+        np.add.at(fine_e, fi, event)
         for s in safe_n:
             ok = p <= s
             safe_n[s] += int(ok.sum())
@@ -124,6 +132,7 @@ def episode_calibration(result: Any, planner: Any) -> dict[str, Any]:
             "p_sum": bins_p.tolist(),
             "events": bins_e.tolist(),
         },
+        "fine": {"n": fine_n.tolist(), "p_sum": fine_p.tolist(), "events": fine_e.tolist()},
         "safe": {f"{s:g}": {"n": safe_n[s], "events": safe_e[s]} for s in safe_n},
         "expected_safe_events": expected_safe,
         "coverage": {"n": cov_n.tolist(), "inside": cov_in.tolist()},
@@ -147,6 +156,79 @@ def fit_scales(records: list[dict[str, Any]], lo: float = 0.05, hi: float = 20.0
     for k in np.nonzero(n == 0)[0]:
         sc[k] = sc[have[np.argmin(np.abs(have - k))]]
     return np.clip(sc, lo, hi)
+
+
+def fit_recalibration(records: list[dict[str, Any]]) -> dict[str, list[float]]:
+    """Isotonic recalibration of the predicted collision probability (Zadrozny & Elkan, KDD
+    2002): the non-decreasing map g from the model's P to the observed event frequency, fitted
+    by weighted isotonic regression (scipy) on the fine bins of `records` (held-out episodes).
+    Returns the knots {"p": bin mean P, "g": g there, "n": triples per bin}; g is linear between
+    knots and constant beyond them (`recalibrate`)."""
+    from scipy.optimize import isotonic_regression
+
+    if not records or any("fine" not in r for r in records):
+        raise ValueError(
+            "no fine reliability bins in the records (made before the isotonic recalibration): "
+            "run the fit episodes again"
+        )
+    n = np.sum([r["fine"]["n"] for r in records], axis=0)
+    ps = np.sum([r["fine"]["p_sum"] for r in records], axis=0)
+    e = np.sum([r["fine"]["events"] for r in records], axis=0)
+    keep = n > 0
+    if not keep.any():
+        raise ValueError("no triples to fit the recalibration on")
+    x, y, w = ps[keep] / n[keep], e[keep] / n[keep], n[keep]
+    g = isotonic_regression(y, weights=w, increasing=True).x
+    return {"p": x.tolist(), "g": [float(v) for v in g], "n": w.tolist()}
+
+
+def recalibrate(p: np.ndarray, fit: dict[str, list[float]]) -> np.ndarray:
+    """g(P) for predicted probabilities p (any shape) under a `fit_recalibration` fit."""
+    return np.interp(np.asarray(p, dtype=float), fit["p"], fit["g"])
+
+
+def recalibrated_nominal(fit: dict[str, list[float]], target: float, top: float = 0.95) -> float:
+    """The nominal σ' for a target σ: the largest model P whose recalibrated probability is ≤ σ
+    (g is non-decreasing, so g(P) ≤ σ ⟺ P ≤ σ'), interpolated between knots. Where g never
+    exceeds σ in the data it is the largest P observed: beyond the data nothing is known and the
+    map is not extrapolated. Capped at `top`; at least the smallest knot."""
+    x, g = np.asarray(fit["p"]), np.asarray(fit["g"])
+    above = np.nonzero(g > target)[0]
+    if above.size == 0:
+        nominal = float(x[-1])
+    elif above[0] == 0:
+        nominal = float(x[0])
+    else:
+        i = int(above[0])
+        t = (target - g[i - 1]) / max(g[i] - g[i - 1], 1e-300)
+        nominal = float(x[i - 1] + t * (x[i] - x[i - 1]))
+    return float(min(max(nominal, 1e-6), top))
+
+
+def recalibrated_reliability(
+    records: list[dict[str, Any]], fit: dict[str, list[float]]
+) -> dict[str, list[float]]:
+    """The reliability diagram of g(P) over `records`: each fine bin's triples at g(its mean P),
+    re-binned on EDGES (the same layout as `summarise_calibration`'s "reliability")."""
+    n = np.sum([r["fine"]["n"] for r in records], axis=0)
+    ps = np.sum([r["fine"]["p_sum"] for r in records], axis=0)
+    e = np.sum([r["fine"]["events"] for r in records], axis=0)
+    keep = n > 0
+    cal = recalibrate(ps[keep] / n[keep], fit)
+    nb = len(EDGES) - 1
+    idx = np.clip(np.searchsorted(EDGES, cal, side="right") - 1, 0, nb - 1)
+    bn, bp, be = np.zeros(nb), np.zeros(nb), np.zeros(nb)
+    np.add.at(bn, idx, n[keep])
+    np.add.at(bp, idx, cal * n[keep])
+    np.add.at(be, idx, e[keep])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return {
+            "edges": list(EDGES),
+            "n": bn.tolist(),
+            "predicted": (bp / bn).tolist(),
+            "observed": (be / bn).tolist(),
+            "events": be.tolist(),
+        }
 
 
 def _bootstrap_rate(

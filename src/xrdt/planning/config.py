@@ -72,6 +72,17 @@ class RiskConfig(BaseModel):
         description="when every sample violates the constraint, rank samples by their violations "
         "within this many seconds (ours; see MPPIPlanner._safest)",
     )
+    passive_safety: bool = Field(
+        True,
+        description="count a step as a violation of the chance constraint, and charge the "
+        "pedestrian cost, only while the robot moves (applied speed > rest_speed): holding "
+        "still at the side is always admissible, and the robot does not flee from a person it "
+        "can wait for. It assumes people avoid a robot at rest (both crowd models do); "
+        "against people who never yield set it false (ours; see ChanceConstraintCost, README)",
+    )
+    rest_speed: float = Field(
+        0.05, ge=0, description="speed, m/s, at or below which the robot counts as at rest"
+    )
     soft_weight: float = Field(
         100.0, ge=0, description="DRA-MPPI ω_soft: cost per unit joint collision probability"
     )
@@ -121,7 +132,7 @@ class MPPIConfig(BaseModel):
     human_radius: float = Field(0.3, gt=0, description="human body radius, m")
     sdf_resolution: float = Field(0.02, gt=0, description="grid resolution of the static SDF, m")
     costs: list[str] = Field(
-        default_factory=lambda: ["goal", "control", "preference", "pedestrian", "obstacle"],
+        default_factory=lambda: ["goal", "control", "preference", "pedestrian", "obstacle", "lane"],
         min_length=1,
         description="cost terms by name (planning.costs.COST_TERMS), summed in this order; the "
         "chance constraint is added by HA-MPPI and DRA-MPPI",

@@ -155,6 +155,7 @@ class MPPIPlanner:
             dt=cfg.dt,
             accel_max=self.robot.limits.accel_max,
             world=world,
+            rest_speed=cfg.risk.rest_speed if cfg.risk.passive_safety else None,
         )
         self.chance: ChanceConstraintCost | None = None
         if chance is not None:
@@ -177,6 +178,7 @@ class MPPIPlanner:
                 steps=None
                 if cfg.risk.constraint_horizon is None
                 else max(1, round(cfg.risk.constraint_horizon / cfg.dt)),
+                rest_speed=cfg.risk.rest_speed if cfg.risk.passive_safety else None,
             )
             self.terms.append(self.chance)
             ev.prepare(cfg.risk.sigma, self.device, self.dtype)

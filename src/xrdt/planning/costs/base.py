@@ -111,8 +111,9 @@ class CostTerm:
 class CostContext:
     """What a cost term is built from besides its parameters: the static world's SDF (None: no
     obstacles), the robot's radius and the robot + human collision radius (m), the robot's top
-    speed (m/s), the planner's step (s), the robot's acceleration limit (m/s², None: none) and
-    the static world itself (None: none)."""
+    speed (m/s), the planner's step (s), the robot's acceleration limit (m/s², None: none), the
+    static world itself (None: none) and the speed at or below which the robot is at rest for
+    the terms about people (m/s; None: they count every step; `risk.passive_safety`)."""
 
     sdf: SDFGrid | None
     robot_radius: float
@@ -121,6 +122,7 @@ class CostContext:
     dt: float = 0.1
     accel_max: float | None = 3.0
     world: World | None = None
+    rest_speed: float | None = None
 
 
 @dataclass

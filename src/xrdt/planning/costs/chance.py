@@ -14,6 +14,16 @@ class ChanceConstraintCost(CostTerm):
     mode "hard" (HA-MPPI, Algorithm 1): J_penalty for every (step, person) with P_safety < 1 − σ.
     mode "soft+hard" (DRA-MPPI): ω_soft · P̂_joint + ω_hard · 1[P̂_joint > σ] per step.
     `evaluate` returns the risk evaluation with the stage cost.
+
+    `rest_speed` (m/s, None: off) makes the constraint *passive* (Bouraine, Fraichard & Salhi,
+    Autonomous Robots 2012: a passively safe robot is at rest whenever a collision happens): a
+    step at which the robot's applied speed is at most this counts as no violation. Without it,
+    when a person walks straight at a robot that has already moved aside (the constant-velocity
+    prediction cannot know that people avoid it), holding still violates the constraint and the
+    only samples that satisfy it turn round and flee, which is the loop the robot drove while
+    waiting; with it, holding at the side is always admissible. Exempting only the first
+    1.5 s (so that a long hold still violates and the fallback ranks samples by near-term
+    violations) made the robot back off again in the corridors (ours; see README).
     """
 
     name = "chance"
@@ -28,6 +38,7 @@ class ChanceConstraintCost(CostTerm):
         soft_weight: float = 100.0,
         hard_weight: float = 1000.0,
         steps: int | None = None,
+        rest_speed: float | None = None,
     ) -> None:
         if mode not in ("hard", "soft+hard"):
             raise ValueError(f"mode must be 'hard' or 'soft+hard', got {mode!r}")
@@ -39,6 +50,7 @@ class ChanceConstraintCost(CostTerm):
         )
         self.penalty, self.soft_weight, self.hard_weight = penalty, soft_weight, hard_weight
         self.steps = steps  # enforce over the first `steps` steps only (None: all)
+        self.rest_speed = rest_speed
 
     def violations(self, result: RiskResult) -> torch.Tensor:
         """(K, T) count of violated constraints per step under this term's mode."""
@@ -64,6 +76,13 @@ class ChanceConstraintCost(CostTerm):
             need_probability=self.mode != "hard",
             distance=batch.ped_distance[:, :M],
         )
+        if self.rest_speed is not None:
+            counts = batch.controls[:, :M, 0].abs() > self.rest_speed  # (K, M): moving
+            res = RiskResult(
+                res.probability,
+                res.violation & counts[..., None],
+                None if res.joint is None else res.joint * counts.to(res.joint.dtype),
+            )
         if self.mode == "hard":
             stage = self.penalty * res.violation.sum(-1).to(batch.states.dtype)
         else:

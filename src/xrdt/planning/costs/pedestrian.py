@@ -16,13 +16,18 @@ class PedestrianParams(TermParams):
 
 class PedestrianProximityCost(CostTerm):
     """Distance to the predicted mean of each person: clearance c = ‖p − p̂‖ − (r_robot + r_human);
-    w · relu(m − c)² summed over people, plus J_collision per person with c < 0."""
+    w · relu(m − c)² summed over people, plus J_collision per person with c < 0, at the steps at
+    which the robot moves (`CostContext.rest_speed`, from `risk.passive_safety`): a robot
+    holding still is passively safe, and charging
+    it for a person predicted to walk through it made it turn round and flee (the loops of
+    issue 12), since a constant-velocity prediction does not know that people avoid it."""
 
     name = "pedestrian"
     Params = PedestrianParams
 
     def __init__(self, params: PedestrianParams, ctx: CostContext) -> None:
         self.p, self.safety_radius = params, ctx.safety_radius
+        self.rest_speed = ctx.rest_speed
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
         if batch.ped_mean.shape[0] == 0:
@@ -30,4 +35,7 @@ class PedestrianProximityCost(CostTerm):
         clearance = batch.ped_distance - self.safety_radius  # (K, T, H)
         cost = self.p.weight * (self.p.margin - clearance).clamp_min(0) ** 2
         cost = cost + self.p.collision * (clearance < 0).to(cost.dtype)
-        return cost.sum(-1)
+        cost = cost.sum(-1)
+        if self.rest_speed is not None:
+            cost = cost * (batch.controls[..., 0].abs() > self.rest_speed).to(cost.dtype)
+        return cost

@@ -12,6 +12,21 @@ class PreferenceParams(TermParams):
     speed: float = Field(0.0, ge=0, description="stage cost per (m/s)² below the preferred speed")
     preferred_speed: float = Field(1.0, ge=0, description="preferred speed, m/s")
     heading: float = Field(0.2, ge=0, description="stage cost × (1 − cos) of heading to goal")
+    reverse: float = Field(
+        2.0,
+        ge=0,
+        description="stage cost per m/s of backward speed: reversing stays a way to back off, "
+        "not a way to drive to the goal (Nav2 MPPI's PreferForwardCritic; ours: 2)",
+    )
+    spin: float = Field(
+        2.0,
+        ge=0,
+        description="stage cost per (rad/s)² of turning away from the goal while slow, × (1 − "
+        "|v| / spin_speed)² (ours; cf. Nav2 MPPI's TwirlingCritic)",
+    )
+    spin_speed: float = Field(
+        0.5, gt=0, description="speed, m/s, at and above which turning is not `spin`"
+    )
 
 
 class PreferenceCost(CostTerm):
@@ -19,7 +34,17 @@ class PreferenceCost(CostTerm):
 
     speed:   w_v · relu(v_pref·f − v)², f = min(1, distance to goal / 1 m), so the robot may slow
              down on arrival;
-    heading: w_h · (1 − cos(yaw − bearing to goal)) · f.
+    heading: w_h · (1 − cos(yaw − bearing to goal)) · f;
+    reverse: w_r · relu(−v) · f;
+    spin:    w_s · (ω (1 − min(1, |v| / v_spin)))² · f when ω turns the robot away from the
+             goal's bearing.
+
+    Without the reverse cost a reversing robot that had turned away from the goal (to move aside
+    for a person) drove the rest of the way backwards at 0.5 m/s: reaching the goal that way is
+    as fast over the 4 s horizon as turning round first. Without the spin cost a disc robot's
+    heading wanders while it holds, since no other cost changes when it turns on the spot;
+    turning back towards the goal stays free, or a robot that had turned aside could not turn
+    back and held there.
     """
 
     name = "preference"
@@ -35,11 +60,22 @@ class PreferenceCost(CostTerm):
         if self.p.speed > 0:
             short = (self.p.preferred_speed * fade - batch.controls[..., 0]).clamp_min(0)
             cost = cost + self.p.speed * short**2
+        yaw = batch.states[:, 1:, 2]
+        v = batch.to_goal
         if self.p.heading > 0:
             # 1 − cos(yaw − bearing) = 1 − (cos yaw, sin yaw)·(goal − p)/‖goal − p‖; times the
             # fade min(1, dist) this is 1·fade − dot/max(dist, 1), with no atan2.
-            yaw = batch.states[:, 1:, 2]
-            v = batch.to_goal
             dot = torch.cos(yaw) * v[..., 0] + torch.sin(yaw) * v[..., 1]
             cost = cost + self.p.heading * (fade - dot / dist.clamp_min(1.0))
+        if self.p.spin > 0:
+            # sin(bearing − yaw) > 0: the goal is to the left, so ω < 0 turns away from it. The
+            # heading before the step decides (yaw at step t is after control t).
+            before = batch.states[:, :-1, 2]
+            left = torch.cos(before) * v[..., 1] - torch.sin(before) * v[..., 0]
+            omega = batch.controls[..., 1]
+            away = (omega * left < 0).to(cost.dtype)
+            slow = (1.0 - batch.controls[..., 0].abs() / self.p.spin_speed).clamp_min(0)
+            cost = cost + self.p.spin * away * (omega * slow) ** 2 * fade
+        if self.p.reverse > 0:
+            cost = cost + self.p.reverse * (-batch.controls[..., 0]).clamp_min(0) * fade
         return cost

@@ -9,6 +9,7 @@ from xrdt.geometry import SDFGrid, World
 from xrdt.planning.costs.base import CostContext, CostTerm, TermParams
 from xrdt.planning.costs.control import ControlCost
 from xrdt.planning.costs.goal import GoalCost
+from xrdt.planning.costs.lane import KeepRightCost
 from xrdt.planning.costs.obstacle import StaticObstacleCost
 from xrdt.planning.costs.pedestrian import PedestrianProximityCost
 from xrdt.planning.costs.preference import PreferenceCost
@@ -23,6 +24,7 @@ COST_TERMS.register("control", ControlCost, "effort and smoothness")
 COST_TERMS.register("preference", PreferenceCost, "preferred speed and heading to the goal")
 COST_TERMS.register("pedestrian", PedestrianProximityCost, "clearance to people's predicted means")
 COST_TERMS.register("obstacle", StaticObstacleCost, "clearance to walls and obstacles")
+COST_TERMS.register("lane", KeepRightCost, "keep to the right of the free space (corridors)")
 
 
 def term_params(raw: Mapping[str, Any] | None) -> dict[str, TermParams]:
@@ -64,10 +66,11 @@ def default_cost_terms(
     dt: float = 0.1,
     accel_max: float | None = 3.0,
     world: World | None = None,
+    rest_speed: float | None = None,
 ) -> list[CostTerm]:
     """The named cost terms (default: all of COST_TERMS, in order) built from their parameters
     (default: each term's defaults); the chance constraint is added per planner."""
-    ctx = CostContext(sdf, robot_radius, safety_radius, v_max, dt, accel_max, world)
+    ctx = CostContext(sdf, robot_radius, safety_radius, v_max, dt, accel_max, world, rest_speed)
     p = term_params(params)
     names = COST_TERMS.names() if names is None else names
     terms = [COST_TERMS.get(n).build(p[n], ctx) for n in names]
