@@ -207,24 +207,36 @@ def test_controls_always_finite_and_within_limits(x, y, yaw, gx, gy, px, py, spr
 
 
 def test_all_samples_unsafe_returns_safest_and_says_so():
-    # A person standing on the robot for the whole horizon: every sample violates.
+    # A person standing on the robot for the whole horizon: every sample violates (holding
+    # still too, without passive safety; with it, holding is admissible and is chosen).
     N = SMALL.horizon
     pred = Prediction(mean=np.zeros((1, N, 2)), cov=np.tile(np.eye(2) * 0.01, (1, N, 1, 1)))
-    plan = HAMPPI(SMALL, seed=0).step(np.zeros(3), [5.0, 0.0], pred)
+    active = SMALL.model_copy(deep=True)
+    active.risk.passive_safety = False
+    plan = HAMPPI(active, seed=0).step(np.zeros(3), [5.0, 0.0], pred)
     assert plan.info["all_unsafe"] is True
     assert "safest" in plan.info["warning"]
     assert torch.isfinite(plan.control).all()
+    # With passive safety a robot at rest may hold; one driving at 1 m/s into a person 0.3 m
+    # ahead cannot stop in time, and every sample violates.
+    moving = HAMPPI(SMALL, seed=0)
+    moving.last_control = torch.tensor([1.0, 0.0])
+    ahead = Prediction(mean=np.tile([[0.3, 0.0]], (1, N, 1)), cov=pred.cov)
+    assert moving.step(np.zeros(3), [5.0, 0.0], ahead).info["all_unsafe"] is True
 
 
 def test_same_seed_same_numbers():
     enc = oncoming_encounter(2)
-    a = HAMPPI(MPPIConfig(num_samples=128), world=enc.world, seed=3)
-    b = HAMPPI(MPPIConfig(num_samples=128), world=enc.world, seed=3)
+    # Without passive safety: with it the robot holds still here, whatever the seed.
+    cfg = MPPIConfig(num_samples=128)
+    cfg.risk.passive_safety = False
+    a = HAMPPI(cfg, world=enc.world, seed=3)
+    b = HAMPPI(cfg, world=enc.world, seed=3)
     for _ in range(3):
         pa = a.step(enc.state, enc.goal, enc.prediction)
         pb = b.step(enc.state, enc.goal, enc.prediction)
         assert torch.equal(pa.controls, pb.controls)
-    c = HAMPPI(MPPIConfig(num_samples=128), world=enc.world, seed=4)
+    c = HAMPPI(cfg, world=enc.world, seed=4)
     assert not torch.equal(c.step(enc.state, enc.goal, enc.prediction).controls, pa.controls)
 
 
