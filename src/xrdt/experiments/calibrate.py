@@ -165,7 +165,7 @@ def run_calibration(
     scales: dict[str, list[tuple[float, float]]] = {}
     nominal: dict[str, dict[float, float | None]] = {}
     recal: dict[str, dict[str, list[float]]] = {}
-    iso_nominal: dict[str, dict[float, float]] = {}
+    iso_nominal: dict[str, dict[float, float | None]] = {}
     fit_table: list[dict[str, Any]] = []
     for pred in cfg.predictors:
         fits: dict[float, dict[str, Any]] = {}
@@ -212,21 +212,23 @@ def run_calibration(
     raw = stage("raw", raw_cfg)
     cal_cfg = cfg.sweep(cfg.sigmas, cfg.trials, cfg.seed, cov_scale=scales)
     cal = stage("calibrated", cal_cfg)
+
     # σ calibration: each target σ runs at its nominal σ' on the evaluation seeds. Same settings
     # as the raw sweep, so cells it already holds (σ' among the targets) are reused.
-    runs_nominal = {}
-    for pred in cfg.predictors:
-        chosen = sorted({v for v in nominal[pred].values() if v is not None})
-        if chosen:
-            sweep = cfg.model_copy(update={"predictors": [pred]}).sweep(
-                chosen, cfg.trials, cfg.seed
-            )
-            runs_nominal[pred] = (stage("raw", sweep), sweep)
-    runs_iso = {}
-    for pred in cfg.predictors:
-        chosen = sorted(set(iso_nominal[pred].values()))
-        sweep = cfg.model_copy(update={"predictors": [pred]}).sweep(chosen, cfg.trials, cfg.seed)
-        runs_iso[pred] = (stage("raw", sweep), sweep)
+    def run_picks(picks: dict[str, dict[float, float | None]]) -> dict[str, Any]:
+        """Each predictor's sweep at the nominal σ' its targets picked (None: no pick)."""
+        runs = {}
+        for pred in cfg.predictors:
+            chosen = sorted({v for v in picks[pred].values() if v is not None})
+            if chosen:
+                sweep = cfg.model_copy(update={"predictors": [pred]}).sweep(
+                    chosen, cfg.trials, cfg.seed
+                )
+                runs[pred] = (stage("raw", sweep), sweep)
+        return runs
+
+    runs_nominal = run_picks(nominal)
+    runs_iso = run_picks(iso_nominal)
 
     table: list[dict[str, Any]] = []
     pooled: dict[str, dict[str, dict[str, Any]]] = {p: {} for p in cfg.predictors}
@@ -257,30 +259,34 @@ def run_calibration(
                 if cell["predictor"] == pred:
                     recs_all += row_of(pred, variant, run, cell, cell["sigma"])
             pooled[pred][variant] = summarise_calibration(recs_all)
-    for pred, (run, sweep) in runs_nominal.items():
-        recs_all, seen = [], set()
-        for target in cfg.sigmas:
-            nom = nominal[pred][target]
-            if nom is None:
-                continue
-            cell = next(c for c in sweep.cells() if c["sigma"] == nom)
-            recs = row_of(pred, "σ-calibrated", run, cell, target)
-            if nom not in seen:  # targets sharing a nominal σ' share its episodes
-                seen.add(nom)
-                recs_all += recs
-        pooled[pred]["σ-calibrated"] = summarise_calibration(recs_all)
-    for pred, (run, sweep) in runs_iso.items():
-        recs_all, seen = [], set()
-        for target in cfg.sigmas:
-            nom = iso_nominal[pred][target]
-            cell = next(c for c in sweep.cells() if c["sigma"] == nom)
-            recs = row_of(pred, "isotonic", run, cell, target)
-            table[-1]["recalibrated"] = recalibrated_reliability(recs, recal[pred])
-            if nom not in seen:
-                seen.add(nom)
-                recs_all += recs
-        iso = summarise_calibration(recs_all)
-        iso["reliability"] = recalibrated_reliability(recs_all, recal[pred])
+
+    def rows_at_picks(
+        variant: str, runs: dict[str, Any], picks: dict[str, dict[float, float | None]]
+    ) -> dict[str, list[dict[str, Any]]]:
+        """A table row per (predictor, target σ) at its picked nominal σ'; returns each
+        predictor's records, every episode once (targets sharing a σ' share its episodes)."""
+        pooled_recs: dict[str, list[dict[str, Any]]] = {}
+        for pred, (run, sweep) in runs.items():
+            recs_all, seen = [], set()
+            for target in cfg.sigmas:
+                nom = picks[pred][target]
+                if nom is None:
+                    continue
+                cell = next(c for c in sweep.cells() if c["sigma"] == nom)
+                recs = row_of(pred, variant, run, cell, target)
+                if variant == "isotonic":
+                    table[-1]["recalibrated"] = recalibrated_reliability(recs, recal[pred])
+                if nom not in seen:
+                    seen.add(nom)
+                    recs_all += recs
+            pooled_recs[pred] = recs_all
+        return pooled_recs
+
+    for pred, recs in rows_at_picks("σ-calibrated", runs_nominal, nominal).items():
+        pooled[pred]["σ-calibrated"] = summarise_calibration(recs)
+    for pred, recs in rows_at_picks("isotonic", runs_iso, iso_nominal).items():
+        iso = summarise_calibration(recs)
+        iso["reliability"] = recalibrated_reliability(recs, recal[pred])
         pooled[pred]["isotonic (in g(P))"] = iso
     figures = [reliability_diagram(pooled, out), coverage_plot(pooled, out)]
     fit_scales_summary = {
