@@ -11,6 +11,7 @@ planner:
   iterations: 1
   arc_samples: 18
   max_arc_turn: 3.141592653589793
+  turn_samples: 8
   hold_samples: 6
   sg_window: 9
   sg_order: 2

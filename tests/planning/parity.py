@@ -2,7 +2,8 @@
 (tests/fixtures/planner_parity.json), so that a refactor can show it changes no behaviour. First
 recorded before the restructuring of issue 11; re-recorded for issue 12's deliberate changes
 (the reverse-capable Husky, stop-and-hold samples, walls as a hard constraint, the geodesic goal
-distance), and again for the waiting costs (reversing and spinning, the lane, passive safety).
+distance), again for the waiting costs (reversing and spinning, the lane, passive safety), and
+for the turn-then-go samples.
 
     python tests/planning/parity.py   # rewrite the record (only when behaviour should change)
 """

@@ -117,6 +117,15 @@ class MPPIConfig(BaseModel):
         description="largest total turn of an arc sample over the horizon, rad: the arcs' yaw "
         "rates are capped at this / (N dt), so no arc is a closed loop (ours)",
     )
+    turn_samples: int = Field(
+        8,
+        ge=0,
+        description="extra samples that turn on the spot at full yaw rate by an angle evenly "
+        "spaced over ±(π/4 … π) and then drive straight at v_max, for a robot that can turn in "
+        "place: neither i.i.d. noise nor the arcs turn a unicycle that faces away from its way "
+        "round, and it held there (ours; Nav2's rotation shim turns on the spot for the same "
+        "reason)",
+    )
     hold_samples: int = Field(
         6,
         ge=0,

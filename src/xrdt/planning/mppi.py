@@ -10,6 +10,7 @@ u_init. Sample 0 is always the nominal sequence and sample 1 a stop (zero-veloci
 from __future__ import annotations
 
 import enum
+import math
 import time
 from collections.abc import Sequence
 from typing import Any, Literal
@@ -187,6 +188,8 @@ class MPPIPlanner:
         self._sg = SavitzkyGolay(cfg.sg_window, cfg.sg_order) if cfg.sg_window > 1 else None
         self._arcs = self._arc_controls(min(cfg.arc_samples, cfg.num_samples - 2))
         room = cfg.num_samples - 2 - (0 if self._arcs is None else self._arcs.shape[0])
+        self._turns = self._turn_controls(min(cfg.turn_samples, room))
+        room -= 0 if self._turns is None else self._turns.shape[0]
         n_hold = max(0, min(cfg.hold_samples, room))
         # Hold after k = N/(n+1), 2N/(n+1), ... steps of the nominal sequence: (n, N, 1) masks.
         holds = torch.tensor([round(cfg.horizon * (j + 1) / (n_hold + 1)) for j in range(n_hold)])
@@ -216,6 +219,24 @@ class MPPIPlanner:
         omegas = torch.linspace(-w_max, w_max, n_w, dtype=self.dtype)
         arcs = [(v, float(w)) for v in (lim.v_max, 0.5 * lim.v_max) for w in omegas][:forward]
         return torch.tensor(arcs + backs, dtype=self.dtype, device=self.device)
+
+    def _turn_controls(self, count: int) -> torch.Tensor | None:
+        """(count, N, 2) turn-then-go sequences: turn on the spot at ±ω_max until the heading has
+        changed by ±π/4, ±π/2, ±3π/4, ±π (as many as `count`, smallest first), then drive straight
+        at v_max (every robot here is a unicycle, which can turn in place)."""
+        lim = self.robot.limits
+        cfg = self.config
+        if count <= 0 or lim.omega_max <= 0:
+            return None
+        n_angles = (count + 1) // 2
+        angles = [math.pi * (j + 1) / n_angles for j in range(n_angles)]
+        out = torch.zeros(count, cfg.horizon, 2, dtype=self.dtype, device=self.device)
+        for row in range(count):
+            angle = angles[row // 2] * (1 if row % 2 == 0 else -1)
+            n = min(cfg.horizon, round(abs(angle) / (lim.omega_max * cfg.dt)))
+            out[row, :n, 1] = math.copysign(lim.omega_max, angle)
+            out[row, n:, 0] = lim.v_max
+        return out
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -293,6 +314,9 @@ class MPPIPlanner:
             if self._arcs is not None:
                 perturbed[row : row + self._arcs.shape[0]] = self._arcs[:, None, :]
                 row += self._arcs.shape[0]
+            if self._turns is not None:
+                perturbed[row : row + self._turns.shape[0]] = self._turns
+                row += self._turns.shape[0]
             if self._hold_mask is not None:  # the nominal for k steps, then stop and hold
                 perturbed[row : row + self._hold_mask.shape[0]] = self.U[None] * self._hold_mask
             applied = self.robot.clamp_controls(perturbed, cfg.dt, previous=self.last_control)

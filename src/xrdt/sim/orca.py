@@ -6,8 +6,11 @@ simulation each step and whose velocity is what each person anticipates: its cur
 (plan-unaware) or its average velocity along the broadcast plan (plan-aware; see
 `robot_velocity_seen`). Since pyrvo gives one velocity per agent, the robot agent carries the
 velocity seen by the majority (all people share one awareness setting in a trial). ORCA agents are
-reciprocal: each person takes half of the avoidance with every other person, and all of it with
-respect to the robot, which is not steered by ORCA.
+reciprocal: each person takes half of the avoidance with every other agent, the robot included,
+which is not steered by ORCA; over the next steps they take the rest, since the robot did not take
+its half, and so end up touching a robot that holds (distance = the sum of the radii, a contact).
+The robot's agent is therefore grown by `robot_clearance`, as CrowdNav's ORCA humans grow
+their radius by a safety space (Chen et al. 2019).
 """
 
 from __future__ import annotations
@@ -34,6 +37,12 @@ class OrcaParams(BaseModel):
     time_horizon_obst: float = Field(1.0, gt=0)
     max_speed_factor: float = Field(1.3, gt=1)
     anticipation_horizon: float = Field(4.0, gt=0)
+    robot_clearance: float = Field(
+        0.1,
+        ge=0,
+        description="room people keep from the robot beyond touching, m: added to the robot "
+        "agent's radius (ours; at 0 people who overtake a robot that holds end up touching it)",
+    )
 
 
 def _ccw(poly: np.ndarray) -> np.ndarray:
@@ -150,7 +159,7 @@ class OrcaCrowd:
             )
             v_r = seen[aware].mean(0) if aware.sum() * 2 > len(aware) else rv
             self.sim.set_agent_position(self.robot_id, (float(robot_pos[0]), float(robot_pos[1])))
-            self.sim.set_agent_radius(self.robot_id, float(robot_radius))
+            self.sim.set_agent_radius(self.robot_id, float(robot_radius + params.robot_clearance))
             self.sim.set_agent_velocity(self.robot_id, (float(v_r[0]), float(v_r[1])))
             self.sim.set_agent_pref_velocity(self.robot_id, (float(v_r[0]), float(v_r[1])))
         self.sim.do_step()

@@ -70,6 +70,14 @@ class SocialForceParams(BaseModel):
     )
     max_speed_factor: float = Field(1.3, gt=1, description="speed cap as a multiple of v0")
     neighbour_range: float = Field(6.0, gt=0, description="ignore people farther than this, m")
+    via_reach: float = Field(
+        1.0,
+        ge=0.3,
+        description="a via point (a goal with one after it) counts as passed within this distance "
+        "once the straight leg on to the next goal clears every wall by the person's radius, m "
+        "(ours: people anticipate turns and cut corners, Hicheur et al. 2007; without it a person "
+        "pushed on towards a via point a robot stood on, and both waited)",
+    )
     anticipation_horizon: float = Field(4.0, gt=0, description="look-ahead for the robot, s")
 
 
@@ -209,7 +217,12 @@ class SocialForceCrowd:
             target = w.waypoints[self.wp_index[i]]
             d = target - self.pos[i]
             dist = float(np.linalg.norm(d))
-            if dist < 0.3:
+            last = self.wp_index[i] + 1 >= len(w.waypoints)
+            if dist < 0.3 or (
+                not last
+                and dist < self.params.via_reach
+                and self._leg_clear(self.pos[i], w.waypoints[self.wp_index[i] + 1], w.radius)
+            ):
                 if self.wp_index[i] + 1 < len(w.waypoints):
                     self.wp_index[i] += 1
                     d = w.waypoints[self.wp_index[i]] - self.pos[i]
@@ -220,6 +233,15 @@ class SocialForceCrowd:
             e[i] = d / max(dist, 1e-9)
             active[i] = True
         return e, active
+
+    def _leg_clear(self, a: np.ndarray, b: np.ndarray, radius: float) -> bool:
+        """Whether the straight leg a → b (2,) m keeps more than `radius` m from every wall."""
+        if not len(self.segs):
+            return True
+        n = max(2, int(np.ceil(np.linalg.norm(b - a) / 0.1)) + 1)
+        pts = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+        near = np.linalg.norm(_closest_on_segments(pts, self.segs) - pts[:, None, :], axis=-1)
+        return bool(near.min() > radius)
 
     def intended(
         self,

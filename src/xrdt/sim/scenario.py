@@ -114,8 +114,9 @@ class ScenarioSpec(BaseModel):
         """One trial: the first `peds` people of the file (all when None), randomised by seed.
 
         Raises ValueError naming the field and the trial seed when the drawn trial is impossible
-        (the robot, its goal or a person inside or touching an obstacle, people overlapping the
-        robot or each other at the start)."""
+        (the robot, its goal or a person inside or touching an obstacle, a person's straight leg
+        between goals through an obstacle, people overlapping the robot or each other at the
+        start)."""
         if peds is not None and not 0 <= peds <= len(self.pedestrians):
             raise ValueError(
                 f"scenario {self.name!r} defines {len(self.pedestrians)} pedestrians, "
@@ -190,6 +191,20 @@ def check_trial(trial: Trial, robot_radius: float = 0.5) -> None:
             if clearance(g) < 0:
                 raise ValueError(
                     f"{where}: pedestrians.{i}.goals.{k} {_xy(g)} is inside an obstacle"
+                )
+        # The crowd models steer straight at each goal and only slide along walls: a leg that
+        # crosses an obstacle strands the person against it (the room's table did, and the
+        # robot waited for a person who could never pass).
+        legs = np.vstack((w.start[None], w.waypoints))
+        for k in range(len(legs) - 1):
+            a, b = legs[k], legs[k + 1]
+            n = max(2, int(np.ceil(np.linalg.norm(b - a) / 0.05)) + 1)
+            pts = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+            if world.polygons and float(world.sdf(torch.as_tensor(pts)).min()) < 0:
+                frm = "start" if k == 0 else f"goals.{k - 1}"
+                raise ValueError(
+                    f"{where}: pedestrians.{i}: the straight leg from {frm} {_xy(a)} to "
+                    f"goals.{k} {_xy(b)} crosses an obstacle; add a goal that goes round it"
                 )
         gap = float(np.linalg.norm(w.start - trial.start[:2])) - w.radius - robot_radius
         if w.start_time == 0 and gap < 0:

@@ -34,7 +34,7 @@ from xrdt.data.schema import (
     Keypoints2D,
     SessionMetadata,
 )
-from xrdt.sim.pedestrians import SocialForceCrowd
+from xrdt.sim.pedestrians import SocialForceCrowd, SocialForceParams
 from xrdt.sim.scenario import load_scenario
 from xrdt.sim.sensing import Camera, HeadsetConfig, sense, wall_segments
 
@@ -50,7 +50,10 @@ class SynthConfig(HeadsetConfig):
 
 def _walk(trial, cfg: SynthConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Positions (T, H, 2) of every person at cfg.hz, simulated at 50 Hz until all arrive."""
-    crowd = SocialForceCrowd(trial.walkers, trial.world)
+    # Turns exactly at the via points, as the sessions were first generated: the gaze lead is
+    # configured and measured against these turns (corner cutting would blur them; no robot
+    # stands on a via point here).
+    crowd = SocialForceCrowd(trial.walkers, trial.world, params=SocialForceParams(via_reach=0.3))
     dt = 1.0 / cfg.hz
     sub = max(1, round(dt / 0.02))
     frames = []
