@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
@@ -28,6 +28,12 @@ class EpisodeConfig(BaseModel):
     actuation_noise: tuple[float, float] = Field(
         (0.02, 0.05), description="std of the applied (v, ω), m/s and rad/s, per planner step"
     )
+    actuation_noise_model: Literal["velocity", "additive"] = Field(
+        "velocity",
+        description="'velocity': the std scales with max(|v|/v_max, |ω|/ω_max), so a robot that "
+        "holds does not move (ours, after Thrun et al. 2005); 'additive': the same std whatever "
+        "the command",
+    )
     observation_noise: float = Field(0.03, ge=0, description="std of observed positions, m")
     history: float = Field(2.0, ge=0, description="tracking before the robot moves, s")
 
@@ -46,6 +52,7 @@ class EpisodeConfig(BaseModel):
             max_time=trial.spec.max_time,
             sim_dt=self.sim_dt,
             actuation_noise=self.actuation_noise,
+            actuation_noise_model=self.actuation_noise_model,
             observation_noise=self.observation_noise,
             history=self.history,
             seed=seed,

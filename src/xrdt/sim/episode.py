@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -163,6 +163,7 @@ def run_episode(
     history: float = 2.0,
     sim_dt: float | None = None,
     actuation_noise: tuple[float, float] = (0.0, 0.0),
+    actuation_noise_model: Literal["velocity", "additive"] = "velocity",
     observation_noise: float = 0.0,
     seed: int = 0,
     sensors: Callable[[Any], Mapping[int, Any]] | None = None,
@@ -174,7 +175,9 @@ def run_episode(
     planner's rate, starting `history` s before the robot moves (ATLAS's T_obs = 20 frames at
     10 Hz is 2 s; the filter gets the same; a reactive crowd walks that pre-roll with the robot
     standing still). The world advances in `sim_dt` substeps (default: the planner's dt); the
-    applied control gets Gaussian noise of std `actuation_noise` (m/s, rad/s) per planner step;
+    applied control gets Gaussian noise per planner step: std `actuation_noise` (m/s, rad/s)
+    scaled by how hard the robot is driven, max(|v|/v_max, |ω|/ω_max) (`actuation_noise_model`
+    "velocity", the default), or that std whatever the command ("additive");
     observed positions get std `observation_noise` (m). `sensors(crowd)`, when given, returns
     each person's headset frame (e.g. `EgocentricRig.observe`), passed to the predictor as
     `observe(t, positions, ego=...)` (ATLAS). A collision is a robot–person centre
@@ -197,6 +200,7 @@ def run_episode(
     predictor = predictor if predictor is not None else KalmanPredictor()
     world = world if world is not None else planner.world
     r_robot = planner.robot.radius
+    limits = planner.robot.limits
     radii = crowd.radii if len(crowd.radii) else np.array([0.3])
     r_human = float(radii.max())
     planner.reset()
@@ -256,7 +260,20 @@ def run_episode(
             )
         u = plan.control.detach().cpu().to(torch.float64).numpy()
         if actuation_noise[0] or actuation_noise[1]:
-            u = u + rng.normal(0.0, 1.0, 2) * np.asarray(actuation_noise)
+            # Wheel slip and motor error grow with the commanded motion, and a robot told to
+            # stand still stands still (the velocity motion model of Thrun et al. 2005 has
+            # variances that grow with v² and ω²; ours caps the scale at 1, so the configured std
+            # stays the largest one, as `wall_margin` assumes). Additive noise turned a robot
+            # that held for 25 s by about 1 rad.
+            scale = 1.0
+            if actuation_noise_model == "velocity":
+                scale = max(abs(u[0]) / limits.v_max, abs(u[1]) / limits.omega_max)
+            elif actuation_noise_model != "additive":
+                raise ValueError(
+                    f"actuation_noise_model must be 'velocity' or 'additive', "
+                    f"got {actuation_noise_model!r}"
+                )
+            u = u + rng.normal(0.0, 1.0, 2) * np.asarray(actuation_noise) * scale
         u_t = torch.as_tensor(u)
         for _ in range(sub):
             v_world = u[0] * np.array([np.cos(state[2]), np.sin(state[2])])
