@@ -68,6 +68,14 @@ def test_counted_safe_triples_and_their_events_are_counted_exactly():
     # Triples after the episode's end are not counted.
     short = _result(truth[:21], [rec])
     assert sum(episode_calibration(short, _planner())["bins"]["n"]) == 20
+    # Episodes run at different, non-standard σ (a recalibration's picks) pool, each counted at
+    # its own σ (this failed with a KeyError on the first real run).
+    odd = episode_calibration(_result(truth, [rec]), _planner(0.0792))
+    mixed = summarise_calibration(
+        [odd, episode_calibration(_result(truth, [rec]), _planner(0.094))]
+    )
+    assert mixed["sigma"] is None and mixed["episodes"] == 2
+    assert mixed["violation_rate"] == pytest.approx(5 / N)
 
 
 def test_fitted_scales_recover_the_true_along_and_cross_variance_ratio():

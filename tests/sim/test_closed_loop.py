@@ -102,3 +102,53 @@ class _Blind:
 
     def track_ids(self):
         return []
+
+
+def _doorway_pocket():
+    """A robot in front of doorway_meet's 1.6 m doorway, facing away from it (125°): where
+    HA-MPPI without turn-then-go samples held until the timeout (issue 12)."""
+    from xrdt.sim.scenario import load_scenario
+
+    return load_scenario("doorway_meet").world.build(), [5.5, 0.14, np.radians(125.0)], [12.0, 0.0]
+
+
+def test_a_robot_facing_away_from_a_doorway_turns_on_the_spot_and_goes_through():
+    world, start, goal = _doorway_pocket()
+    held = run_episode(
+        HAMPPI(CFG.model_copy(update={"turn_samples": 0}), world=world, seed=0),
+        start,
+        goal,
+        max_time=6,
+    )
+    assert held.outcome == "timeout" and np.linalg.norm(held.robot[-1, :2] - start[:2]) < 0.2
+    res = run_episode(HAMPPI(CFG, world=world, seed=0), start, goal, max_time=15)
+    assert res.outcome == "goal", res.outcome
+    assert res.duration < 11.0
+
+
+def test_a_robot_that_holds_stands_still_under_actuation_noise():
+    """Noise grows with the command ("velocity"): a held robot does not drift; "additive"
+    noise turns it even though it is told to stand still."""
+    world, start, goal = _doorway_pocket()
+    cfg = CFG.model_copy(update={"turn_samples": 0})  # it holds there (previous test)
+    drift = {}
+    for model in ("velocity", "additive"):
+        res = run_episode(
+            HAMPPI(cfg, world=world, seed=0),
+            start,
+            goal,
+            max_time=5,
+            actuation_noise=(0.02, 0.05),
+            actuation_noise_model=model,
+        )
+        drift[model] = float(np.abs(np.diff(res.robot[:, 2])).sum())
+    assert drift["velocity"] < 0.02 and drift["additive"] > 0.1, drift
+    with pytest.raises(ValueError, match="actuation_noise_model"):
+        run_episode(
+            HAMPPI(cfg, world=world, seed=0),
+            start,
+            goal,
+            max_time=0.3,
+            actuation_noise=(0.02, 0.05),
+            actuation_noise_model="gaussian",
+        )

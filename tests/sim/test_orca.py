@@ -29,4 +29,24 @@ def test_orca_avoids_the_robot():
         rp = np.array([0.02 * k * 0.5, 0.0])
         c.step(0.02, robot_pos=rp, robot_vel=np.array([0.5, 0.0]), robot_radius=0.5)
         gap = min(gap, np.linalg.norm(c.pos[0] - rp) - 0.8)
-    assert gap > -0.02  # the person yields (ORCA takes all the avoidance against the robot)
+    assert gap > -0.02  # the person yields
+
+
+def test_orca_people_keep_room_from_a_robot_that_holds():
+    """A person overtaking a robot that holds on their line keeps `robot_clearance` from it
+    (at 0, ORCA's half-responsibility lets them end up touching it: a contact)."""
+    from xrdt.sim.orca import OrcaParams
+
+    world = World.corridor(length=30.0, width=4.0, x0=-10.0)
+    rp = np.array([0.0, 0.05])
+    gaps = {}
+    for clearance in (0.0, 0.1):
+        w = Walker(np.array([-5.0, 0.0]), np.array([[0.3, 0.0], [9.0, 0.0]]), speed=1.2)
+        c = OrcaCrowd([w], world, params=OrcaParams(robot_clearance=clearance))
+        gap = np.inf
+        for _ in range(600):
+            c.step(0.02, robot_pos=rp, robot_vel=np.zeros(2), robot_radius=0.5)
+            gap = min(gap, np.linalg.norm(c.pos[0] - rp) - 0.8)
+        gaps[clearance] = gap
+    assert gaps[0.1] > 0.05
+    assert gaps[0.0] < gaps[0.1]

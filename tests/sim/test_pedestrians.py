@@ -78,3 +78,39 @@ def test_sudden_stop():
         c.step(0.02)
         speeds.append(np.linalg.norm(c.vel[0]))
     assert speeds[90] > 0.9 and speeds[190] < 0.05 and speeds[-1] > 0.8
+
+
+def _via_walk(via_reach):
+    from xrdt.sim.pedestrians import SocialForceParams
+
+    # Via point (5, 0), then a turn to (5, 6); a wall below y = -1 only.
+    world = World(polygons=[np.array([[-2.0, -1.2], [12.0, -1.2], [12.0, -1.0], [-2.0, -1.0]])])
+    w = Walker(np.array([0.0, 0.0]), np.array([[5.0, 0.0], [5.0, 6.0]]), speed=1.2)
+    crowd = SocialForceCrowd([w], world, params=SocialForceParams(via_reach=via_reach))
+    path = []
+    for _ in range(400):
+        crowd.step(0.02)
+        path.append(crowd.pos[0].copy())
+    return np.array(path)
+
+
+def test_people_cut_the_corner_at_a_via_point_they_can_see_past():
+    exact, cut = _via_walk(0.3), _via_walk(1.0)
+    assert np.linalg.norm(exact - [5.0, 0.0], axis=1).min() < 0.3
+    # Corner cutting turns about 1 m early: the walk never comes within 0.5 m of the via point.
+    assert np.linalg.norm(cut - [5.0, 0.0], axis=1).min() > 0.5
+    assert cut[-1, 1] > exact[-1, 1]  # and is further along afterwards
+
+
+def test_a_via_point_behind_a_wall_is_not_cut():
+    from xrdt.sim.pedestrians import SocialForceParams
+
+    # The leg on from 1 m short of (5, 0) to (5, 6) would cross the wall at x = 4.6.
+    wall = np.array([[4.5, 0.5], [4.7, 0.5], [4.7, 8.0], [4.5, 8.0]])
+    w = Walker(np.array([0.0, 0.0]), np.array([[5.2, 0.0], [5.2, 6.0]]), speed=1.2)
+    crowd = SocialForceCrowd([w], World(polygons=[wall]), params=SocialForceParams(via_reach=1.0))
+    for _ in range(600):
+        crowd.step(0.02)
+        if crowd.wp_index[0] == 1:
+            break
+    assert crowd.wp_index[0] == 1 and np.linalg.norm(crowd.pos[0] - [5.2, 0.0]) < 0.3

@@ -127,3 +127,24 @@ def test_randomised_draws_are_checked_per_trial(tmp_path):
         except ValueError as exc:
             errors.append(str(exc))
     assert 0 < len(errors) < 20 and all("pedestrians.0.start" in e for e in errors)
+
+
+def test_a_leg_through_an_obstacle_is_an_error_naming_the_leg(tmp_path):
+    """People steer straight at each goal: a leg through a table strands them against it."""
+    f = tmp_path / "s.yaml"
+    room = BASE.replace(
+        "world: {corridor: {length: 20.0, width: 2.5, x0: -2.0}}",
+        "world: {polygons: [[[4.0, -0.5], [5.0, -0.5], [5.0, 0.5], [4.0, 0.5]]]}",
+    )
+    ok = room.replace("goals: [[-3.0, 0.5]]", "goals: [[4.5, 1.5], [-3.0, 1.5]]")
+    bad = room.replace("goals: [[-3.0, 0.5]]", "goals: [[7.0, 0.0], [2.0, 0.0], [-3.0, 0.5]]")
+    f.write_text(ok)
+    load_scenario(f).sample(0)
+    f.write_text(bad)
+    with pytest.raises(
+        ValueError,
+        match=r"pedestrians\.0: the straight leg from goals\.0 .* "
+        r"to goals\.1 .* crosses an obstacle",
+    ) as exc:
+        load_scenario(f).sample(3)
+    assert "trial seed 3" in str(exc.value)

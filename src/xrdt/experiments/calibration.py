@@ -247,14 +247,17 @@ def _bootstrap_rate(
 
 def summarise_calibration(records: list[dict[str, Any]]) -> dict[str, Any]:
     """Pooled calibration of a set of episodes (one condition): the counted-safe violation rate at
-    the planner's σ with its episode-bootstrap CI, the reliability bins, coverage per horizon
-    second, mean residual towards/away from the robot per second, and the variance factors."""
+    each episode's planner σ with its episode-bootstrap CI ("sigma": their σ, None when mixed),
+    the reliability bins, coverage per horizon second, mean residual towards/away from the robot
+    per second, and the variance factors."""
     if not records:
         raise ValueError("no calibration records")
-    sigma = records[0]["sigma"]
-    key = f"{sigma:g}"
-    n = np.array([r["safe"][key]["n"] for r in records], dtype=float)
-    e = np.array([r["safe"][key]["events"] for r in records], dtype=float)
+    # Each episode counts at its own planner's σ: a pool may mix σ (a recalibration's targets
+    # pick different nominal σ', and an episode records only the standard σ and its own).
+    sigmas = {r["sigma"] for r in records}
+    sigma = records[0]["sigma"] if len(sigmas) == 1 else None
+    n = np.array([r["safe"][f"{r['sigma']:g}"]["n"] for r in records], dtype=float)
+    e = np.array([r["safe"][f"{r['sigma']:g}"]["events"] for r in records], dtype=float)
     lo, hi = _bootstrap_rate(n, e)
     bins_n = np.sum([r["bins"]["n"] for r in records], axis=0)
     bins_p = np.sum([r["bins"]["p_sum"] for r in records], axis=0)
