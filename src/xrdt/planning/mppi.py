@@ -4,7 +4,9 @@ Per control step: sample K perturbed control sequences u + δu, δu ~ N(0, Σ_u)
 the robot's limits (the effective perturbation, applied − nominal, is what enters the update);
 roll out; sum the cost terms; weight w_k = exp(−(J_k − min J)/λ) / Σ; update u ← u + Σ w_k δu_k;
 smooth with a Savitzky–Golay filter padded by the executed controls; apply u_0; shift, appending
-u_init. Sample 0 is always the nominal sequence and sample 1 a stop (zero-velocity) sequence.
+u_init. Sample 0 is always the nominal sequence and sample 1 a stop (zero-velocity) sequence;
+then come the structured families that i.i.d. noise rarely produces (`MPPIConfig`): constant
+arcs and back-offs, turn-then-go sequences, and the nominal followed by a hold.
 """
 
 from __future__ import annotations
