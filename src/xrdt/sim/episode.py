@@ -199,6 +199,10 @@ def run_episode(
     )
     predictor = predictor if predictor is not None else KalmanPredictor()
     world = world if world is not None else planner.world
+    if actuation_noise_model not in ("velocity", "additive"):
+        raise ValueError(
+            f"actuation_noise_model must be 'velocity' or 'additive', got {actuation_noise_model!r}"
+        )
     r_robot = planner.robot.radius
     limits = planner.robot.limits
     radii = crowd.radii if len(crowd.radii) else np.array([0.3])
@@ -268,11 +272,6 @@ def run_episode(
             scale = 1.0
             if actuation_noise_model == "velocity":
                 scale = max(abs(u[0]) / limits.v_max, abs(u[1]) / limits.omega_max)
-            elif actuation_noise_model != "additive":
-                raise ValueError(
-                    f"actuation_noise_model must be 'velocity' or 'additive', "
-                    f"got {actuation_noise_model!r}"
-                )
             u = u + rng.normal(0.0, 1.0, 2) * np.asarray(actuation_noise) * scale
         u_t = torch.as_tensor(u)
         for _ in range(sub):
