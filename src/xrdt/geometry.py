@@ -334,6 +334,17 @@ class GeodesicField:
         filled = np.where(reachable, dist, dist[ix, iy] + 2.0 * edt * res)
         self.goal = g
         self.values = torch.as_tensor(filled.T, dtype=dtype, device=device)[None, None]
+        # The direction of the shortest free path at every cell: the straight line where the
+        # goal is in sight, else −∇D by central differences (the graph's 16 move directions bias
+        # −∇D by up to ~10° even in the open).
+        gx, gy = np.gradient(-filled, res)
+        seen = _in_sight(grid, g, res)
+        cx, cy = np.meshgrid(grid.xs, grid.ys, indexing="ij")  # (X, Y)
+        gx = np.where(seen, g[0] - cx, gx)
+        gy = np.where(seen, g[1] - cy, gy)
+        self._descent = torch.as_tensor(np.stack((gx.T, gy.T)), dtype=dtype, device=device)[
+            None
+        ]  # (1, 2, Y, X)
         x0, y0 = float(grid.xs[0]), float(grid.ys[0])
         x1, y1 = float(grid.xs[-1]), float(grid.ys[-1])
         self._offset = torch.tensor([x0, y0], dtype=dtype, device=device)
@@ -344,3 +355,76 @@ class GeodesicField:
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
         """Path length to the goal (...,) at points (..., 2), m."""
         return _bilinear(self.values, self._offset, self._scale, points).to(points.dtype)
+
+    def direction(self, points: torch.Tensor) -> torch.Tensor:
+        """Unit vector (..., 2) along the shortest free path to the goal at points (..., 2): the
+        bearing to the goal round obstacles (zero where the field is flat, at the goal)."""
+        shape = points.shape[:-1]
+        g = (points.reshape(1, 1, -1, 2) - self._offset) * self._scale - 1.0
+        d = F.grid_sample(
+            self._descent,
+            g.to(self._descent.dtype),
+            mode="bilinear",
+            padding_mode="border",
+            align_corners=True,
+        )  # (1, 2, 1, P)
+        d = d[0, :, 0].T.reshape(*shape, 2).to(points.dtype)
+        return d / torch.linalg.vector_norm(d, dim=-1, keepdim=True).clamp_min(1e-6)
+
+
+def _in_sight(grid: FreeGrid, goal: np.ndarray, res: float) -> np.ndarray:
+    """(X, Y) bool: the straight segment from the cell's centre to `goal` stays in free cells.
+
+    Sphere tracing on the free cells' distance transform: every ray steps by the free radius
+    around it (at least half a cell), so a ray in the open takes a few steps."""
+    from scipy import ndimage
+
+    clear = ndimage.distance_transform_edt(grid.free) * res  # m to the nearest occupied cell
+    X, Y = grid.free.shape
+    cx, cy = np.meshgrid(grid.xs, grid.ys, indexing="ij")
+    px, py = cx[grid.free], cy[grid.free]
+    dx, dy = goal[0] - px, goal[1] - py
+    left = np.hypot(dx, dy)
+    ux, uy = dx / np.maximum(left, 1e-12), dy / np.maximum(left, 1e-12)
+    seen = np.zeros(px.shape, bool)
+    active = np.ones(px.shape, bool)
+    t = np.zeros(px.shape)
+    for _ in range(4 * (X + Y)):  # bounded: every step advances at least res / 2
+        if not active.any():
+            break
+        a = np.nonzero(active)[0]
+        ix = np.clip(np.rint((px[a] + t[a] * ux[a] - grid.xs[0]) / res).astype(int), 0, X - 1)
+        iy = np.clip(np.rint((py[a] + t[a] * uy[a] - grid.ys[0]) / res).astype(int), 0, Y - 1)
+        r = clear[ix, iy]
+        blocked = r <= 0
+        arrived = ~blocked & (left[a] - t[a] <= np.maximum(r - res, 0))
+        seen[a[arrived]] = True
+        active[a[blocked | arrived]] = False
+        t[a] += np.maximum(r - res, 0.5 * res)
+    out = np.zeros(grid.free.shape, bool)
+    out[grid.free] = seen
+    return out
+
+
+_FIELDS: dict[tuple[Any, ...], tuple[World, GeodesicField]] = {}
+
+
+def geodesic_field(
+    world: World,
+    goal: Sequence[float] | np.ndarray,
+    clearance: float,
+    device: torch.device | str = "cpu",
+    dtype: torch.dtype = torch.float32,
+) -> GeodesicField:
+    """The `GeodesicField` of (world, goal, clearance), built once and shared by the cost terms
+    that need it (the goal distance, the bearing to the goal); the last 8 are kept."""
+    g = np.asarray(goal, dtype=np.float64)[:2]
+    key = (id(world), float(g[0]), float(g[1]), float(clearance), str(device), dtype)
+    hit = _FIELDS.get(key)
+    if hit is not None and hit[0] is world:  # the id of a dead world may be reused
+        return hit[1]
+    built = GeodesicField(world, g, clearance, device=device, dtype=dtype)
+    if len(_FIELDS) >= 8:
+        _FIELDS.pop(next(iter(_FIELDS)))
+    _FIELDS[key] = (world, built)
+    return built

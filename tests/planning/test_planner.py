@@ -1,5 +1,6 @@
 """Planner API, input validation, limits, determinism and fallbacks."""
 
+import math
 import re
 from pathlib import Path
 
@@ -452,6 +453,13 @@ def test_goal_distance_goes_round_obstacles():
     assert float(d[1]) == pytest.approx(0.0, abs=0.1)
     ref = shortest_free_path(world, [2.5, 0.0], [8.0, 0.0], 0.5)
     assert float(d[0]) == pytest.approx(ref, rel=0.03) and ref > 5.5 + 0.5  # longer than straight
+    # Its direction is the bearing along that path: round the box, not through it; in the
+    # open (line of sight to the goal) it is the straight line's.
+    u = field.direction(torch.tensor([[2.5, 0.3], [6.5, 1.0]]))
+    assert torch.linalg.vector_norm(u, dim=-1).tolist() == pytest.approx([1.0, 1.0], abs=1e-5)
+    assert float(u[0, 1]) > 0.5  # up round the box (the nearer side), not at its face
+    straight = torch.tensor([1.5, -1.0]) / math.hypot(1.5, 1.0)
+    assert float(u[1] @ straight) > 0.9999  # the straight line where the goal is in sight
     # HA-MPPI drives round the box rather than stopping in front of it.
     from xrdt.sim import run_episode
 
@@ -459,3 +467,32 @@ def test_goal_distance_goes_round_obstacles():
         HAMPPI(MPPIConfig(num_samples=512), world=world, seed=0), [0, 0, 0], [8, 0], max_time=25
     )
     assert res.outcome == "goal"
+
+
+def test_heading_preference_points_along_free_space():
+    """Beside a doorway the goal lies through the doorway: facing it costs less than facing the
+    wall between robot and goal, which the straight-line bearing would prefer."""
+    from xrdt.planning.costs.base import CostContext, RolloutBatch
+    from xrdt.planning.costs.preference import PreferenceCost, PreferenceParams
+    from xrdt.sim.scenario import load_scenario
+
+    world = load_scenario("doorway").sample(0).world  # 5 m halls, a 1.6 m doorway at x = 6
+    ctx = CostContext(sdf=None, robot_radius=0.5, safety_radius=0.8, world=world)
+
+    def cost(geodesic: bool, yaw: float) -> float:
+        term = PreferenceCost(PreferenceParams(geodesic=geodesic, spin=0.0), ctx)
+        states = torch.tensor([[[5.0, -1.9, yaw], [5.0, -1.9, yaw]]])
+        batch = RolloutBatch(
+            states=states,
+            controls=torch.zeros(1, 1, 2),
+            previous=torch.zeros(2),
+            goal=torch.tensor([12.0, -1.9, float("nan")]),
+            ped_mean=torch.zeros(0, 1, 2),
+            ped_cov=None,
+            dt=0.1,
+        )
+        return float(term.stage(batch).sum())
+
+    at_door, at_wall = 1.2, 0.0  # the doorway's gap is up and to the right; the goal straight on
+    assert cost(True, at_door) < cost(True, at_wall)
+    assert cost(False, at_door) > cost(False, at_wall)

@@ -72,6 +72,7 @@ def test_results_say_what_was_hit():
     cfg.cost_params["obstacle"].weight = 0.0
     cfg.cost_params["obstacle"].collision = 0.0
     cfg.cost_params["goal"].geodesic = False
+    cfg.cost_params["preference"].geodesic = False
     world = _corridor([World.box((4.0, 0.0), (0.4, 3.4))])
     res = run_episode(VanillaMPPI(cfg, world=world, seed=0), [0, 0, 0], [8, 0], max_time=10)
     assert res.outcome == "collision" and res.collision_with == "wall"

@@ -6,7 +6,7 @@ import numpy as np
 import torch
 from pydantic import Field
 
-from xrdt.geometry import GeodesicField
+from xrdt.geometry import GeodesicField, geodesic_field
 from xrdt.planning.costs.base import CostContext, CostTerm, RolloutBatch, TermParams
 
 
@@ -46,7 +46,7 @@ class GoalCost(CostTerm):
         goal = batch.goal[:2].detach().cpu().numpy()
         f = self._field
         if f is None or not np.allclose(f.goal, goal) or f.values.device != points.device:
-            f = self._field = GeodesicField(
+            f = self._field = geodesic_field(
                 self.world, goal, self.clearance, device=points.device, dtype=points.dtype
             )
         return f(points)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import torch
 from pydantic import Field
 
+from xrdt.geometry import geodesic_field
 from xrdt.planning.costs.base import CostContext, CostTerm, RolloutBatch, TermParams
 
 
@@ -26,6 +27,12 @@ class PreferenceParams(TermParams):
     )
     spin_speed: float = Field(
         0.5, gt=0, description="speed, m/s, at and above which turning is not `spin`"
+    )
+    geodesic: bool = Field(
+        True,
+        description="with a static world, the bearing to the goal is the direction of the "
+        "shortest free path (geometry.GeodesicField.direction), not the straight line: beside a "
+        "doorway the goal lies through the doorway, not through its wall (ours)",
     )
 
 
@@ -52,6 +59,23 @@ class PreferenceCost(CostTerm):
 
     def __init__(self, params: PreferenceParams, ctx: CostContext | None = None) -> None:
         self.p = params
+        world = ctx.world if ctx is not None and params.geodesic else None
+        self.world = world if world is not None and world.polygons else None
+        self.clearance = ctx.robot_radius if ctx is not None else 0.0
+
+    def _bearing(self, batch: RolloutBatch) -> torch.Tensor:
+        """(K, T, 2) unit vectors towards the goal: along free space, or the straight line."""
+        if self.world is None:
+            return batch.to_goal / batch.goal_distance.clamp_min(1e-6)[..., None]
+        pos = batch.positions
+        field = geodesic_field(
+            self.world,
+            batch.goal[:2].detach().cpu().numpy(),
+            self.clearance,
+            device=pos.device,
+            dtype=pos.dtype,
+        )
+        return field.direction(pos)
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor:
         dist = batch.goal_distance
@@ -61,12 +85,11 @@ class PreferenceCost(CostTerm):
             short = (self.p.preferred_speed * fade - batch.controls[..., 0]).clamp_min(0)
             cost = cost + self.p.speed * short**2
         yaw = batch.states[:, 1:, 2]
-        v = batch.to_goal
+        v = self._bearing(batch) if self.p.heading > 0 or self.p.spin > 0 else batch.to_goal
         if self.p.heading > 0:
-            # 1 − cos(yaw − bearing) = 1 − (cos yaw, sin yaw)·(goal − p)/‖goal − p‖; times the
-            # fade min(1, dist) this is 1·fade − dot/max(dist, 1), with no atan2.
+            # (1 − cos(yaw − bearing)) · fade with the fade min(1, dist), with no atan2.
             dot = torch.cos(yaw) * v[..., 0] + torch.sin(yaw) * v[..., 1]
-            cost = cost + self.p.heading * (fade - dot / dist.clamp_min(1.0))
+            cost = cost + self.p.heading * fade * (1.0 - dot)
         if self.p.spin > 0:
             # sin(bearing − yaw) > 0: the goal is to the left, so ω < 0 turns away from it. The
             # heading before the step decides (yaw at step t is after control t).
