@@ -107,3 +107,18 @@ def test_cli_train_eval_and_errors(sessions, tmp_path):
     assert res.exit_code == 2 and "learning_rate" in res.output
     res = runner.invoke(app, ["train", "--data", str(tmp_path), "--out", str(tmp_path / "r")])
     assert res.exit_code == 2 and "splits.json" in res.output
+
+
+def test_shipped_training_configs_load():
+    """Every ATLAS training recipe in configs/ is a valid TrainConfig (a typo there would only
+    show after the data preparation of a long run)."""
+    from pathlib import Path
+
+    from xrdt.prediction.atlas.config import load_train_config
+
+    root = Path(__file__).parents[3] / "configs"
+    names = sorted(p.name for p in root.glob("atlas_*.yaml"))
+    assert "atlas_closed_loop.yaml" in names
+    for name in names:
+        load_train_config(root / name)
+    assert load_train_config(root / "atlas_closed_loop.yaml").model.d_model == 64
