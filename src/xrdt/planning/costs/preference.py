@@ -41,7 +41,9 @@ class PreferenceCost(CostTerm):
 
     speed:   w_v · relu(v_pref·f − v)², f = min(1, distance to goal / 1 m), so the robot may slow
              down on arrival;
-    heading: w_h · (1 − cos(yaw − bearing to goal)) · f;
+    heading: w_h · (1 − cos(yaw − bearing to goal)) · f, the bearing along free space
+             (`geodesic`): beside a doorway, the straight line points through its wall, and
+             the turn into the opening counted as turning away from the goal;
     reverse: w_r · relu(−v) · f;
     spin:    w_s · (ω (1 − min(1, |v| / v_spin)))² · f when ω turns the robot away from the
              goal's bearing.
