@@ -74,3 +74,15 @@ def test_shortest_free_path_goes_around_obstacles():
     blocked = World.corridor(length=12.0, width=2.5, obstacles=[World.box((4.0, 0.0), (0.4, 3.0))])
     with pytest.raises(ValueError, match="no path"):
         shortest_free_path(blocked, [0, 0], [8, 0], 0.5)
+
+
+def test_geodesic_fields_are_shared_per_world_and_goal():
+    from xrdt.geometry import geodesic_field
+
+    a = World.corridor(length=8.0, width=3.0)
+    b = World.corridor(length=8.0, width=3.0)
+    f = geodesic_field(a, [6.0, 0.0], 0.5)
+    assert geodesic_field(a, np.array([6.0, 0.0, 0.3]), 0.5) is f  # a yaw does not matter
+    assert geodesic_field(a, [5.0, 0.0], 0.5) is not f
+    assert geodesic_field(a, [6.0, 0.0], 0.4) is not f
+    assert geodesic_field(b, [6.0, 0.0], 0.5) is not f  # an equal world is another world
