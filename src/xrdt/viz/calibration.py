@@ -3,6 +3,7 @@ diagram per predictor and the 95%-ellipse coverage per horizon second."""
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +39,9 @@ def reliability_diagram(conditions: dict[str, dict[str, dict[str, Any]]], out: P
             n = np.asarray(rel["n"], dtype=float)
             x = np.asarray(rel["predicted"], dtype=float)
             k = np.asarray(rel["events"], dtype=float)
-            keep = n > 0
+            # A bin at P = 0 (g(P) = 0 after an isotonic recalibration) has no place on log
+            # axes; a line to it would run flat across the panel.
+            keep = (n > 0) & (x > 0)
             color = f"C{j}"
             obs = np.where(k > 0, k / np.maximum(n, 1), floor)
             lo_hi = np.array([_wilson(a, b) for a, b in zip(k, n, strict=True)])
@@ -57,11 +60,11 @@ def reliability_diagram(conditions: dict[str, dict[str, dict[str, Any]]], out: P
         ax.set_title(pred)
         ax.grid(True, which="major", alpha=0.3)
         ax.legend(fontsize=7, loc="upper left")
-    fig.suptitle(
+    title = (
         "Reliability of the chance constraint in closed loop, all σ of a variant pooled "
-        "(open marker: no event in the bin)",
-        fontsize=10,
+        "(open marker: no event in the bin; bins at P = 0 not drawn)"
     )
+    fig.suptitle(textwrap.fill(title, width=int(40 * len(preds))), fontsize=10)
     fig.tight_layout()
     path = out / "reliability.png"
     fig.savefig(path, dpi=130)
