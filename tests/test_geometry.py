@@ -86,3 +86,25 @@ def test_geodesic_fields_are_shared_per_world_and_goal():
     assert geodesic_field(a, [5.0, 0.0], 0.5) is not f
     assert geodesic_field(a, [6.0, 0.0], 0.4) is not f
     assert geodesic_field(b, [6.0, 0.0], 0.5) is not f  # an equal world is another world
+
+
+def test_cells_in_sight_of_the_goal():
+    """Behind a box the goal is out of sight, beside it and past it in sight; the check is on
+    the free cells of the robot's disc, so a ray grazing the box within its radius is blocked."""
+    from xrdt.geometry import FreeGrid, _in_sight
+
+    world = World.corridor(length=14.0, width=4.0, x0=-2.0, obstacles=[World.box((4, 0), (1, 1.2))])
+    goal = np.array([8.0, 0.0])
+    grid = FreeGrid.build(world, 0.5, 0.1, (goal,))
+    seen = _in_sight(grid, goal, 0.1)
+
+    def at(x: float, y: float) -> bool:
+        i = int(np.argmin(np.abs(grid.xs - x)))
+        j = int(np.argmin(np.abs(grid.ys - y)))
+        assert grid.free[i, j], (x, y)
+        return bool(seen[i, j])
+
+    assert not at(1.0, 0.0) and not at(2.5, 0.3)  # straight behind the box
+    assert at(1.0, -1.4) is False  # past the box corner by less than the disc radius
+    assert at(5.2, 1.4) and at(6.0, -1.0) and at(7.5, 0.0)  # past it
+    assert not seen[~grid.free].any()  # occupied cells are never in sight
