@@ -7,11 +7,9 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+
+from xrdt.viz import subplots
 
 
 def _wilson(k: float, n: float, z: float = 1.96) -> tuple[float, float]:
@@ -30,7 +28,7 @@ def reliability_diagram(conditions: dict[str, dict[str, dict[str, Any]]], out: P
     intervals (triples within an episode are correlated, so these are too narrow: a guide for
     the eye, the table's bootstrap CIs are the inference)."""
     preds = list(conditions)
-    fig, axes = plt.subplots(1, len(preds), figsize=(4.6 * len(preds), 4.4), squeeze=False)
+    fig, axes = subplots(1, len(preds), figsize=(4.6 * len(preds), 4.4), squeeze=False)
     floor = 1e-7  # zero observed frequencies are drawn on the floor (open markers)
     for ax, pred in zip(axes[0], preds, strict=True):
         ax.plot([floor, 1], [floor, 1], color="0.6", lw=1, ls="--", label="perfect calibration")
@@ -68,13 +66,12 @@ def reliability_diagram(conditions: dict[str, dict[str, dict[str, Any]]], out: P
     fig.tight_layout()
     path = out / "reliability.png"
     fig.savefig(path, dpi=130)
-    plt.close(fig)
     return path
 
 
 def coverage_plot(conditions: dict[str, dict[str, dict[str, Any]]], out: Path) -> Path:
     """95%-ellipse coverage per horizon second for every (predictor, variant)."""
-    fig, ax = plt.subplots(figsize=(5.6, 4.0))
+    fig, ax = subplots(figsize=(5.6, 4.0))
     ax.axhline(0.95, color="0.5", ls="--", lw=1, label="nominal 0.95")
     for pred, variants in conditions.items():
         for label, s in variants.items():
@@ -97,5 +94,4 @@ def coverage_plot(conditions: dict[str, dict[str, dict[str, Any]]], out: Path) -
     fig.tight_layout()
     path = out / "coverage.png"
     fig.savefig(path, dpi=130)
-    plt.close(fig)
     return path
