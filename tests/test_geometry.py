@@ -108,3 +108,13 @@ def test_cells_in_sight_of_the_goal():
     assert at(1.0, -1.4) is False  # past the box corner by less than the disc radius
     assert at(5.2, 1.4) and at(6.0, -1.0) and at(7.5, 0.0)  # past it
     assert not seen[~grid.free].any()  # occupied cells are never in sight
+
+
+def test_field_lookups_name_a_bad_point_shape():
+    from xrdt.geometry import GeodesicField
+
+    world = World.corridor(length=8.0, width=3.0)
+    field = GeodesicField(world, [6.0, 0.0], 0.5)
+    for lookup in (field, field.direction, SDFGrid(world)):
+        with pytest.raises(ValueError, match=r"shape \(\.\.\., 2\)"):
+            lookup(torch.zeros(4, 3))

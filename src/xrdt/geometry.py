@@ -181,14 +181,18 @@ class SDFGrid:
 def _bilinear(
     values: torch.Tensor, offset: torch.Tensor, scale: torch.Tensor, points: torch.Tensor
 ) -> torch.Tensor:
-    """Bilinear lookup (...,) at points (..., 2) in a (1, 1, Y, X) grid whose first cell centre is
-    `offset` and whose extent maps to [−1, 1] by `scale`; the border value outside."""
+    """Bilinear lookup at points (..., 2) in a (1, C, Y, X) grid whose first cell centre is
+    `offset` and whose extent maps to [−1, 1] by `scale`; the border value outside. Returns
+    (...,) for C = 1, else (..., C)."""
+    if points.shape[-1:] != (2,):
+        raise ValueError(f"points must have shape (..., 2), got {tuple(points.shape)}")
     shape = points.shape[:-1]
     g = (points.reshape(1, 1, -1, 2) - offset) * scale - 1.0
     out = F.grid_sample(
         values, g.to(values.dtype), mode="bilinear", padding_mode="border", align_corners=True
-    )
-    return out.reshape(shape)
+    )  # (1, C, 1, P)
+    c = values.shape[1]
+    return out.reshape(shape) if c == 1 else out[0, :, 0].T.reshape(*shape, c)
 
 
 # 16-connected moves (the 8 neighbours and the knight moves), with the cells each move crosses:
@@ -359,16 +363,7 @@ class GeodesicField:
     def direction(self, points: torch.Tensor) -> torch.Tensor:
         """Unit vector (..., 2) along the shortest free path to the goal at points (..., 2): the
         bearing to the goal round obstacles (zero where the field is flat, at the goal)."""
-        shape = points.shape[:-1]
-        g = (points.reshape(1, 1, -1, 2) - self._offset) * self._scale - 1.0
-        d = F.grid_sample(
-            self._descent,
-            g.to(self._descent.dtype),
-            mode="bilinear",
-            padding_mode="border",
-            align_corners=True,
-        )  # (1, 2, 1, P)
-        d = d[0, :, 0].T.reshape(*shape, 2).to(points.dtype)
+        d = _bilinear(self._descent, self._offset, self._scale, points).to(points.dtype)
         return d / torch.linalg.vector_norm(d, dim=-1, keepdim=True).clamp_min(1e-6)
 
 

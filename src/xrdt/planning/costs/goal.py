@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 from pydantic import Field
 
-from xrdt.geometry import GeodesicField, geodesic_field
+from xrdt.geometry import geodesic_field
 from xrdt.planning.costs.base import CostContext, CostTerm, RolloutBatch, TermParams
 
 
@@ -38,17 +37,14 @@ class GoalCost(CostTerm):
         self.p = params
         self.world = ctx.world if ctx is not None and params.geodesic else None
         self.clearance = ctx.robot_radius if ctx is not None else 0.0
-        self._field: GeodesicField | None = None
 
     def _distance(self, batch: RolloutBatch, points: torch.Tensor) -> torch.Tensor:
         if self.world is None or not self.world.polygons:
             return torch.linalg.vector_norm(points - batch.goal[:2], dim=-1)
         goal = batch.goal[:2].detach().cpu().numpy()
-        f = self._field
-        if f is None or not np.allclose(f.goal, goal) or f.values.device != points.device:
-            f = self._field = geodesic_field(
-                self.world, goal, self.clearance, device=points.device, dtype=points.dtype
-            )
+        f = geodesic_field(
+            self.world, goal, self.clearance, device=points.device, dtype=points.dtype
+        )
         return f(points)
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor:
