@@ -74,6 +74,10 @@ def test_keep_right_prefers_the_right_of_a_corridor_when_someone_comes():
     assert max(flat) - min(flat) < 1e-9
     # It fades near the goal, so that a goal off the lane is reached.
     assert cost(9.5, 0.0, 0.0) < 0.25 * costs[0.0]
+    # Off while the goal is a waiting pose in front of a passage (planning/passages.py).
+    waiting = _batch(*_still(2.0, 0.5, 0.0), mean=m)
+    waiting.waiting = True
+    assert lane.stage(waiting) is None
 
 
 def test_reversing_costs_and_turning_back_to_the_goal_does_not():

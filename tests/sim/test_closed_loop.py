@@ -153,3 +153,20 @@ def test_a_robot_that_holds_stands_still_under_actuation_noise():
             actuation_noise=(0.02, 0.05),
             actuation_noise_model="gaussian",
         )
+
+
+def test_waits_in_front_of_a_doorway_and_not_beside_it():
+    """`doorway`: four people come through the doorway. With the waiting pose
+    (planning/passages.py) the robot waits in front of the opening and turns by less than π/2
+    while it waits; beside the opening, where the cost terms alone took it (seed 1: 1.79 rad),
+    it had to turn about 80° into it."""
+    from xrdt.experiments.bench import Job, run_job
+
+    rows = {
+        on: run_job(Job("ha-mppi", "doorway", 4, 1, planner={"passages": {"enabled": on}}))
+        for on in (True, False)
+    }
+    for row in rows.values():
+        assert row["success"] == 1.0 and row["collision_with"] == "", row
+    assert rows[True]["waiting_turn_rad"] < np.pi / 2 < rows[False]["waiting_turn_rad"], rows
+    assert rows[True]["path_ratio"] <= 1.1

@@ -20,6 +20,8 @@ from pydantic import (
     model_validator,
 )
 
+from xrdt.planning.passages import PassageParams
+
 
 def _cost_params(v: Any) -> dict[str, Any]:
     from xrdt.planning.costs.registry import term_params
@@ -152,6 +154,10 @@ class MPPIConfig(BaseModel):
         "unspecified ones keep their defaults",
     )
     risk: RiskConfig = Field(default_factory=RiskConfig)
+    passages: PassageParams = Field(
+        default_factory=PassageParams,
+        description="waiting in front of doorways and other narrow passages (planning/passages.py)",
+    )
     dtype: Literal["float32", "float64"] = "float32"
 
     @field_validator("costs")

@@ -30,6 +30,7 @@ from xrdt.planning.costs import (
     default_cost_terms,
     total_cost,
 )
+from xrdt.planning.passages import PassageYield
 from xrdt.robot import HUSKY, Unicycle
 from xrdt.types import Plan, Prediction, as_tensor
 
@@ -128,6 +129,7 @@ class MPPIPlanner:
         self.config = config if config is not None else MPPIConfig()
         cfg = self.config
         self._goal_has_yaw = False
+        self._waiting = False
         try:
             self.device = torch.device(device)
         except (RuntimeError, TypeError) as exc:
@@ -185,6 +187,11 @@ class MPPIPlanner:
             )
             self.terms.append(self.chance)
             ev.prepare(cfg.risk.sigma, self.device, self.dtype)
+        self.passages = (
+            PassageYield(cfg.passages, world, self.robot.radius, cfg.human_radius, cfg.dt)
+            if world is not None and world.polygons and cfg.passages.enabled
+            else None
+        )
         self._noise_std = torch.tensor(cfg.noise_std, dtype=self.dtype, device=self.device)
         self._u_init = torch.tensor(cfg.u_init, dtype=self.dtype, device=self.device)
         self._sg = SavitzkyGolay(cfg.sg_window, cfg.sg_order) if cfg.sg_window > 1 else None
@@ -248,6 +255,8 @@ class MPPIPlanner:
         self.last_control = torch.zeros(2, dtype=self.dtype, device=self.device)
         half = self._sg.half if self._sg is not None else 0
         self.history = torch.zeros(half, 2, dtype=self.dtype, device=self.device)
+        if self.passages is not None:
+            self.passages.reset()
 
     @property
     def safety_radius(self) -> float:
@@ -290,6 +299,7 @@ class MPPIPlanner:
             cov,
             self.config.dt,
             has_goal_yaw=self._goal_has_yaw,
+            waiting=self._waiting,
         )
 
     # ------------------------------------------------------------------ the step
@@ -299,6 +309,15 @@ class MPPIPlanner:
         t0 = time.perf_counter()
         cfg = self.config
         s, g, mean, cov = self._inputs(state, goal, prediction)
+        waiting = None
+        self._waiting = False
+        if self.passages is not None:
+            waiting = self.passages.goal(
+                s.cpu().numpy(), g[:2].cpu().numpy(), mean.detach().cpu().numpy()
+            )
+            if waiting is not None:  # someone comes through the passage ahead: wait in front
+                g = torch.as_tensor(waiting, dtype=self.dtype, device=self.device)
+                self._goal_has_yaw = self._waiting = True
         t_in = time.perf_counter()
         K, N = cfg.num_samples, cfg.horizon
         timings: dict[str, float] = {"inputs_ms": 1e3 * (t_in - t0)}
@@ -369,6 +388,8 @@ class MPPIPlanner:
         timings["smooth_ms"] = 1e3 * (tf - te)
         timings["diagnostics_ms"] = 1e3 * (time.perf_counter() - tf)
         info["all_unsafe"] = all_unsafe
+        if waiting is not None:
+            info["waiting_at"] = [float(x) for x in waiting]
         info["all_blocked"] = all_blocked
         if all_blocked:
             info["warning"] = "no sample keeps the wall margin; braking and holding"

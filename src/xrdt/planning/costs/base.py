@@ -23,6 +23,8 @@ class RolloutBatch:
     previous: (2,) or (K, 2) control applied just before controls[:, 0].
     goal:     (3,) goal [x, y, yaw]; yaw is NaN when the goal has none.
     ped_mean: (H, T, 2) predicted positions at the T steps, ped_cov: (H, T, 2, 2) or None.
+    waiting:  the goal is a waiting pose in front of a passage (planning/passages.py), not the
+              robot's own goal.
     """
 
     states: torch.Tensor
@@ -33,6 +35,7 @@ class RolloutBatch:
     ped_cov: torch.Tensor | None
     dt: float
     has_goal_yaw: bool = False
+    waiting: bool = False
 
     @property
     def positions(self) -> torch.Tensor:

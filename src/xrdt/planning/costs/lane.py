@@ -69,7 +69,10 @@ class KeepRightCost(CostTerm):
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
         mean = batch.ped_mean
-        if mean.shape[0] == 0:
+        if mean.shape[0] == 0 or batch.waiting:
+            # Waiting in front of a passage: the waiting spot is already on the right of the way
+            # through; kept to the wall on the way there, the robot arrived from the side and
+            # turned by up to 100° into the spot (planning/passages.py).
             return None
         # Someone coming closer (predicted at least 0.5 m nearer the robot's position now) and
         # within `near`: a person standing about is no one to keep right for.
