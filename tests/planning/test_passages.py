@@ -40,17 +40,27 @@ def test_the_doorway_is_a_passage_and_corridors_are_not():
 
 
 def test_waits_in_front_and_to_the_right_while_someone_comes_through():
-    yield_ = PassageYield(PassageParams(), _doorway(), R, RH, 0.1)
     state, goal = np.array([1.0, 0.0, 0.0]), np.array([12.0, 0.0])
-    pose = yield_.goal(state, goal, _walker([9.0, 0.0], [-1.2, 0.0]))
+    # Someone on the axis: 2 m back from the wall's face at x = 5.9, r + r_h + 0.2 = 1.0 m to
+    # the right (−y), facing the opening's centre.
+    pose = PassageYield(PassageParams(), _doorway(), R, RH, 0.1).goal(
+        state, goal, _walker([9.0, 0.0], [-1.2, 0.0])
+    )
     assert pose is not None
-    # 2 m back from the wall's face at x = 5.9, side w/2 + r + 0.2 = 1.5 m to the right (−y).
-    np.testing.assert_allclose(pose[:2], [3.9, -1.5], atol=1e-6)
-    assert pose[2] == pytest.approx(np.arctan2(1.5, 2.0))  # facing the opening's centre
-    # The other way round, the right is +y.
-    back = PassageYield(PassageParams(), _doorway(), R, RH, 0.1)
-    pose = back.goal(np.array([11.0, 0.0, np.pi]), np.array([1.0, 0.0]), _walker([3, 0], [1.2, 0]))
-    np.testing.assert_allclose(pose[:2], [8.1, 1.5], atol=1e-6)
+    np.testing.assert_allclose(pose[:2], [3.9, -1.0], atol=1e-6)
+    assert pose[2] == pytest.approx(np.arctan2(1.0, 2.0))
+    # Someone coming out 0.4 m right of the axis: 0.4 m further right; along the edge and
+    # beyond: at most w/2 + r + 0.2 = 1.5 m.
+    for y, side in ((-0.4, 1.4), (-0.75, 1.5)):
+        y_ = PassageYield(PassageParams(), _doorway(), R, RH, 0.1)
+        pose = y_.goal(state, goal, _walker([9.0, y], [-1.2, 0.0]))
+        np.testing.assert_allclose(pose[:2], [3.9, -side], atol=1e-6)
+    # Over one wait the spot only moves further out: someone later on the axis keeps it.
+    assert y_.goal(state, goal, _walker([9.0, 0.0], [-1.2, 0.0]))[1] == pytest.approx(-1.5)
+    # A fixed offset, and the other way round, where the right is +y.
+    fixed = PassageYield(PassageParams(side=1.2), _doorway(), R, RH, 0.1)
+    pose = fixed.goal(np.array([11.0, 0.0, np.pi]), np.array([1.0, 0.0]), _walker([3, 0], [1.2, 0]))
+    np.testing.assert_allclose(pose[:2], [8.1, 1.2], atol=1e-6)
 
 
 @pytest.mark.parametrize(
@@ -94,7 +104,7 @@ def test_the_planner_reports_where_it_waits():
     pred = Prediction(mean=mean, cov=np.tile(0.01 * np.eye(2, dtype=np.float32), (1, 40, 1, 1)))
     world = _doorway()
     plan = HAMPPI(MPPIConfig(num_samples=128), world=world, seed=0).step([1, 0, 0], [12, 0], pred)
-    np.testing.assert_allclose(plan.info["waiting_at"][:2], [3.9, -1.5], atol=1e-5)
+    np.testing.assert_allclose(plan.info["waiting_at"][:2], [3.9, -1.0], atol=1e-5)
     off = MPPIConfig(num_samples=128, passages={"enabled": False})
     plan = HAMPPI(off, world=world, seed=0).step([1, 0, 0], [12, 0], pred)
     assert "waiting_at" not in plan.info

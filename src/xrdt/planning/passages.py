@@ -51,14 +51,16 @@ class PassageParams(BaseModel):
         gt=0,
         description="the waiting spot's distance in front of the passage's face, m (ours, "
         "measured: at 1.2 m the robot met the people coming out on its way to the spot and "
-        "turned by up to 1.7 rad while waiting in `doorway`, at 2.0 m by up to 1.3 rad)",
+        "turned by up to 2.3 rad while waiting in `doorway`)",
     )
     side: float | None = Field(
         None,
         ge=0,
-        description="the waiting spot's offset to the right of the passage's axis, m; None: "
-        "half the passage's width + r_robot + clearance, so that someone coming straight out of "
-        "it, even along its edge, passes the robot on its left with `clearance` to spare",
+        description="the waiting spot's offset to the right of the passage's axis, m; None: from "
+        "where the people are predicted to come out, r_robot + r_human + clearance to the right "
+        "of the rightmost of them (seen from the robot; the largest over one wait), at most half "
+        "the passage's width + r_robot + clearance (someone along its edge), so that they pass "
+        "the robot on its left with `clearance` to spare",
     )
     reach: float = Field(
         6.0, gt=0, description="wait only for passages within this distance of the robot, m"
@@ -143,10 +145,11 @@ class PassageYield:
         self._busy_until = -np.inf
         self._t = 0.0
         self.active: Passage | None = None
-        self._poses: dict[tuple[int, float, float], np.ndarray] = {}
+        self._poses: dict[tuple[int, float, float, float], np.ndarray] = {}
+        self._side = 0.0
 
     def reset(self) -> None:
-        self._busy_until, self._t, self.active = -np.inf, 0.0, None
+        self._busy_until, self._t, self.active, self._side = -np.inf, 0.0, None, 0.0
 
     def goal(self, state: np.ndarray, goal: np.ndarray, mean: np.ndarray) -> np.ndarray | None:
         """The waiting pose (3,) [x, y, yaw] while a passage on the way is busy, else None.
@@ -176,9 +179,13 @@ class PassageYield:
             via = float(np.linalg.norm(rel)) + min(fwd, back) + ps.depth / 2 + 0.3
             if via > here + ps.width / 2:
                 continue  # the way to the goal does not go through it
-            if self._busy(ps, a, mean):
+            need = self._busy(ps, a, mean)
+            if need is not None:
                 self._busy_until = self._t + self.p.hold
+                if self.active is not ps:
+                    self._side = 0.0
                 self.active = ps
+                self._side = max(self._side, need)
         return self._held(goal)
 
     def _held(self, goal: np.ndarray) -> np.ndarray | None:
@@ -186,12 +193,19 @@ class PassageYield:
         if ps is None or self._t > self._busy_until:
             self.active = None
             return None
-        key = (id(ps), float(goal[0]), float(goal[1]))
+        side = self._side_for(ps)
+        key = (id(ps), float(goal[0]), float(goal[1]), round(side, 2))
         if key not in self._poses:
-            self._poses[key] = self.waiting_pose(ps, goal)
+            self._poses[key] = self.waiting_pose(ps, goal, side)
         return self._poses[key]
 
-    def waiting_pose(self, ps: Passage, goal: np.ndarray) -> np.ndarray:
+    def _side_for(self, ps: Passage) -> float:
+        if self.p.side is not None:
+            return self.p.side
+        low = self.r + self.rh + self.p.clearance
+        return float(np.clip(self._side + low, low, ps.width / 2 + self.r + self.p.clearance))
+
+    def waiting_pose(self, ps: Passage, goal: np.ndarray, side: float) -> np.ndarray:
         """[x, y, yaw] in front of passage `ps` on the side away from `goal`: `back` m in front
         of its face and `side` m to the right of its axis (moved towards the axis while the spot
         is not free), facing the passage's centre."""
@@ -201,7 +215,6 @@ class PassageYield:
         a = ps.axis if d[0] < d[1] else -ps.axis
         right = np.array([a[1], -a[0]])
         front = ps.centre - a * (ps.depth / 2 + self.p.back)
-        side = self.p.side if self.p.side is not None else ps.width / 2 + self.r + self.p.clearance
         spot = front
         for f in np.linspace(1.0, 0.0, 11):
             cand = front + right * side * f
@@ -212,9 +225,10 @@ class PassageYield:
         to = ps.centre - a * ps.depth / 2 - spot
         return np.array([spot[0], spot[1], float(np.arctan2(to[1], to[0]))])
 
-    def _busy(self, ps: Passage, a: np.ndarray, mean: np.ndarray) -> bool:
+    def _busy(self, ps: Passage, a: np.ndarray, mean: np.ndarray) -> float | None:
         """Someone predicted in the passage (mean (H, T, 2)) and not moving on away from the
-        robot through it."""
+        robot through it: how far right of the axis (seen from the robot) they come, m, at
+        least 0; None when nobody does."""
         rel = mean - ps.centre
         s = rel @ a  # (H, T) along the way through, positive on the goal's side
         lat = rel @ np.array([-a[1], a[0]])
@@ -222,4 +236,7 @@ class PassageYield:
             np.abs(lat) <= ps.width / 2 + self.rh
         )
         vs = np.diff(s, axis=1, append=s[:, -1:]) / self.dt  # along-axis speed, m/s
-        return bool((inside & (vs < 0.2)).any())
+        coming = inside & (vs < 0.2)
+        if not coming.any():
+            return None
+        return max(0.0, float((-lat)[coming].max()))
