@@ -108,3 +108,8 @@ def test_the_planner_reports_where_it_waits():
     off = MPPIConfig(num_samples=128, passages={"enabled": False})
     plan = HAMPPI(off, world=world, seed=0).step([1, 0, 0], [12, 0], pred)
     assert "waiting_at" not in plan.info
+
+
+def test_no_passage_no_yield():
+    planner = HAMPPI(MPPIConfig(num_samples=16), world=World.corridor(), seed=0)
+    assert planner.passages is None  # the 2.5 m corridor has none: nothing to check per step

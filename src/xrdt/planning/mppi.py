@@ -187,11 +187,13 @@ class MPPIPlanner:
             )
             self.terms.append(self.chance)
             ev.prepare(cfg.risk.sigma, self.device, self.dtype)
-        self.passages = (
+        passages = (
             PassageYield(cfg.passages, world, self.robot.radius, cfg.human_radius, cfg.dt)
             if world is not None and world.polygons and cfg.passages.enabled
             else None
         )
+        # None where the world has no passage: no host copy of the inputs per step then.
+        self.passages = passages if passages is not None and passages.passages else None
         self._noise_std = torch.tensor(cfg.noise_std, dtype=self.dtype, device=self.device)
         self._u_init = torch.tensor(cfg.u_init, dtype=self.dtype, device=self.device)
         self._sg = SavitzkyGolay(cfg.sg_window, cfg.sg_order) if cfg.sg_window > 1 else None
