@@ -402,7 +402,20 @@ def calibration_markdown(result: dict[str, Any]) -> str:
         for p, m in result.get("isotonic_nominal_sigma", {}).items()
     )
     lines += ["", f"Chosen nominal σ' per target: σ-calibrated {picks}; isotonic {iso}.", ""]
-    lines += ["95%-ellipse coverage per horizon second (all σ of a variant pooled):", ""]
+    from xrdt.viz.calibration import on_diagonal
+
+    lines += [
+        "Reliability bins whose 95% interval (episode bootstrap, widened to Wilson) contains "
+        "their predicted probability (all σ of a variant pooled; populated bins at P > 0):",
+        "",
+    ]
+    for pred, variants in result["pooled"].items():
+        cells = []
+        for v, s in variants.items():
+            inside, total = on_diagonal(s["reliability"])
+            cells.append(f"{v} {inside} of {total}")
+        lines.append(f"- {pred}: " + "; ".join(cells))
+    lines += ["", "95%-ellipse coverage per horizon second (all σ of a variant pooled):", ""]
     lines.append("| predictor | variant | 1 s | 2 s | 3 s | 4 s |")
     lines.append("|---|---|---|---|---|---|")
     for pred, variants in result["pooled"].items():

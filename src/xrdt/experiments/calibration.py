@@ -221,6 +221,10 @@ def recalibrated_reliability(
     np.add.at(bn, idx, n[keep])
     np.add.at(bp, idx, cal * n[keep])
     np.add.at(be, idx, e[keep])
+    onehot = np.zeros((int(keep.sum()), nb))
+    onehot[np.arange(len(idx)), idx] = 1.0
+    per_n = np.array([np.asarray(r["fine"]["n"])[keep] for r in records]) @ onehot
+    per_e = np.array([np.asarray(r["fine"]["events"])[keep] for r in records]) @ onehot
     with np.errstate(invalid="ignore", divide="ignore"):
         return {
             "edges": list(EDGES),
@@ -228,7 +232,30 @@ def recalibrated_reliability(
             "predicted": (bp / bn).tolist(),
             "observed": (be / bn).tolist(),
             "events": be.tolist(),
+            "ci95": _bootstrap_bins(per_n, per_e),
         }
+
+
+def _bootstrap_bins(
+    n: np.ndarray, e: np.ndarray, draws: int = 2000, seed: int = 0
+) -> list[list[float]]:
+    """Per reliability bin, the 95% percentile interval of its observed frequency Σe/Σn
+    resampling episodes; n, e: (episodes, bins). Triples of one episode are correlated (one
+    close encounter makes several events), so per-triple intervals are too narrow. A bin
+    without events gets [0, 0]: the bootstrap cannot bound it from above."""
+    if n.ndim != 2 or len(n) == 0:
+        return [[float("nan"), float("nan")] for _ in range(n.shape[-1] if n.ndim else 0)]
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(n), size=(draws, len(n)))
+    tot, ev = n[idx].sum(1), e[idx].sum(1)  # (draws, bins)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rates = np.where(tot > 0, ev / np.maximum(tot, 1), np.nan)
+    out = []
+    for b in range(n.shape[1]):
+        col = rates[:, b][np.isfinite(rates[:, b])]
+        lo, hi = np.percentile(col, [2.5, 97.5]) if col.size else (np.nan, np.nan)
+        out.append([float(lo), float(hi)])
+    return out
 
 
 def _bootstrap_rate(
@@ -281,6 +308,10 @@ def summarise_calibration(records: list[dict[str, Any]]) -> dict[str, Any]:
                 "predicted": (bins_p / bins_n).tolist(),
                 "observed": (bins_e / bins_n).tolist(),
                 "events": bins_e.tolist(),
+                "ci95": _bootstrap_bins(
+                    np.array([r["bins"]["n"] for r in records], dtype=float),
+                    np.array([r["bins"]["events"] for r in records], dtype=float),
+                ),
             },
             "coverage95": (cov_in / cov_n).tolist(),
             "away_m": (away_s / away_n).tolist(),

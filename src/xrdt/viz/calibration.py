@@ -22,11 +22,33 @@ def _wilson(k: float, n: float, z: float = 1.96) -> tuple[float, float]:
     return max(c - h, 0.0), c + h
 
 
+def bin_interval(rel: dict[str, Any], b: int) -> tuple[float, float]:
+    """95% interval of reliability bin b's observed frequency: the union of the Wilson interval
+    (triples as independent) and, where `rel` has one, the episode bootstrap ("ci95"), which
+    is wider where events cluster in episodes but [0, 0] in a bin without events."""
+    lo, hi = _wilson(float(rel["events"][b]), float(rel["n"][b]))
+    if "ci95" in rel and np.all(np.isfinite(rel["ci95"][b])):
+        lo, hi = min(lo, rel["ci95"][b][0]), max(hi, rel["ci95"][b][1])
+    return lo, hi
+
+
+def on_diagonal(rel: dict[str, Any]) -> tuple[int, int]:
+    """(bins whose `bin_interval` contains their mean predicted probability, populated bins
+    with a predicted probability > 0)."""
+    inside = total = 0
+    for b, (n, x) in enumerate(zip(rel["n"], rel["predicted"], strict=True)):
+        if n > 0 and np.isfinite(x) and x > 0:
+            total += 1
+            lo, hi = bin_interval(rel, b)
+            inside += int(lo <= x <= hi)
+    return inside, total
+
+
 def reliability_diagram(conditions: dict[str, dict[str, dict[str, Any]]], out: Path) -> Path:
     """conditions: {predictor: {variant label: summarise_calibration(...)}}; one panel per
-    predictor, observed vs predicted probability per bin on log axes, with per-bin Wilson
-    intervals (triples within an episode are correlated, so these are too narrow: a guide for
-    the eye, the table's bootstrap CIs are the inference)."""
+    predictor, observed vs predicted probability per bin on log axes, with per-bin 95%
+    intervals (`bin_interval`: the episode bootstrap where the bin saw events, widened to the
+    Wilson interval, which alone bounds a bin without events from above)."""
     preds = list(conditions)
     fig, axes = subplots(1, len(preds), figsize=(4.6 * len(preds), 4.4), squeeze=False)
     floor = 1e-7  # zero observed frequencies are drawn on the floor (open markers)
@@ -42,7 +64,7 @@ def reliability_diagram(conditions: dict[str, dict[str, dict[str, Any]]], out: P
             keep = (n > 0) & (x > 0)
             color = f"C{j}"
             obs = np.where(k > 0, k / np.maximum(n, 1), floor)
-            lo_hi = np.array([_wilson(a, b) for a, b in zip(k, n, strict=True)])
+            lo_hi = np.array([bin_interval(rel, b) for b in range(len(n))])
             for xi, oi, (lo, hi), ki, ok in zip(x, obs, lo_hi, k, keep, strict=True):
                 if not ok:
                     continue
