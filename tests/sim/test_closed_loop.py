@@ -170,3 +170,20 @@ def test_waits_in_front_of_a_doorway_and_not_beside_it():
         assert row["success"] == 1.0 and row["collision_with"] == "", row
     assert rows[True]["waiting_turn_rad"] < np.pi / 2 < rows[False]["waiting_turn_rad"], rows
     assert rows[True]["path_ratio"] <= 1.1
+
+
+def test_keeps_its_lane_while_someone_crosses_at_a_t_junction():
+    """`t_junction`, HA-MPPI with XR, seed 3: the person from the side corridor crosses ahead
+    and turns the corner towards the robot's half. Counted as coming (`LaneParams.cross`), the
+    robot keeps its lane and lets them pass; not counted (the lane term's old rule), it cut
+    behind them into the junction's mouth, stopped mid-corridor and was walked into."""
+    from xrdt.experiments.bench import Job, run_job
+
+    def row(cross: float) -> dict:
+        planner = {"cost_params": {"lane": {"cross": cross}}}
+        return run_job(Job("ha-mppi-xr", "t_junction", 2, 3, planner=planner))
+
+    kept, cut = row(2.5), row(1e-3)
+    assert kept["success"] == 1.0 and kept["collision_with"] == "", kept
+    assert kept["waiting_turn_rad"] < np.pi / 2 and kept["path_ratio"] <= 1.1, kept
+    assert cut["collision_with"] == "person:1", cut

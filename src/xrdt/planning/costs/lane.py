@@ -26,6 +26,14 @@ class LaneParams(TermParams):
         "distance of the robot, m (Pacchierotti et al.: move right when a person approaches); "
         "otherwise the robot takes the shortest way",
     )
+    cross: float = Field(
+        2.5,
+        gt=0,
+        description="someone ahead of the robot who is predicted to cross the line of its "
+        "heading within this distance of it also counts as coming, m: a person crossing 2 m "
+        "ahead comes barely closer, and with the lane off the robot cut behind them into a T "
+        "junction's mouth (issue 12)",
+    )
     fade: float = Field(
         3.0,
         gt=0,
@@ -37,8 +45,9 @@ class LaneParams(TermParams):
 class KeepRightCost(CostTerm):
     """w · f · clip(d(p + n_right (r_robot + gap)), 0, reach) per step, d the signed distance to
     the walls, n_right the unit vector to the robot's right and f = min(1, distance to goal /
-    fade), while someone is predicted to come within `near` m of the robot: the free
-    space on the robot's right beyond the aimed-for gap.
+    fade), while someone within `near` m is coming (predicted at least 0.5 m closer to the
+    robot, or ahead of it and predicted to cross the line of its heading within `cross` m):
+    the free space on the robot's right beyond the aimed-for gap.
 
     A corridor's people keep to their right (`scenarios/corridor.yaml`); a robot that drives in
     the middle meets them head-on, and a unicycle that then moves aside has to turn towards the
@@ -74,11 +83,21 @@ class KeepRightCost(CostTerm):
             # through; kept to the wall on the way there, the robot arrived from the side and
             # turned by up to 100° into the spot (planning/passages.py).
             return None
-        # Someone coming closer (predicted at least 0.5 m nearer the robot's position now) and
-        # within `near`: a person standing about is no one to keep right for.
+        # Someone coming closer (predicted at least 0.5 m nearer the robot's position now, or
+        # crossing its way ahead within `cross`) and within `near`: a person standing about
+        # is no one to keep right for, nor is one walking ahead along the robot's way.
         here = batch.states[0, 0, :2]
         d = torch.linalg.vector_norm(mean[..., :2] - here, dim=-1)  # (H, T)
-        coming = (d.amin(1) < self.p.near) & (d.amin(1) < d[:, 0] - 0.5)
+        d_min = d.amin(1)
+        # Crossing the robot's way ahead: the predicted path crosses the line of the robot's
+        # heading in front of it, within `cross`.
+        yaw0 = batch.states[0, 0, 2]
+        rel = mean[..., :2] - here
+        ahead = rel[..., 0] * torch.cos(yaw0) + rel[..., 1] * torch.sin(yaw0)  # (H, T)
+        side = rel[..., 1] * torch.cos(yaw0) - rel[..., 0] * torch.sin(yaw0)
+        crosses = ((side * side[:, :1] < 0) & (ahead > 0) & (d < self.p.cross)).any(1)
+        passing = crosses & (ahead[:, 0] > 0)
+        coming = (d_min < self.p.near) & ((d_min < d[:, 0] - 0.5) | passing)
         if not bool(coming.any()):
             return None
         yaw = batch.states[:, 1:, 2]
