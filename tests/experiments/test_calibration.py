@@ -254,8 +254,12 @@ def test_the_isotonic_recalibration_maps_predicted_to_observed_and_inverts_for_s
 
 
 def test_reliability_intervals_take_the_episode_as_the_unit():
-    from xrdt.experiments.calibration import _bootstrap_bins
-    from xrdt.viz.calibration import _wilson, bin_interval, on_diagonal
+    from xrdt.experiments.calibration import (
+        _bootstrap_bins,
+        bin_interval,
+        on_diagonal,
+        wilson_interval,
+    )
 
     # 20 episodes of 1000 triples in one bin; all 6 events in 2 episodes (one close encounter
     # makes several): the episode bootstrap is wider than Wilson's interval over 20 000 triples.
@@ -263,7 +267,7 @@ def test_reliability_intervals_take_the_episode_as_the_unit():
     e = np.zeros((20, 1))
     e[3, 0], e[11, 0] = 4, 2
     ((lo, hi),) = _bootstrap_bins(n, e)
-    w_lo, w_hi = _wilson(6, 20_000)
+    w_lo, w_hi = wilson_interval(6, 20_000)
     assert lo <= 6 / 20_000 <= hi and hi > w_hi
     rel = {
         "n": [20_000.0, 5_000.0],
@@ -273,7 +277,7 @@ def test_reliability_intervals_take_the_episode_as_the_unit():
     }
     # The union: the bootstrap where there are events, Wilson's upper bound where there are none.
     assert bin_interval(rel, 0) == (min(lo, w_lo), hi)
-    assert bin_interval(rel, 1)[1] == pytest.approx(_wilson(0, 5_000)[1])
+    assert bin_interval(rel, 1)[1] == pytest.approx(wilson_interval(0, 5_000)[1])
     # 1e-3 lies above the first bin's interval (observed 3e-4 with a CI up to ~7e-4), 1e-4 inside
     # the second's (no event in 5000 triples bounds it by ~7.7e-4).
     assert hi < 1e-3

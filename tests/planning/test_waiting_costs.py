@@ -75,6 +75,8 @@ def test_keep_right_prefers_the_right_of_a_corridor_when_someone_comes():
     assert cost(2.0, 0.5, 0.0, mean=crossing) > costs[-0.5]
     away = torch.stack((3.5 + 1.0 * t, torch.full_like(t, 0.5)), dim=-1)[None]
     assert cost(2.0, 0.5, 0.0, mean=away) == 0.0
+    with pytest.raises(ValueError, match="cross"):
+        LaneParams(cross=0.0)
     # Open space: the same cost wherever the robot is (the reach caps it).
     room = KeepRightCost(LaneParams(), _ctx(World.corridor(length=40.0, width=20.0, x0=-20.0)))
     flat = [float(room.stage(_batch(*_still(-5.0, y, 0.0), mean=m)).sum()) for y in (-1, 0, 1)]

@@ -32,6 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from xrdt.experiments.calibration import (
     SIGMAS,
     fit_recalibration,
+    on_diagonal,
     recalibrated_nominal,
     recalibrated_reliability,
     summarise_calibration,
@@ -402,8 +403,6 @@ def calibration_markdown(result: dict[str, Any]) -> str:
         for p, m in result.get("isotonic_nominal_sigma", {}).items()
     )
     lines += ["", f"Chosen nominal σ' per target: σ-calibrated {picks}; isotonic {iso}.", ""]
-    from xrdt.viz.calibration import on_diagonal
-
     lines += [
         "Reliability bins whose 95% interval (episode bootstrap, widened to Wilson) contains "
         "their predicted probability (all σ of a variant pooled; populated bins at P > 0):",

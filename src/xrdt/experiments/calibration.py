@@ -236,6 +236,38 @@ def recalibrated_reliability(
         }
 
 
+def wilson_interval(k: float, n: float, z: float = 1.96) -> tuple[float, float]:
+    if n <= 0:
+        return float("nan"), float("nan")
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(c - h, 0.0), c + h
+
+
+def bin_interval(rel: dict[str, Any], b: int) -> tuple[float, float]:
+    """95% interval of reliability bin b's observed frequency: the union of the Wilson interval
+    (triples as independent) and, where `rel` has one, the episode bootstrap ("ci95"), which
+    is wider where events cluster in episodes but [0, 0] in a bin without events."""
+    lo, hi = wilson_interval(float(rel["events"][b]), float(rel["n"][b]))
+    if "ci95" in rel and np.all(np.isfinite(rel["ci95"][b])):
+        lo, hi = min(lo, rel["ci95"][b][0]), max(hi, rel["ci95"][b][1])
+    return lo, hi
+
+
+def on_diagonal(rel: dict[str, Any]) -> tuple[int, int]:
+    """(bins whose `bin_interval` contains their mean predicted probability, populated bins
+    with a predicted probability > 0)."""
+    inside = total = 0
+    for b, (n, x) in enumerate(zip(rel["n"], rel["predicted"], strict=True)):
+        if n > 0 and np.isfinite(x) and x > 0:
+            total += 1
+            lo, hi = bin_interval(rel, b)
+            inside += int(lo <= x <= hi)
+    return inside, total
+
+
 def _bootstrap_bins(
     n: np.ndarray, e: np.ndarray, draws: int = 2000, seed: int = 0
 ) -> list[list[float]]:
@@ -264,12 +296,8 @@ def _bootstrap_rate(
     """95% percentile interval of Σe/Σn resampling episodes (rows of n, e)."""
     if len(n) == 0 or n.sum() == 0:
         return float("nan"), float("nan")
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, len(n), size=(draws, len(n)))
-    tot = n[idx].sum(1)
-    rates = np.where(tot > 0, e[idx].sum(1) / np.maximum(tot, 1), 0.0)
-    lo, hi = np.percentile(rates, [2.5, 97.5])
-    return float(lo), float(hi)
+    ((lo, hi),) = _bootstrap_bins(n[:, None], e[:, None], draws, seed)
+    return lo, hi
 
 
 def summarise_calibration(records: list[dict[str, Any]]) -> dict[str, Any]:

@@ -9,39 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from xrdt.experiments.calibration import bin_interval
 from xrdt.viz import subplots
-
-
-def _wilson(k: float, n: float, z: float = 1.96) -> tuple[float, float]:
-    if n <= 0:
-        return float("nan"), float("nan")
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(c - h, 0.0), c + h
-
-
-def bin_interval(rel: dict[str, Any], b: int) -> tuple[float, float]:
-    """95% interval of reliability bin b's observed frequency: the union of the Wilson interval
-    (triples as independent) and, where `rel` has one, the episode bootstrap ("ci95"), which
-    is wider where events cluster in episodes but [0, 0] in a bin without events."""
-    lo, hi = _wilson(float(rel["events"][b]), float(rel["n"][b]))
-    if "ci95" in rel and np.all(np.isfinite(rel["ci95"][b])):
-        lo, hi = min(lo, rel["ci95"][b][0]), max(hi, rel["ci95"][b][1])
-    return lo, hi
-
-
-def on_diagonal(rel: dict[str, Any]) -> tuple[int, int]:
-    """(bins whose `bin_interval` contains their mean predicted probability, populated bins
-    with a predicted probability > 0)."""
-    inside = total = 0
-    for b, (n, x) in enumerate(zip(rel["n"], rel["predicted"], strict=True)):
-        if n > 0 and np.isfinite(x) and x > 0:
-            total += 1
-            lo, hi = bin_interval(rel, b)
-            inside += int(lo <= x <= hi)
-    return inside, total
 
 
 def reliability_diagram(conditions: dict[str, dict[str, dict[str, Any]]], out: Path) -> Path:

@@ -87,12 +87,12 @@ class KeepRightCost(CostTerm):
         # crossing its way ahead within `cross`) and within `near`: a person standing about
         # is no one to keep right for, nor is one walking ahead along the robot's way.
         here = batch.states[0, 0, :2]
-        d = torch.linalg.vector_norm(mean[..., :2] - here, dim=-1)  # (H, T)
+        rel = mean[..., :2] - here
+        d = torch.linalg.vector_norm(rel, dim=-1)  # (H, T)
         d_min = d.amin(1)
         # Crossing the robot's way ahead: the predicted path crosses the line of the robot's
         # heading in front of it, within `cross`.
         yaw0 = batch.states[0, 0, 2]
-        rel = mean[..., :2] - here
         ahead = rel[..., 0] * torch.cos(yaw0) + rel[..., 1] * torch.sin(yaw0)  # (H, T)
         side = rel[..., 1] * torch.cos(yaw0) - rel[..., 0] * torch.sin(yaw0)
         crosses = ((side * side[:, :1] < 0) & (ahead > 0) & (d < self.p.cross)).any(1)
