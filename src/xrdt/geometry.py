@@ -346,10 +346,13 @@ class GeodesicField:
         cx, cy = np.meshgrid(grid.xs, grid.ys, indexing="ij")  # (X, Y)
         gx = np.where(seen, g[0] - cx, gx)
         gy = np.where(seen, g[1] - cy, gy)
-        self._descent = torch.as_tensor(np.stack((gx.T, gy.T)), dtype=dtype, device=device)[
-            None
-        ]  # (1, 2, Y, X)
+        descent = np.stack((gx.T, gy.T))  # (2, Y, X)
+        self._descent = torch.as_tensor(descent, dtype=dtype, device=device)[None]
+        # A host copy for the few sequential lookups of `direction_at` (planning/guide.py).
+        self._descent_host = descent / np.maximum(np.linalg.norm(descent, axis=0), 1e-6)
+        self._seen_host = seen.T  # (Y, X)
         x0, y0 = float(grid.xs[0]), float(grid.ys[0])
+        self._origin, self._res = (x0, y0), float(res)
         x1, y1 = float(grid.xs[-1]), float(grid.ys[-1])
         self._offset = torch.tensor([x0, y0], dtype=dtype, device=device)
         self._scale = torch.tensor(
@@ -365,6 +368,25 @@ class GeodesicField:
         bearing to the goal round obstacles (zero where the field is flat, at the goal)."""
         d = _bilinear(self._descent, self._offset, self._scale, points).to(points.dtype)
         return d / torch.linalg.vector_norm(d, dim=-1, keepdim=True).clamp_min(1e-6)
+
+    def _cells(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Row and column (P,) of the nearest cell to points (P, 2), clipped to the grid."""
+        y, x = self._seen_host.shape
+        i = np.clip(np.rint((points[:, 0] - self._origin[0]) / self._res), 0, x - 1)
+        j = np.clip(np.rint((points[:, 1] - self._origin[1]) / self._res), 0, y - 1)
+        return j.astype(np.intp), i.astype(np.intp)
+
+    def direction_at(self, points: np.ndarray) -> np.ndarray:
+        """Unit vectors (P, 2) along the shortest free path at points (P, 2) m, on the host: the
+        descent of the nearest cell (no interpolation), for a handful of points at a time."""
+        j, i = self._cells(points)
+        return self._descent_host[:, j, i].T
+
+    def in_sight_at(self, points: np.ndarray) -> np.ndarray:
+        """(P,) bool: whether the straight line from the nearest cell to the goal is free for
+        the field's clearance (the shortest free path is then that line)."""
+        j, i = self._cells(points)
+        return self._seen_host[j, i]
 
 
 def _in_sight(grid: FreeGrid, goal: np.ndarray, res: float) -> np.ndarray:

@@ -187,3 +187,22 @@ def test_keeps_its_lane_while_someone_crosses_at_a_t_junction():
     assert kept["success"] == 1.0 and kept["collision_with"] == "", kept
     assert kept["waiting_turn_rad"] < np.pi / 2 and kept["path_ratio"] <= 1.1, kept
     assert cut["collision_with"] == "person:1", cut
+
+
+def test_takes_the_near_side_of_the_table_in_the_room():
+    """`room`, nobody there, the robot facing the table's far side (0.6 rad): without the guide
+    samples (`planning/guide.py`) it drove round the far side, 1.2x the shortest free path; no
+    other sample family bends round the table's near corner."""
+    from xrdt.geometry import shortest_free_path
+    from xrdt.sim.scenario import load_scenario
+
+    world = load_scenario("room").world.build()
+    start, goal = [0.8, 0.0, 0.6], [7.0, -2.0]
+    shortest = shortest_free_path(world, start, goal, 0.5)
+    ratio = {}
+    for guides in (0, 2):
+        cfg = CFG.model_copy(update={"guide_samples": guides})
+        res = run_episode(HAMPPI(cfg, world=world, seed=0), start, goal, max_time=20)
+        assert res.outcome == "goal"
+        ratio[guides] = np.linalg.norm(np.diff(res.robot[:, :2], axis=0), axis=1).sum() / shortest
+    assert ratio[2] < 1.05 and ratio[0] > 1.15, ratio

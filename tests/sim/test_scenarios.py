@@ -101,6 +101,12 @@ def test_non_finite_values_and_speed_ranges_fail_at_load(tmp_path, old, new, mat
         ("goal: [12.0, 0.0]", "goal: [12.0, -1.2]", r"robot\.goal .* cannot be reached"),
         ("start: [10.0, 0.5]", "start: [10.0, 1.4]", r"pedestrians\.0\.start .* obstacle"),
         ("start: [10.0, 0.5]", "start: [0.3, 0.2]", r"pedestrians\.0\.start .* overlaps the robot"),
+        # A via point under the robot at its start: reachable only once the robot has left.
+        (
+            "goals: [[-3.0, 0.5]]",
+            "goals: [[0.5, 0.4], [-3.0, 0.5]]",
+            r"pedestrians\.0\.goals\.0 \(0\.50, 0\.40\) lies under the robot",
+        ),
     ],
 )
 def test_impossible_trials_are_errors_naming_field_and_seed(tmp_path, old, new, match):

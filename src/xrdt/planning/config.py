@@ -136,6 +136,19 @@ class MPPIConfig(BaseModel):
         "present): waiting for people is then a sampled choice rather than the average of noisy "
         "motions (ours)",
     )
+    guide_samples: int = Field(
+        2,
+        ge=0,
+        description="extra samples that follow the shortest free path to the goal (the geodesic "
+        "field's descent) with a heading controller, at v_max, v_max/2, … (`planning/guide.py`; "
+        "only while an obstacle hides the goal): no other family bends round a corner, and the "
+        "robot went round a table's far side, the one an arc clears (ours)",
+    )
+    guide_delays: tuple[float, ...] = Field(
+        (1.0, 2.0),
+        description="the guide samples again after holding still for each of these times, s: "
+        "waiting for someone to cross the short way and then taking it is one sample (ours)",
+    )
     sg_window: int = Field(9, ge=0, description="Savitzky–Golay window (odd; 0 disables)")
     sg_order: int = Field(2, ge=0, description="Savitzky–Golay polynomial order")
     u_init: tuple[float, float] = Field((0.0, 0.0), description="control appended after the shift")

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from scipy.signal import savgol_coeffs
 
-from xrdt.geometry import SDFGrid, World
+from xrdt.geometry import SDFGrid, World, geodesic_field
 from xrdt.planning.config import MPPIConfig
 from xrdt.planning.costs import (
     ChanceConstraintCost,
@@ -30,6 +30,7 @@ from xrdt.planning.costs import (
     default_cost_terms,
     total_cost,
 )
+from xrdt.planning.guide import follow_field
 from xrdt.planning.passages import PassageYield
 from xrdt.robot import HUSKY, Unicycle
 from xrdt.types import Plan, Prediction, as_tensor
@@ -210,6 +211,16 @@ class MPPIPlanner:
             if n_hold
             else None
         )
+        room -= n_hold
+        # v_max, v_max/2, v_max/4, ...: one guide per speed.
+        # Speeds v_max, v_max/2, ... × the delays: one guide per (speed, delay), fastest first.
+        combos = [
+            (self.robot.limits.v_max * 0.5**i, round(d / cfg.dt))
+            for d in (0.0, *cfg.guide_delays)
+            for i in range(cfg.guide_samples)
+        ][: max(0, room) if self.sdf is not None else 0]
+        self._guide_speeds = np.array([c[0] for c in combos]) if combos else None
+        self._guide_delays = np.array([c[1] for c in combos]) if combos else None
         self.reset()
 
     def _arc_controls(self, count: int) -> torch.Tensor | None:
@@ -248,6 +259,34 @@ class MPPIPlanner:
             out[row, :n, 1] = math.copysign(lim.omega_max, angle)
             out[row, n:, 0] = lim.v_max
         return out
+
+    def _guides(self, state: torch.Tensor, goal: torch.Tensor) -> torch.Tensor | None:
+        """(G, N, 2) controls along the shortest free path to the goal (`planning/guide.py`), or
+        None where the goal is in sight: the path is then the straight line, which the arcs and
+        the turn-then-go samples approximate, and the rows stay ordinary noisy samples."""
+        assert self._guide_speeds is not None and self.world is not None
+        field = geodesic_field(
+            self.world,
+            goal[:2].detach().cpu().numpy(),
+            self.robot.radius,
+            device=self.device,
+            dtype=self.dtype,
+        )
+        here = state.detach().cpu().numpy()
+        if bool(field.in_sight_at(here[None, :2])[0]):
+            return None
+        cfg = self.config
+        controls = follow_field(
+            self.robot.limits,
+            here,
+            self.last_control.detach().cpu().numpy(),
+            field,
+            self._guide_speeds,
+            cfg.horizon,
+            cfg.dt,
+            delays=self._guide_delays,
+        )
+        return torch.as_tensor(controls, dtype=self.dtype, device=self.device)
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -342,6 +381,11 @@ class MPPIPlanner:
                 row += self._turns.shape[0]
             if self._hold_mask is not None:  # the nominal for k steps, then stop and hold
                 perturbed[row : row + self._hold_mask.shape[0]] = self.U[None] * self._hold_mask
+                row += self._hold_mask.shape[0]
+            if self._guide_speeds is not None:
+                guides = self._guides(s, g)
+                if guides is not None:
+                    perturbed[row : row + guides.shape[0]] = guides
             applied = self.robot.clamp_controls(perturbed, cfg.dt, previous=self.last_control)
             batch = self._batch(s, applied, g, mean, cov)
             tb = time.perf_counter()

@@ -115,8 +115,8 @@ class ScenarioSpec(BaseModel):
 
         Raises ValueError naming the field and the trial seed when the drawn trial is impossible
         (the robot, its goal or a person inside or touching an obstacle, a person's straight leg
-        between goals through an obstacle, people overlapping the robot or each other at the
-        start)."""
+        between goals through an obstacle, a person's goal under the robot at its start, people
+        overlapping the robot or each other at the start)."""
         if peds is not None and not 0 <= peds <= len(self.pedestrians):
             raise ValueError(
                 f"scenario {self.name!r} defines {len(self.pedestrians)} pedestrians, "
@@ -205,6 +205,17 @@ def check_trial(trial: Trial, robot_radius: float = 0.5) -> None:
                 raise ValueError(
                     f"{where}: pedestrians.{i}: the straight leg from {frm} {_xy(a)} to "
                     f"goals.{k} {_xy(b)} crosses an obstacle; add a goal that goes round it"
+                )
+        # A goal the robot covers where it starts can only be reached once the robot has left:
+        # the room's entrance had two, and the person waited for the robot while the robot,
+        # holding for the person, waited for them (11 s, then a detour round the table).
+        for k, g in enumerate(w.waypoints):
+            gap = float(np.linalg.norm(g - trial.start[:2])) - w.radius - robot_radius
+            if gap < 0:
+                raise ValueError(
+                    f"{where}: pedestrians.{i}.goals.{k} {_xy(g)} lies under the robot at "
+                    f"its start {_xy(trial.start[:2])} ({-gap:.2f} m of overlap): the person "
+                    "could only reach it once the robot has left"
                 )
         gap = float(np.linalg.norm(w.start - trial.start[:2])) - w.radius - robot_radius
         if w.start_time == 0 and gap < 0:
