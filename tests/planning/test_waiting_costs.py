@@ -103,6 +103,10 @@ def test_reversing_costs_and_turning_back_to_the_goal_does_not():
     assert back == 0.0 and away == pytest.approx(3 * 2.0)
     # At speed turning is driving, not spinning.
     assert float(pref.stage(_batch(s, [[[0.6, 1.0]] * 3])).sum()) == 0.0
+    # Heading for a waiting pose in front of a passage, turning away costs `waiting_spin`.
+    batch = _batch(s, [[[0.0, 1.0]] * 3])
+    batch.waiting = True
+    assert float(pref.stage(batch).sum()) == pytest.approx(3 * 10.0)
 
 
 def _head_on(steps=10):

@@ -172,6 +172,22 @@ def test_waits_in_front_of_a_doorway_and_not_beside_it():
     assert rows[True]["path_ratio"] <= 1.1
 
 
+def test_holds_its_heading_on_the_way_to_a_waiting_pose():
+    """`doorway`, seed 7: the robot creeps towards its waiting pose while the first people come
+    out; with the ordinary spin cost (2) its heading drifted −0.2 → +0.2 → −0.4 rad on the way
+    and the wait turned it by more than π/2 (`PreferenceParams.waiting_spin`)."""
+    from xrdt.experiments.bench import Job, run_job
+
+    def row(spin: float) -> dict:
+        planner = {"cost_params": {"preference": {"waiting_spin": spin}}}
+        return run_job(Job("ha-mppi", "doorway", 4, 7, planner=planner))
+
+    held, drifted = row(10.0), row(2.0)
+    assert held["success"] == 1.0 and held["collision_with"] == "", held
+    assert held["waiting_turn_rad"] < 1.0 and held["path_ratio"] <= 1.1, held
+    assert drifted["waiting_turn_rad"] > np.pi / 2, drifted
+
+
 def test_keeps_its_lane_while_someone_crosses_at_a_t_junction():
     """`t_junction`, HA-MPPI with XR, seed 3: the person from the side corridor crosses ahead
     and turns the corner towards the robot's half. Counted as coming (`LaneParams.cross`), the

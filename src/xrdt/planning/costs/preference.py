@@ -28,6 +28,14 @@ class PreferenceParams(TermParams):
     spin_speed: float = Field(
         0.5, gt=0, description="speed, m/s, at and above which turning is not `spin`"
     )
+    waiting_spin: float = Field(
+        10.0,
+        ge=0,
+        description="`spin` while the goal is a waiting pose in front of a passage "
+        "(planning/passages.py): the robot creeps there while people come out, every sample "
+        "costs about the same, and MPPI's average of noisy sequences drifted in heading (a "
+        "`doorway` trial swung −0.2 → +0.2 → −0.4 rad on the way, 1.7 rad in all; ours)",
+    )
     geodesic: bool = Field(
         True,
         description="with a static world, the bearing to the goal is the direction of the "
@@ -46,7 +54,7 @@ class PreferenceCost(CostTerm):
              the turn into the opening counted as turning away from the goal;
     reverse: w_r · relu(−v) · f;
     spin:    w_s · (ω (1 − min(1, |v| / v_spin)))² · f when ω turns the robot away from the
-             goal's bearing.
+             goal's bearing (w_s = `waiting_spin` while the goal is a waiting pose).
 
     Without the reverse cost a reversing robot that had turned away from the goal (to move aside
     for a person) drove the rest of the way backwards at 0.5 m/s: reaching the goal that way is
@@ -87,12 +95,13 @@ class PreferenceCost(CostTerm):
             short = (self.p.preferred_speed * fade - batch.controls[..., 0]).clamp_min(0)
             cost = cost + self.p.speed * short**2
         yaw = batch.states[:, 1:, 2]
-        v = self._bearing(batch) if self.p.heading > 0 or self.p.spin > 0 else batch.to_goal
+        turns = self.p.spin > 0 or self.p.waiting_spin > 0
+        v = self._bearing(batch) if self.p.heading > 0 or turns else batch.to_goal
         if self.p.heading > 0:
             # (1 − cos(yaw − bearing)) · fade with the fade min(1, dist), with no atan2.
             dot = torch.cos(yaw) * v[..., 0] + torch.sin(yaw) * v[..., 1]
             cost = cost + self.p.heading * fade * (1.0 - dot)
-        if self.p.spin > 0:
+        if self.p.spin > 0 or self.p.waiting_spin > 0:
             # sin(bearing − yaw) > 0: the goal is to the left, so ω < 0 turns away from it. The
             # heading before the step decides (yaw at step t is after control t).
             before = batch.states[:, :-1, 2]
@@ -100,7 +109,8 @@ class PreferenceCost(CostTerm):
             omega = batch.controls[..., 1]
             away = (omega * left < 0).to(cost.dtype)
             slow = (1.0 - batch.controls[..., 0].abs() / self.p.spin_speed).clamp_min(0)
-            cost = cost + self.p.spin * away * (omega * slow) ** 2 * fade
+            spin = self.p.waiting_spin if batch.waiting else self.p.spin
+            cost = cost + spin * away * (omega * slow) ** 2 * fade
         if self.p.reverse > 0:
             cost = cost + self.p.reverse * (-batch.controls[..., 0]).clamp_min(0) * fade
         return cost
