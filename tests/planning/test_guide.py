@@ -1,7 +1,9 @@
 """The guide samples: controls that follow the shortest free path (planning/guide.py)."""
 
 import numpy as np
+import pytest
 import torch
+from pydantic import ValidationError
 
 from xrdt.geometry import World, geodesic_field
 from xrdt.planning import HAMPPI, MPPIConfig
@@ -63,3 +65,8 @@ def test_the_planner_adds_guides_only_while_an_obstacle_hides_the_goal():
     assert off._guide_speeds is None
     open_world = HAMPPI(MPPIConfig(num_samples=64), world=None, seed=0)
     assert open_world._guide_speeds is None
+
+
+def test_a_negative_guide_delay_is_refused():
+    with pytest.raises(ValidationError, match=r"guide_delays\.1"):
+        MPPIConfig(guide_delays=(1.0, -0.5))

@@ -144,10 +144,10 @@ class MPPIConfig(BaseModel):
         "only while an obstacle hides the goal): no other family bends round a corner, and the "
         "robot went round a table's far side, the one an arc clears (ours)",
     )
-    guide_delays: tuple[float, ...] = Field(
+    guide_delays: tuple[Annotated[float, Field(ge=0)], ...] = Field(
         (1.0, 2.0),
-        description="the guide samples again after holding still for each of these times, s: "
-        "waiting for someone to cross the short way and then taking it is one sample (ours)",
+        description="the guide samples again after holding still for each of these times, s "
+        "(≥ 0): waiting for someone to cross the short way and then taking it is one sample (ours)",
     )
     sg_window: int = Field(9, ge=0, description="Savitzky–Golay window (odd; 0 disables)")
     sg_order: int = Field(2, ge=0, description="Savitzky–Golay polynomial order")

@@ -5,7 +5,7 @@ turn-then-go, stop-and-hold; see `MPPIPlanner`). None of them bends round a corn
 rest, the only way round a table's near side that the samples held was a constant arc, and arcs
 that clear the corner curve on into the wall behind it. In the room the robot then took the far
 side of the table, the one an arc clears (paths up to 1.24× the shortest; ours). A guide sample
-drives along the descent of the geodesic field (`geometry.GeodesicField.direction`) with a
+drives along the descent of the geodesic field (`geometry.GeodesicField.direction_at`) with a
 heading controller, the way Nav2's MPPI seeds its critics with a global path; it is one sample
 among the rest, and the costs decide whether it is taken.
 """
@@ -35,9 +35,10 @@ def follow_field(
 
     Heading control: ω = Δψ / `turn_time` (s) towards the descent, capped at ω_max; the speed is
     scaled by max(0, cos Δψ), so the robot turns on the spot when it faces away from its way.
-    The rollout is the robot's exact zero-order-hold step (`robot.Unicycle.step`). On the host
-    in NumPy: a loop over the horizon for two or three samples costs ~0.5 ms there, and ten
-    times that as small torch operations."""
+    The rollout is the robot's exact zero-order-hold step (`robot.Unicycle.step`), written
+    again in NumPy on purpose: a loop over the horizon for a handful of samples costs about
+    1 ms per planner step on the host and about 6 ms as small torch operations (measured in the
+    room, K = 1024, one thread)."""
     g = speeds.shape[0]
     x = np.repeat(np.asarray(state, dtype=np.float64)[None, :3], g, axis=0)
     prev = np.repeat(np.asarray(previous, dtype=np.float64)[None, :2], g, axis=0)

@@ -212,7 +212,6 @@ class MPPIPlanner:
             else None
         )
         room -= n_hold
-        # v_max, v_max/2, v_max/4, ...: one guide per speed.
         # Speeds v_max, v_max/2, ... × the delays: one guide per (speed, delay), fastest first.
         combos = [
             (self.robot.limits.v_max * 0.5**i, round(d / cfg.dt))

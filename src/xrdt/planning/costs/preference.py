@@ -101,7 +101,7 @@ class PreferenceCost(CostTerm):
             # (1 − cos(yaw − bearing)) · fade with the fade min(1, dist), with no atan2.
             dot = torch.cos(yaw) * v[..., 0] + torch.sin(yaw) * v[..., 1]
             cost = cost + self.p.heading * fade * (1.0 - dot)
-        if self.p.spin > 0 or self.p.waiting_spin > 0:
+        if turns:
             # sin(bearing − yaw) > 0: the goal is to the left, so ω < 0 turns away from it. The
             # heading before the step decides (yaw at step t is after control t).
             before = batch.states[:, :-1, 2]
