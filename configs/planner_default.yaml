@@ -13,6 +13,10 @@ planner:
   max_arc_turn: 3.141592653589793
   turn_samples: 8
   hold_samples: 6
+  guide_samples: 2
+  guide_delays:
+  - 1.0
+  - 2.0
   sg_window: 9
   sg_order: 2
   u_init:
@@ -45,6 +49,8 @@ planner:
       reverse: 2.0
       spin: 2.0
       spin_speed: 0.5
+      waiting_spin: 10.0
+      geodesic: true
     pedestrian:
       weight: 50.0
       margin: 0.3
@@ -64,6 +70,10 @@ planner:
       gap: 0.1
       reach: 1.5
       near: 8.0
+      cross: 2.5
+      along: 45.0
+      width: 5.5
+      span: 2.0
       fade: 3.0
   risk:
     evaluator: analytic
@@ -74,7 +84,15 @@ planner:
     constraint_horizon: null
     fallback_horizon: 1.5
     passive_safety: true
+    passive_retreat: true
     rest_speed: 0.05
     soft_weight: 100.0
     hard_weight: 1000.0
+  passages:
+    enabled: true
+    clearance: 0.2
+    back: 2.0
+    side: null
+    reach: 6.0
+    hold: 0.5
   dtype: float32

@@ -166,6 +166,7 @@ class SDFGrid:
             dtype=dtype,
         )
         self._offset = torch.tensor([xmin, ymin], device=device, dtype=dtype)
+        self._gradient: torch.Tensor | None = None
 
     @property
     def max_error(self) -> float:
@@ -176,6 +177,15 @@ class SDFGrid:
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
         """Signed distance (...,) at points (..., 2) by bilinear interpolation."""
         return _bilinear(self.values, self._offset, self._scale, points)
+
+    def normal(self, points: torch.Tensor) -> torch.Tensor:
+        """Unit gradient of the signed distance (..., 2) at points (..., 2): the direction away
+        from the nearest wall (central differences on the grid, built on first use)."""
+        if self._gradient is None:
+            gy, gx = torch.gradient(self.values[0, 0], spacing=self.resolution)
+            self._gradient = torch.stack((gx, gy))[None]  # (1, 2, ny, nx)
+        g = _bilinear(self._gradient, self._offset, self._scale, points)
+        return g / torch.linalg.vector_norm(g, dim=-1, keepdim=True).clamp_min(1e-6)
 
 
 def _bilinear(

@@ -131,6 +131,11 @@ def test_bench_from_an_experiment_file(tmp_path):
     root = Path(__file__).resolve().parents[2]
     assert load_experiment(root / "configs" / "bench_table2.yaml").trials == 30
     assert MPPIConfig.from_file(root / "configs" / "planner_default.yaml") == MPPIConfig()
+    # ... and spells every default out (a new setting is added to the file too).
+    import yaml
+
+    written = yaml.safe_load((root / "configs" / "planner_default.yaml").read_text())["planner"]
+    assert written == MPPIConfig().model_dump(mode="json")
     f = tmp_path / "exp.yaml"
     f.write_text(
         "scenario: corridor\npeds: [1]\ntrials: 1\nmethods: [vanilla]\nsamples: 64\n"

@@ -156,3 +156,100 @@ def test_a_robot_that_can_hold_waits_for_a_person_without_fleeing():
         state = planner.robot.rollout(torch.as_tensor(state), u, cfg.dt)[0, -1].numpy()
     assert abs(state[2]) < math.pi / 8  # still facing along the corridor
     assert np.hypot(state[0] - 3.0, state[1] + 0.55) < 0.2  # held
+
+
+def _room_ctx(polygons):
+    world = World(polygons=[np.asarray(p, dtype=float) for p in polygons])
+    return CostContext(SDFGrid(world, 0.02, dtype=torch.float64), 0.5, 0.8, world=world)
+
+
+def _lane_cost(lane, x, y, yaw, goal, mean):
+    out = lane.stage(_batch(*_still(x, y, yaw), goal=goal, mean=mean))
+    return 0.0 if out is None else float(out.sum())
+
+
+def test_the_lane_is_a_corridors_and_not_a_rooms():
+    # In a corridor (its walls along the way) the world changes nothing: the same costs.
+    corridor = World.corridor(length=20.0, width=2.5, x0=-2.0)
+    plain = KeepRightCost(LaneParams(), _ctx(corridor))
+    sdf = SDFGrid(corridor, 0.02, dtype=torch.float64)
+    gated = KeepRightCost(LaneParams(), CostContext(sdf, 0.5, 0.8, world=corridor))
+    m = _coming()
+    for y, yaw in ((0.5, 0.0), (0.0, 0.0), (-0.5, 0.0), (-0.5, -math.pi / 2), (0.6, 0.3)):
+        c = _lane_cost(gated, 2.0, y, yaw, (10.0, 0.0), m)
+        assert c == pytest.approx(_lane_cost(plain, 2.0, y, yaw, (10.0, 0.0), m)) and c > 0.0
+    # A side corridor's 3 m mouth on the left (a T junction) does not end the corridor.
+    tee = [
+        [[-2.0, -1.45], [20.0, -1.45], [20.0, -1.25], [-2.0, -1.25]],
+        [[-2.0, 1.25], [6.0, 1.25], [6.0, 1.45], [-2.0, 1.45]],
+        [[9.0, 1.25], [20.0, 1.25], [20.0, 1.45], [9.0, 1.45]],
+    ]
+    person = torch.stack((torch.linspace(13.0, 12.0, 5), torch.full((5,), 0.5)), -1)[None]
+    person = person.to(torch.float64)
+    assert (
+        _lane_cost(KeepRightCost(LaneParams(), _room_ctx(tee)), 7.5, -0.5, 0.0, (16.0, 0.0), person)
+        > 0
+    )
+    # An 8 m x 6 m room with a wall behind the robot (the entrance's) and the goal across the
+    # room: facing along that wall puts it on the robot's right, which the lane used to reward
+    # (the robot turned towards it, issue 12). No corridor there: no lane.
+    room = [
+        [[-0.2, -3.2], [8.2, -3.2], [8.2, -3.0], [-0.2, -3.0]],
+        [[-0.2, 3.0], [8.2, 3.0], [8.2, 3.2], [-0.2, 3.2]],
+        [[8.0, -3.0], [8.2, -3.0], [8.2, 3.0], [8.0, 3.0]],
+        [[-0.2, -3.0], [0.0, -3.0], [0.0, 3.0], [-0.2, 3.0]],
+    ]
+    lane = KeepRightCost(LaneParams(), _room_ctx(room))
+    person = torch.stack((torch.linspace(6.0, 5.0, 5), torch.full((5,), -1.0)), -1)[None]
+    person = person.to(torch.float64)
+    for yaw in (-math.pi / 2, 0.0):
+        assert _lane_cost(lane, 1.0, -0.5, yaw, (7.0, -0.5), person) == 0.0
+    # Along the room's south wall the wall runs along the way, but the room is 6 m wide: no
+    # corridor either. Between that wall and a table 2.4 m from it, there is one.
+    assert _lane_cost(lane, 3.0, -2.3, 0.0, (7.0, -2.3), person) == 0.0
+    table = [*room, [[1.0, -0.6], [6.0, -0.6], [6.0, 0.4], [1.0, 0.4]]]
+    at_table = KeepRightCost(LaneParams(), _room_ctx(table))
+    assert _lane_cost(at_table, 3.0, -1.5, 0.0, (7.0, -1.5), person) > 0.0
+    # along = 90°: no corridor test, the lane counts everywhere as before.
+    anywhere = KeepRightCost(LaneParams(along=90.0), _room_ctx(room))
+    assert _lane_cost(anywhere, 1.0, -0.5, -math.pi / 2, (7.0, -0.5), person) > 0.0
+    with pytest.raises(ValueError):
+        LaneParams(along=120.0)
+    with pytest.raises(ValueError):
+        LaneParams(width=0.0)
+
+
+def test_leaving_a_person_it_is_already_too_close_to_is_no_violation():
+    # A person standing 0.82 m ahead of the robot (the collision distance is 0.8 m): holding
+    # violates nothing (passive safety), and every moving step violates the constraint at once,
+    # whichever way it goes, unless the robot moves away from them (`risk.passive_retreat`):
+    # otherwise a robot next to a person who waits for it can never leave (the room's door).
+    steps = 10
+    mean = torch.tensor([[[0.82, 0.0]] * steps], dtype=torch.float64)
+    cov = 0.0025 * torch.eye(2, dtype=torch.float64).expand(1, steps, 2, 2).clone()
+    away = np.array([[[-0.05 * k, 0.0, math.pi] for k in range(steps + 1)]])
+    towards = np.array([[[0.02 * k, 0.0, 0.0] for k in range(steps + 1)]])
+    aside = np.array([[[0.0, -0.05 * k, -math.pi / 2] for k in range(steps + 1)]])
+    go = np.tile([0.5, 0.0], (1, steps, 1))
+    for retreat in (True, False):
+        cfg = MPPIConfig(num_samples=64, horizon=steps)
+        cfg.risk.passive_retreat = retreat
+        chance = HAMPPI(cfg, seed=0).chance
+        assert chance is not None
+
+        def violated(states, controls, chance=chance):
+            res = chance.evaluate(_batch(states, controls, mean=mean, cov=cov))
+            return bool(res.risk.violation.any())
+
+        assert not violated(*_still(0.0, 0.0, 0.0, steps=steps))
+        assert violated(towards, np.tile([0.2, 0.0], (1, steps, 1)))
+        assert violated(away, go) is not retreat
+        assert violated(aside, go) is not retreat  # sideways is not towards them either
+    # A person 2 m away is not one the robot is too close to: driving at them violates.
+    far = torch.tensor([[[2.0 - 0.12 * k, 0.0] for k in range(1, steps + 1)]], dtype=torch.float64)
+    cfg = MPPIConfig(num_samples=64, horizon=steps)
+    chance = HAMPPI(cfg, seed=0).chance
+    assert chance is not None
+    fast = np.array([[[0.1 * k, 0.0, 0.0] for k in range(steps + 1)]])
+    res = chance.evaluate(_batch(fast, np.tile([1.0, 0.0], (1, steps, 1)), mean=far, cov=cov))
+    assert bool(res.risk.violation.any())

@@ -158,13 +158,16 @@ def test_a_robot_that_holds_stands_still_under_actuation_noise():
 def test_waits_in_front_of_a_doorway_and_not_beside_it():
     """`doorway`: four people come through the doorway. With the waiting pose
     (planning/passages.py) the robot waits in front of the opening and turns by less than π/2
-    while it waits; beside the opening, where the cost terms alone took it (seed 1: 1.79 rad),
-    it had to turn about 80° into it."""
+    while it waits; beside the opening, where the cost terms alone took it with the lane of the
+    time (counted everywhere, `along=90`; seed 1: 1.79 rad, now 2.01), it had to turn about 80°
+    into it. (The lane counted only in corridors turns by 1.37 rad there without the pose.)"""
     from xrdt.experiments.bench import Job, run_job
 
+    def planner(on: bool) -> dict:
+        return {"passages": {"enabled": on}, "cost_params": {"lane": {"along": 45 if on else 90}}}
+
     rows = {
-        on: run_job(Job("ha-mppi", "doorway", 4, 1, planner={"passages": {"enabled": on}}))
-        for on in (True, False)
+        on: run_job(Job("ha-mppi", "doorway", 4, 1, planner=planner(on))) for on in (True, False)
     }
     for row in rows.values():
         assert row["success"] == 1.0 and row["collision_with"] == "", row
@@ -192,7 +195,7 @@ def test_keeps_its_lane_while_someone_crosses_at_a_t_junction():
     """`t_junction`, HA-MPPI with XR, seed 3: the person from the side corridor crosses ahead
     and turns the corner towards the robot's half. Counted as coming (`LaneParams.cross`), the
     robot keeps its lane and lets them pass; not counted (the lane term's old rule), it cut
-    behind them into the junction's mouth, stopped mid-corridor and was walked into."""
+    behind them into the junction's mouth and stopped mid-corridor."""
     from xrdt.experiments.bench import Job, run_job
 
     def row(cross: float) -> dict:
@@ -202,7 +205,26 @@ def test_keeps_its_lane_while_someone_crosses_at_a_t_junction():
     kept, cut = row(2.5), row(1e-3)
     assert kept["success"] == 1.0 and kept["collision_with"] == "", kept
     assert kept["waiting_turn_rad"] < np.pi / 2 and kept["path_ratio"] <= 1.1, kept
-    assert cut["collision_with"] == "person:1", cut
+    # Cut behind them, it turns into the junction's mouth: 2.82 rad. (Before the robot could
+    # leave a person it stands too close to, `risk.passive_retreat`, it then stood there and
+    # the person walked into it.)
+    assert cut["waiting_turn_rad"] > np.pi / 2, cut
+
+
+def test_leaves_the_room_door_by_the_short_way():
+    """`room`, HA-MPPI, seed 3: the robot starts in the entrance, one person waits in the door
+    for it and another at the door post. Standing 0.83 m from the first, every moving step
+    violated the chance constraint and only holding did not, so robot and person waited for
+    each other for 9.7 s; then the lane term, keeping the entrance's wall on the robot's right,
+    sent it round the table's far side (1.20x the shortest path). Leaving a person it is
+    already too close to is admissible (`risk.passive_retreat`), and the lane is a corridor's
+    (`LaneParams.along`): it takes the short way, in 11.7 s instead of 18.6 s."""
+    from xrdt.experiments.bench import Job, run_job
+
+    row = run_job(Job("ha-mppi", "room", 3, 3))
+    assert row["success"] == 1.0 and row["collision_with"] == "", row
+    assert row["path_ratio"] <= 1.1 and row["waiting_turn_rad"] < np.pi / 2, row
+    assert row["robot_duration_s"] < 14.0, row
 
 
 def test_takes_the_near_side_of_the_table_in_the_room():

@@ -82,6 +82,12 @@ class RiskConfig(BaseModel):
         "can wait for. It assumes people avoid a robot at rest (both crowd models do); "
         "against people who never yield set it false (ours; see ChanceConstraintCost, README)",
     )
+    passive_retreat: bool = Field(
+        True,
+        description="with passive_safety, a moving step does not violate the chance constraint "
+        "for a person the robot is already too close to where it stands, while it moves away "
+        "from them (ours; HA-MPPI's hard mode only, see ChanceConstraintCost._leaving)",
+    )
     rest_speed: float = Field(
         0.05, ge=0, description="speed, m/s, at or below which the robot counts as at rest"
     )

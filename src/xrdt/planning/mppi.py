@@ -185,6 +185,7 @@ class MPPIPlanner:
                 if cfg.risk.constraint_horizon is None
                 else max(1, round(cfg.risk.constraint_horizon / cfg.dt)),
                 rest_speed=cfg.risk.rest_speed if cfg.risk.passive_safety else None,
+                retreat=cfg.risk.passive_retreat,
             )
             self.terms.append(self.chance)
             ev.prepare(cfg.risk.sigma, self.device, self.dtype)

@@ -39,6 +39,7 @@ class ChanceConstraintCost(CostTerm):
         hard_weight: float = 1000.0,
         steps: int | None = None,
         rest_speed: float | None = None,
+        retreat: bool = False,
     ) -> None:
         if mode not in ("hard", "soft+hard"):
             raise ValueError(f"mode must be 'hard' or 'soft+hard', got {mode!r}")
@@ -51,6 +52,21 @@ class ChanceConstraintCost(CostTerm):
         self.penalty, self.soft_weight, self.hard_weight = penalty, soft_weight, hard_weight
         self.steps = steps  # enforce over the first `steps` steps only (None: all)
         self.rest_speed = rest_speed
+        self.retreat = retreat and mode == "hard"
+
+    @staticmethod
+    def _leaving(batch: RolloutBatch, M: int, violation: torch.Tensor) -> torch.Tensor:
+        """(K, M, H) steps at which the robot moves away from a person it is already too close
+        to: every sample violates the constraint for them at the first step (violation (K, M,
+        H), before passive safety), so no control avoids it — a violation the robot inherits
+        from where it stands, which holding keeps."""
+        now = violation[:, 0].all(0)  # (H,)
+        heading = batch.states[:, 1 : M + 1, 2]
+        v = batch.controls[:, :M, 0]
+        vel = torch.stack((v * torch.cos(heading), v * torch.sin(heading)), -1)  # (K, M, 2)
+        offset = batch.ped_mean[:, :M].permute(1, 0, 2)[None] - batch.positions[:, :M, None]
+        away = (offset * vel[:, :, None]).sum(-1) <= 0  # (K, M, H)
+        return away & now
 
     def violations(self, result: RiskResult) -> torch.Tensor:
         """(K, T) count of violated constraints per step under this term's mode."""
@@ -77,11 +93,14 @@ class ChanceConstraintCost(CostTerm):
             distance=batch.ped_distance[:, :M],
         )
         if self.rest_speed is not None:
-            counts = batch.controls[:, :M, 0].abs() > self.rest_speed  # (K, M): moving
+            moving = batch.controls[:, :M, 0].abs() > self.rest_speed  # (K, M)
+            counts = moving[..., None]  # (K, M, 1)
+            if self.retreat and bool(res.violation[:, 0].all(0).any()):
+                counts = counts & ~self._leaving(batch, M, res.violation)  # (K, M, H)
             res = RiskResult(
                 res.probability,
-                res.violation & counts[..., None],
-                None if res.joint is None else res.joint * counts.to(res.joint.dtype),
+                res.violation & counts,
+                None if res.joint is None else res.joint * moving.to(res.joint.dtype),
             )
         if self.mode == "hard":
             stage = self.penalty * res.violation.sum(-1).to(batch.states.dtype)

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 import torch
 from pydantic import Field
 
+from xrdt.geometry import geodesic_field
 from xrdt.planning.costs.base import CostContext, CostTerm, RolloutBatch, TermParams
 
 
@@ -33,6 +36,30 @@ class LaneParams(TermParams):
         "heading within this distance of it also counts as coming, m: a person crossing 2 m "
         "ahead comes barely closer, and with the lane off the robot cut behind them into a T "
         "junction's mouth (issue 12)",
+    )
+    along: float = Field(
+        45.0,
+        ge=0,
+        le=90,
+        description="the lane counts only while the robot is in a corridor "
+        "(KeepRightCost.in_corridor): two walls facing each other across its way (the "
+        "shortest free path to the goal), at most this many degrees off it. A lane is a "
+        "corridor's; in a room the wall behind the robot, or one along its way with open "
+        "space on the other side, is none to keep to, and keeping it on the right turned the "
+        "robot towards it (issue 12: `room` broke the path bound in 2 of 10 seeds, 1.20x). "
+        "90: no corridor test, the lane counts everywhere",
+    )
+    width: float = Field(
+        5.5,
+        gt=0,
+        description="... and those walls at most this far apart, m: the shipped corridors "
+        "(2.0-4.0 m) and the doorway's 5 m hall, not the 6 m room",
+    )
+    span: float = Field(
+        2.0,
+        ge=0,
+        description="... at the robot's position or this far behind it along its way, m: a "
+        "side corridor's mouth (3 m at the T junction) does not end the corridor",
     )
     fade: float = Field(
         3.0,
@@ -69,6 +96,8 @@ class KeepRightCost(CostTerm):
             raise ValueError("the lane term needs a static world (an SDF)")
         self.p, self.sdf = params, ctx.sdf
         self.offset = ctx.robot_radius + params.gap
+        self.world, self.clearance = ctx.world, ctx.robot_radius
+        self._sin_along = math.sin(math.radians(params.along))
 
     @classmethod
     def build(cls, params: LaneParams, ctx: CostContext) -> KeepRightCost | None:
@@ -100,8 +129,50 @@ class KeepRightCost(CostTerm):
         coming = (d_min < self.p.near) & ((d_min < d[:, 0] - 0.5) | passing)
         if not bool(coming.any()):
             return None
+        gated = self.world is not None and self.world.polygons and self.p.along < 90.0
+        if gated and not self.in_corridor(batch):
+            return None
         yaw = batch.states[:, 1:, 2]
         right = torch.stack((torch.sin(yaw), -torch.cos(yaw)), dim=-1)  # (K, T, 2)
         free = self.sdf(batch.positions + self.offset * right)
         fade = (batch.goal_distance / self.p.fade).clamp(max=1.0)
         return self.p.weight * fade * free.clamp(0.0, self.p.reach)
+
+    def in_corridor(self, batch: RolloutBatch) -> bool:
+        """Whether the robot is in a corridor: at its position, or `span` m behind it along its
+        way w, a wall on each side across w, both running along w (|n · w| ≤
+        sin `along`, n a wall's normal), at most `width` m apart. w is the shortest free path's
+        direction; within `fade` of the goal, where that points at the goal rather than along
+        the corridor, it is the nearest wall's direction."""
+        assert self.world is not None
+        here = batch.states[0, 0, :2]
+        goal = batch.goal[:2]
+        if float(torch.linalg.vector_norm(goal - here)) < self.p.fade:
+            n = self.sdf.normal(here[None])[0]
+            way = torch.stack((-n[1], n[0]))
+        else:
+            way = geodesic_field(
+                self.world,
+                goal.detach().cpu().numpy(),
+                self.clearance,
+                device=here.device,
+                dtype=here.dtype,
+            ).direction(here[None])[0]
+        across = torch.stack((way[1], -way[0]))  # the way's right
+        base = torch.stack((here, here - self.p.span * way))  # (2, 2)
+        start = base.repeat(2, 1)  # (4, 2): both points, right then left
+        ray = torch.cat((across.expand(2, 2), -across.expand(2, 2)))
+        # March across to the wall on each side (sphere tracing on the signed distance: each
+        # step is free by construction; ≤ 5 steps between parallel walls ≤ 4.5 m apart).
+        t = torch.zeros(4, dtype=here.dtype, device=here.device)
+        for _ in range(12):
+            step = self.sdf(start + t[:, None] * ray).clamp_min(0.0)
+            t = t + step
+            if bool(((step < 1e-3) | (t > self.p.width)).all()):
+                break
+        hit = start + t[:, None] * ray
+        n = self.sdf.normal(hit)
+        wall = (self.sdf(hit) < 0.05) & ((n @ way).abs() <= self._sin_along)  # (4,)
+        free = self.sdf(base) > 0
+        ok = free & wall[:2] & wall[2:] & (t[:2] + t[2:] <= self.p.width)
+        return bool(ok.any())
