@@ -24,6 +24,10 @@ class ChanceConstraintCost(CostTerm):
     waiting; with it, holding at the side is always admissible. Exempting only the first
     1.5 s (so that a long hold still violates and the fallback ranks samples by near-term
     violations) made the robot back off again in the corridors (ours; see README).
+
+    `retreat` (hard mode only) extends that to moving away from a person the robot already
+    stands too close to (`_leaving`): holding keeps that violation, so without it a robot next
+    to a person who waits for it can only hold, and both wait (the room's door, issue 12).
     """
 
     name = "chance"
@@ -55,18 +59,17 @@ class ChanceConstraintCost(CostTerm):
         self.retreat = retreat and mode == "hard"
 
     @staticmethod
-    def _leaving(batch: RolloutBatch, M: int, violation: torch.Tensor) -> torch.Tensor:
+    def _leaving(batch: RolloutBatch, M: int, close: torch.Tensor) -> torch.Tensor:
         """(K, M, H) steps at which the robot moves away from a person it is already too close
-        to: every sample violates the constraint for them at the first step (violation (K, M,
-        H), before passive safety), so no control avoids it — a violation the robot inherits
-        from where it stands, which holding keeps."""
-        now = violation[:, 0].all(0)  # (H,)
+        to (`close` (H,): every sample violates the constraint for them at the first step, so
+        no control avoids it — a violation the robot inherits from where it stands, which
+        holding keeps): its velocity has no component towards their predicted mean."""
         heading = batch.states[:, 1 : M + 1, 2]
         v = batch.controls[:, :M, 0]
         vel = torch.stack((v * torch.cos(heading), v * torch.sin(heading)), -1)  # (K, M, 2)
         offset = batch.ped_mean[:, :M].permute(1, 0, 2)[None] - batch.positions[:, :M, None]
         away = (offset * vel[:, :, None]).sum(-1) <= 0  # (K, M, H)
-        return away & now
+        return away & close
 
     def violations(self, result: RiskResult) -> torch.Tensor:
         """(K, T) count of violated constraints per step under this term's mode."""
@@ -95,8 +98,9 @@ class ChanceConstraintCost(CostTerm):
         if self.rest_speed is not None:
             moving = batch.controls[:, :M, 0].abs() > self.rest_speed  # (K, M)
             counts = moving[..., None]  # (K, M, 1)
-            if self.retreat and bool(res.violation[:, 0].all(0).any()):
-                counts = counts & ~self._leaving(batch, M, res.violation)  # (K, M, H)
+            close = res.violation[:, 0].all(0) if self.retreat else None  # (H,)
+            if close is not None and bool(close.any()):
+                counts = counts & ~self._leaving(batch, M, close)  # (K, M, H)
             res = RiskResult(
                 res.probability,
                 res.violation & counts,

@@ -163,7 +163,7 @@ class KeepRightCost(CostTerm):
         start = base.repeat(2, 1)  # (4, 2): both points, right then left
         ray = torch.cat((across.expand(2, 2), -across.expand(2, 2)))
         # March across to the wall on each side (sphere tracing on the signed distance: each
-        # step is free by construction; ≤ 5 steps between parallel walls ≤ 4.5 m apart).
+        # step is free by construction; a few steps between parallel walls).
         t = torch.zeros(4, dtype=here.dtype, device=here.device)
         for _ in range(12):
             step = self.sdf(start + t[:, None] * ray).clamp_min(0.0)
