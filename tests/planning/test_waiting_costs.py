@@ -217,6 +217,10 @@ def test_the_lane_is_a_corridors_and_not_a_rooms():
         LaneParams(along=120.0)
     with pytest.raises(ValueError):
         LaneParams(width=0.0)
+    with pytest.raises(ValueError, match="span"):
+        LaneParams(span=-1.0)
+    with pytest.raises(ValueError, match="passive_retreat"):
+        MPPIConfig().risk.model_validate({"passive_retreat": "sometimes"})
 
 
 def test_leaving_a_person_it_is_already_too_close_to_is_no_violation():
