@@ -13,6 +13,11 @@ planner:
   max_arc_turn: 3.141592653589793
   turn_samples: 8
   hold_samples: 6
+  steer_offsets:
+  - 0.05
+  - 0.1
+  - 0.2
+  - 0.4
   guide_samples: 2
   guide_delays:
   - 1.0

@@ -3,7 +3,7 @@
 recorded before the restructuring of issue 11; re-recorded for issue 12's deliberate changes
 (the reverse-capable Husky, stop-and-hold samples, walls as a hard constraint, the geodesic goal
 distance), again for the waiting costs (reversing and spinning, the lane, passive safety), and
-for the turn-then-go samples.
+for the turn-then-go samples; and for the steering samples (`MPPIConfig.steer_offsets`).
 
     python tests/planning/parity.py   # rewrite the record (only when behaviour should change)
 """

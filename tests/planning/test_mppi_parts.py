@@ -51,3 +51,46 @@ def test_savgol_preserves_quadratics():
     hist = np.stack([0.01 * (t[:4] - 4) ** 2, 0.5 - 0.02 * (t[:4] - 4)], -1)
     out = SavitzkyGolay(9, 2)(torch.tensor(seq), torch.tensor(hist)).numpy()
     np.testing.assert_allclose(out[:36], seq[:36], atol=1e-12)  # away from the repeated tail
+
+
+def _sampled_controls(cfg):
+    """The controls of every sample of one planner step from a decelerating left arc."""
+    import xrdt.planning.mppi as mppi
+    from xrdt.planning import MPPIConfig, VanillaMPPI
+
+    planner = VanillaMPPI(MPPIConfig(num_samples=64, sg_window=0, **cfg), seed=0)
+    N = planner.config.horizon
+    v = torch.linspace(1.0, 0.0, N, dtype=planner.dtype).clamp_min(0.0)
+    planner.U = torch.stack((v, torch.full_like(v, 0.2)), dim=-1)
+    planner.last_control = planner.U[0].clone()
+    seen = []
+    real = mppi.total_cost
+
+    def spy(terms, batch):
+        seen.append(batch.controls.clone())
+        return real(terms, batch)
+
+    mppi.total_cost = spy
+    try:
+        planner.step(torch.zeros(3), torch.tensor([10.0, 0.0]))
+    finally:
+        mppi.total_cost = real
+    return planner.U.new_tensor(planner.robot.limits.v_max), v, seen[0]
+
+
+def test_steering_samples_keep_the_nominal_speeds_on_a_bent_path():
+    v_max, v, applied = _sampled_controls({"steer_offsets": (0.05, 0.4)})
+    for c in (0.05, -0.05, 0.4, -0.4):
+        want = torch.stack((v, 0.2 + c * v / v_max), dim=-1)
+        assert any(torch.allclose(row, want, atol=1e-6) for row in applied), c
+    _, _, applied = _sampled_controls({"steer_offsets": ()})
+    want = torch.stack((v, 0.2 + 0.05 * v / v_max), dim=-1)
+    assert not any(torch.allclose(row, want, atol=1e-6) for row in applied)
+
+
+def test_a_steering_offset_must_be_a_positive_yaw_rate():
+    from xrdt.planning import MPPIConfig
+
+    for bad in ((0.1, -0.2), (0.0,)):
+        with pytest.raises(ValueError, match="steer_offsets"):
+            MPPIConfig(steer_offsets=bad)

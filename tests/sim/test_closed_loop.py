@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch
 
 from xrdt.geometry import World
 from xrdt.planning import HAMPPI, MPPIConfig, VanillaMPPI
@@ -160,11 +161,16 @@ def test_waits_in_front_of_a_doorway_and_not_beside_it():
     (planning/passages.py) the robot waits in front of the opening and turns by less than π/2
     while it waits; beside the opening, where the cost terms alone took it with the lane of the
     time (counted everywhere, `along=90`; seed 1: 1.79 rad, now 2.01), it had to turn about 80°
-    into it. (The lane counted only in corridors turns by 1.37 rad there without the pose.)"""
+    into it. (The lane counted only in corridors turns by 1.37 rad there without the pose, and
+    with the steering samples, `MPPIConfig.steer_offsets`, by 1.04 rad: the counterfactual is
+    the planner of that time.)"""
     from xrdt.experiments.bench import Job, run_job
 
     def planner(on: bool) -> dict:
-        return {"passages": {"enabled": on}, "cost_params": {"lane": {"along": 45 if on else 90}}}
+        if on:
+            return {}
+        lane = {"lane": {"along": 90}}
+        return {"passages": {"enabled": False}, "cost_params": lane, "steer_offsets": ()}
 
     rows = {
         on: run_job(Job("ha-mppi", "doorway", 4, 1, planner=planner(on))) for on in (True, False)
@@ -198,11 +204,15 @@ def test_keeps_its_lane_while_someone_crosses_at_a_t_junction():
     behind them into the junction's mouth and stopped mid-corridor."""
     from xrdt.experiments.bench import Job, run_job
 
-    def row(cross: float) -> dict:
-        planner = {"cost_params": {"lane": {"cross": cross}}}
+    def row(cross: float, steer: tuple | None = None) -> dict:
+        planner: dict = {"cost_params": {"lane": {"cross": cross}}}
+        if steer is not None:
+            planner["steer_offsets"] = steer
         return run_job(Job("ha-mppi-xr", "t_junction", 2, 3, planner=planner))
 
-    kept, cut = row(2.5), row(1e-3)
+    # The old rule is measured in the planner of its time: with the steering samples
+    # (`steer_offsets`) it turns by 0.75 rad.
+    kept, cut = row(2.5), row(1e-3, steer=())
     assert kept["success"] == 1.0 and kept["collision_with"] == "", kept
     assert kept["waiting_turn_rad"] < np.pi / 2 and kept["path_ratio"] <= 1.1, kept
     # Cut behind them, it turns into the junction's mouth: 2.82 rad. (Before the robot could
@@ -244,3 +254,53 @@ def test_takes_the_near_side_of_the_table_in_the_room():
         assert res.outcome == "goal"
         ratio[guides] = np.linalg.norm(np.diff(res.robot[:, :2], axis=0), axis=1).sum() / shortest
     assert ratio[2] < 1.05 and ratio[0] > 1.15, ratio
+
+
+def _narrow_corridor_pass(planner: dict, seed: int = 27, until: float = 10.0):
+    """`corridor_narrow` (2.0 m) with the benchmark's people, predictor and noise until `until`
+    s, by which person 0 has passed the robot that stopped for them: (robot clearance to the
+    wall where it held, the least robot-person centre distance)."""
+    from xrdt.experiments.bench import BENCH_METHODS, Job
+    from xrdt.experiments.predictors import LIVE_PREDICTORS, LiveSetup
+    from xrdt.sim.crowds import CROWDS
+    from xrdt.sim.scenario import load_scenario
+
+    job = Job("ha-mppi", "corridor_narrow", 2, seed, planner=planner)
+    trial = load_scenario(job.scenario).sample(seed, job.peds)
+    crowd = CROWDS.get(job.human_model)(trial.walkers, trial.world)
+    predictor, _ = LIVE_PREDICTORS.get(job.predictor).build(
+        LiveSetup(job.scenario, trial, seed, None)
+    )
+    planner_ = BENCH_METHODS.get(job.method).planner(trial.world, seed, 1024, planner, "husky")
+    ep = job.episode
+    res = run_episode(
+        planner_,
+        trial.start,
+        trial.goal,
+        crowd,
+        world=trial.world,
+        predictor=predictor,
+        max_time=until,
+        sim_dt=ep.sim_dt,
+        actuation_noise=ep.actuation_noise,
+        observation_noise=ep.observation_noise,
+        seed=seed,
+    )
+    assert res.outcome == "timeout", res.outcome  # still under way, nothing hit
+    d = np.linalg.norm(res.people[:, 0] - res.robot[:, :2], axis=1)
+    at = int(np.argmin(d))
+    wall = float(trial.world.sdf(torch.as_tensor(res.robot[at : at + 1, :2]))[0]) - 0.5
+    return wall, float(d[at])
+
+
+def test_stands_at_the_wall_to_let_someone_pass_in_a_narrow_corridor():
+    """`corridor_narrow`, seed 27: the robot stops for the person coming down its side of the
+    2 m corridor. Before the steering samples (`MPPIConfig.steer_offsets`) every sample that
+    changed the speeds broke the chance constraint, the nominal's arc could not straighten,
+    and the robot stood 0.24 m from the wall instead of the lane's 0.1 m; the person squeezed
+    past at 0.801 m, 1 mm outside the collision distance (0.8 m; one CPU had it 0.15 mm
+    inside)."""
+    wall, passed = _narrow_corridor_pass({})
+    assert wall < 0.15 and passed > 0.83, (wall, passed)
+    wall, passed = _narrow_corridor_pass({"steer_offsets": ()})
+    assert wall > 0.2 and passed < 0.81, (wall, passed)

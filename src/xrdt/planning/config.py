@@ -142,6 +142,17 @@ class MPPIConfig(BaseModel):
         "present): waiting for people is then a sampled choice rather than the average of noisy "
         "motions (ours)",
     )
+    steer_offsets: tuple[float, ...] = Field(
+        (0.05, 0.1, 0.2, 0.4),
+        description="extra samples that keep the nominal sequence's speeds and shift its yaw "
+        "rate by ±c·v/v_max for each c here, rad/s (a constant change of the path's curvature, "
+        "none once the robot stands): when the chance constraint pins the speed profile, every "
+        "noisy sample, which also changes the speeds, is unsafe, and a robot stopping for a "
+        "person in a 2 m corridor could not straighten up: it stood 0.24 m from the wall instead "
+        "of the lane's 0.1 m, and the person squeezed past it at the collision distance (ours). "
+        "None on the way to a waiting pose (planning/passages.py), where the pose fixes the "
+        "path's end and bent creeping paths turned the robot by up to 2.2 rad",
+    )
     guide_samples: int = Field(
         2,
         ge=0,
@@ -185,6 +196,13 @@ class MPPIConfig(BaseModel):
         from xrdt.planning.costs.registry import COST_TERMS
 
         return [COST_TERMS.check(n) for n in v]
+
+    @field_validator("steer_offsets")
+    @classmethod
+    def _steer_positive(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if any(not c > 0 for c in v):
+            raise ValueError(f"steer_offsets must be positive yaw rates, rad/s, got {v}")
+        return v
 
     @field_validator("noise_std")
     @classmethod

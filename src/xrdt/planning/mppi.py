@@ -6,7 +6,9 @@ roll out; sum the cost terms; weight w_k = exp(−(J_k − min J)/λ) / Σ; upda
 smooth with a Savitzky–Golay filter padded by the executed controls; apply u_0; shift, appending
 u_init. Sample 0 is always the nominal sequence and sample 1 a stop (zero-velocity) sequence;
 then come the structured families that i.i.d. noise rarely produces (`MPPIConfig`): constant
-arcs and back-offs, turn-then-go sequences, and the nominal followed by a hold.
+arcs and back-offs, turn-then-go sequences, the nominal followed by a hold, the nominal's speeds
+along a path bent by a constant curvature, and, while an obstacle hides the goal, guides along the
+shortest free path.
 """
 
 from __future__ import annotations
@@ -213,6 +215,14 @@ class MPPIPlanner:
             else None
         )
         room -= n_hold
+        # Yaw-rate offsets ±c per unit of speed: (S,) with the signs, as many as fit.
+        offsets = [x for c in cfg.steer_offsets for x in (c, -c)][: max(0, room)]
+        self._steer = (
+            torch.tensor(offsets, dtype=self.dtype, device=self.device) / self.robot.limits.v_max
+            if offsets
+            else None
+        )
+        room -= len(offsets)
         # Speeds v_max, v_max/2, ... × the delays: one guide per (speed, delay), fastest first.
         combos = [
             (self.robot.limits.v_max * 0.5**i, round(d / cfg.dt))
@@ -382,6 +392,14 @@ class MPPIPlanner:
             if self._hold_mask is not None:  # the nominal for k steps, then stop and hold
                 perturbed[row : row + self._hold_mask.shape[0]] = self.U[None] * self._hold_mask
                 row += self._hold_mask.shape[0]
+            # The nominal's speeds along a bent path; not on the way to a waiting pose, where the
+            # pose fixes the path's end and bent creeping added up to 2.2 rad of turning.
+            if self._steer is not None and not self._waiting:
+                n_steer = self._steer.shape[0]
+                bent = perturbed[row : row + n_steer]
+                bent[:] = self.U
+                bent[..., 1] += self._steer[:, None] * self.U[None, :, 0]
+                row += n_steer
             if self._guide_speeds is not None:
                 guides = self._guides(s, g)
                 if guides is not None:
