@@ -2,12 +2,16 @@
 per test run, for the ATLAS and experiment tests)."""
 
 import os
+from pathlib import Path
 
 import pytest
 import torch
 
 # Under pytest-xdist (`make test` runs two workers on the two cores) each worker gets one thread.
 torch.set_num_threads(1 if os.environ.get("PYTEST_XDIST_WORKER") else 2)
+# Σ_h measured once per run and shared by both workers and their pools (xrdt.diskcache), in the
+# project's ignored pytest cache rather than the user's.
+os.environ.setdefault("XRDT_CACHE_DIR", str(Path(__file__).parents[1] / ".pytest_cache" / "xrdt"))
 
 
 @pytest.fixture

@@ -118,3 +118,18 @@ def test_field_lookups_name_a_bad_point_shape():
     for lookup in (field, field.direction, SDFGrid(world)):
         with pytest.raises(ValueError, match=r"shape \(\.\.\., 2\)"):
             lookup(torch.zeros(4, 3))
+
+
+def test_grids_of_the_same_world_share_samples_and_not_storage():
+    """The exact samples are cached per geometry (`geometry._grid_values`): a second grid of the
+    same polygons is the same field, another world's is not, and neither grid's tensor is
+    the other's."""
+    a = SDFGrid(World.corridor(width=2.5), dtype=torch.float64)
+    b = SDFGrid(World.corridor(width=2.5), dtype=torch.float64)
+    c = SDFGrid(World.corridor(width=3.0), dtype=torch.float64)
+    assert torch.equal(a.values, b.values) and a.values.data_ptr() != b.values.data_ptr()
+    assert a.values.shape != c.values.shape or not torch.equal(a.values, c.values)
+    a.values.fill_(0.0)
+    assert torch.equal(b.values, SDFGrid(World.corridor(width=2.5), dtype=torch.float64).values)
+    pts = torch.tensor([[1.0, 0.3], [5.0, -0.9]], dtype=torch.float64)
+    assert torch.allclose(b(pts), World.corridor(width=2.5).sdf(pts), atol=b.max_error)

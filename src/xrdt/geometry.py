@@ -9,6 +9,8 @@ for the planner's hot path and interpolates bilinearly (error below the grid res
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -150,16 +152,9 @@ class SDFGrid:
             )
         self.origin = (xmin, ymin)
         self.extent = (xmin + (nx - 1) * resolution, ymin + (ny - 1) * resolution)
-        xs = torch.linspace(xmin, self.extent[0], nx, dtype=torch.float64)
-        ys = torch.linspace(ymin, self.extent[1], ny, dtype=torch.float64)
-        gy, gx = torch.meshgrid(ys, xs, indexing="ij")
-        grid_pts = torch.stack((gx, gy), dim=-1)
-        if world.polygons:
-            chunks = [world.sdf(grid_pts[i : i + 256]) for i in range(0, ny, 256)]
-            values = torch.cat(chunks, dim=0)
-        else:
-            values = torch.full((ny, nx), 1e6, dtype=torch.float64)
-        self.values = values.to(device=device, dtype=dtype)[None, None]  # (1, 1, ny, nx)
+        values = _grid_values(world, (xmin, ymin), self.extent, nx, ny)
+        # A copy: the cached float64 grid is shared by every planner in the same world.
+        self.values = values.to(device=device, dtype=dtype, copy=True)[None, None]  # (1,1,ny,nx)
         self._scale = torch.tensor(
             [2.0 / (self.extent[0] - xmin), 2.0 / (self.extent[1] - ymin)],
             device=device,
@@ -186,6 +181,40 @@ class SDFGrid:
             self._gradient = torch.stack((gx, gy))[None]  # (1, 2, ny, nx)
         g = _bilinear(self._gradient, self._offset, self._scale, points)
         return g / torch.linalg.vector_norm(g, dim=-1, keepdim=True).clamp_min(1e-6)
+
+
+# Exact SDF samples of recently used worlds, keyed on their polygons and the grid: sampling a
+# corridor at 2 cm takes 1-2 s, which every planner of an episode, trial or test paid again.
+_GRID_CACHE: OrderedDict[tuple, torch.Tensor] = OrderedDict()
+_GRID_CACHE_CELLS = 20_000_000  # float64 cells kept (160 MB at most)
+_GRID_LOCK = threading.Lock()
+
+
+def _grid_values(
+    world: World, lo: tuple[float, float], hi: tuple[float, float], nx: int, ny: int
+) -> torch.Tensor:
+    """(ny, nx) float64 exact signed distance at the grid's points, from the cache when the same
+    polygons were sampled on the same grid before."""
+    key = (tuple((p.shape, p.tobytes()) for p in world.polygons), lo, hi, nx, ny)
+    with _GRID_LOCK:
+        if key in _GRID_CACHE:
+            _GRID_CACHE.move_to_end(key)
+            return _GRID_CACHE[key]
+    if world.polygons:
+        xs = torch.linspace(lo[0], hi[0], nx, dtype=torch.float64)
+        ys = torch.linspace(lo[1], hi[1], ny, dtype=torch.float64)
+        gy, gx = torch.meshgrid(ys, xs, indexing="ij")
+        grid_pts = torch.stack((gx, gy), dim=-1)
+        chunks = [world.sdf(grid_pts[i : i + 256]) for i in range(0, ny, 256)]
+        values = torch.cat(chunks, dim=0)
+    else:
+        values = torch.full((ny, nx), 1e6, dtype=torch.float64)
+    if values.numel() <= _GRID_CACHE_CELLS:
+        with _GRID_LOCK:
+            _GRID_CACHE[key] = values
+            while sum(v.numel() for v in _GRID_CACHE.values()) > _GRID_CACHE_CELLS:
+                _GRID_CACHE.popitem(last=False)
+    return values
 
 
 def _bilinear(

@@ -9,6 +9,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from xrdt.diskcache import cached_array
 from xrdt.prediction.kalman import KalmanPredictor
 from xrdt.prediction.residuals import measure_residual_covariance
 from xrdt.sim.pedestrians import SocialForceCrowd
@@ -27,6 +28,11 @@ def simulated_walks(scenario: str, trials: int, seed: int, dt: float = 0.1) -> l
         frames = []
         for _ in range(round(spec.max_time / dt)):
             frames.append(crowd.pos.copy())
+            # Everyone arrived and at rest: at rest nobody's forces change, so no later frame
+            # moves by the 1e-3 m the cut below counts (the walks came out identical to those
+            # of the whole max_time in every shipped scenario; 2-4x faster in the doorways).
+            if crowd.done.all() and np.abs(crowd.vel).max() < 1e-5:
+                break
             for _ in range(sub):
                 crowd.step(dt / sub)
         arr = np.stack(frames, axis=1)  # (H, T, 2)
@@ -46,7 +52,25 @@ def kalman_residual_covariance(
     seed: int = 10_000,
 ) -> np.ndarray:
     """(horizon, 2, 2) walking-frame Σ_h(t) of the CV Kalman filter on simulated walks of
-    `scenario` (seeds disjoint from the benchmark's trials)."""
-    walks = simulated_walks(scenario, trials, seed, dt)
-    cov, _ = measure_residual_covariance(walks, KalmanPredictor, horizon, dt)
+    `scenario` (seeds disjoint from the benchmark's trials). Kept on disk between processes
+    (`xrdt.diskcache`), keyed on the scenario's content, the arguments and the source."""
+
+    def measure() -> np.ndarray:
+        walks = simulated_walks(scenario, trials, seed, dt)
+        cov, _ = measure_residual_covariance(walks, KalmanPredictor, horizon, dt)
+        return cov
+
+    args = {
+        "scenario": load_scenario(scenario).model_dump(mode="json"),
+        "horizon": horizon,
+        "dt": dt,
+        "trials": trials,
+        "seed": seed,
+    }
+    cov = cached_array(
+        "kalman-sigma-h",
+        args,
+        measure,
+        valid=lambda a: a.shape == (horizon, 2, 2) and bool(np.isfinite(a).all()),
+    )
     return cov
