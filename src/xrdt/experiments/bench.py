@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -292,7 +293,11 @@ def summarise(rows: list[dict[str, Any]], reference: str | None = None) -> dict[
                     spread = max(a.std() if len(a) else 0.0, b.std() if len(b) else 0.0)
                     # Welch's test is meaningless (and numerically unstable) for constant samples.
                     if len(a) > 1 and len(b) > 1 and spread > 1e-6 * scale:
-                        p = float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+                        with warnings.catch_warnings():
+                            # One constant group (the other varies) is a well-defined Welch
+                            # test; scipy still warns about that group's moment.
+                            warnings.filterwarnings("ignore", "Precision loss", RuntimeWarning)
+                            p = float(stats.ttest_ind(a, b, equal_var=False).pvalue)
                 entry[key] = {
                     "mean": m,
                     "std": s,

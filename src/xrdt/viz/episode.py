@@ -7,8 +7,9 @@ from typing import Any
 
 import matplotlib
 import numpy as np
-from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.patches import Circle, Ellipse, Polygon
+from PIL import Image
 
 from xrdt.geometry import World
 from xrdt.sim.episode import EpisodeResult
@@ -166,7 +167,29 @@ def animation(
         label.set_text(f"t = {t[k]:.1f} s")
         return [trail, body, *heads, label]
 
-    frames = list(range(0, len(t), stride))
-    anim = FuncAnimation(fig, draw, frames=frames, blit=False)
-    anim.save(path, writer=PillowWriter(fps=max(1, round(10 / stride))), dpi=70)
+    # Blitting (matplotlib's documented recipe): the walls, axes and tick labels are rendered
+    # once and only the moving artists per frame. `FuncAnimation.save` redraws the whole figure
+    # for every frame, which took ~0.1 s a frame, mostly its text.
+    moving = draw(0)
+    for a in moving:
+        a.set_animated(True)
+    fig.set_dpi(70)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+    size = canvas.get_width_height()
+    frames = []
+    for k in range(0, len(t), stride):
+        canvas.restore_region(background)
+        for a in draw(k):
+            ax.draw_artist(a)
+        rgba = bytes(canvas.buffer_rgba())
+        frames.append(Image.frombuffer("RGBA", size, rgba, "raw", "RGBA", 0, 1))
+    frames[0].save(
+        path,
+        save_all=True,
+        append_images=frames[1:],
+        duration=int(1000 / max(1, round(10 / stride))),
+        loop=0,
+    )
     return path
