@@ -1,21 +1,25 @@
 import json
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
 
 from xrdt.cli import app
 
+SHORT = str(Path(__file__).parents[1] / "fixtures" / "scenarios" / "short_corridor.yaml")
+
 runner = CliRunner()
 
 
 @pytest.mark.slow
 def test_two_trial_bench_end_to_end(tmp_path):
+    # A short corridor (4 m, one person; a scenario file, as users write them) keeps it short.
     r = runner.invoke(
         app,
         [
             "bench",
             "--scenario",
-            "corridor",
+            SHORT,
             "--peds",
             "1",
             "--trials",
@@ -27,12 +31,13 @@ def test_two_trial_bench_end_to_end(tmp_path):
             "--methods",
             "sh-mpc",
             "--out",
-            str(tmp_path),
+            str(tmp_path / "out"),
             "--workers",
             "2",
         ],
     )
     assert r.exit_code == 0, r.output
+    tmp_path = tmp_path / "out"
     data = json.loads((tmp_path / "results.json").read_text())
     assert len(data["trials"]) == 6
     row = data["trials"][0]
@@ -172,8 +177,8 @@ def test_live_predictors_are_a_registry():
     from xrdt.prediction import Predictor
     from xrdt.sim.scenario import load_scenario
 
-    trial = load_scenario("corridor").sample(0, 1)
-    predictor, sensors = LIVE_PREDICTORS.get("kf").build(LiveSetup("corridor", trial, 0))
+    trial = load_scenario(SHORT).sample(0, 1)
+    predictor, sensors = LIVE_PREDICTORS.get("kf").build(LiveSetup(SHORT, trial, 0))
     assert isinstance(predictor, Predictor) and sensors is None
     with pytest.raises(ValueError, match="needs --atlas-run"):
         LIVE_PREDICTORS.get("atlas").check(None)

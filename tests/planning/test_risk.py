@@ -187,24 +187,22 @@ def _triples(rng: np.random.Generator, n: int, anisotropic: bool):
 
 
 @pytest.mark.parametrize("anisotropic", [False, True])
-@pytest.mark.parametrize(
-    "evaluator",
-    [
-        AnalyticRisk(),
-        MonteCarloRisk(100_000, generator=torch.Generator().manual_seed(0)),
-    ],
-    ids=["analytic", "mc-1e5"],
-)
-def test_evaluator_probability_against_million_sample_mc(evaluator, anisotropic):
+def test_evaluator_probability_against_million_sample_mc(anisotropic):
+    """The analytic evaluator and 10⁵-sample Monte Carlo against one 10⁶-sample reference."""
     rng = np.random.default_rng(4)
     positions, mean, cov, rel, covs = _triples(rng, 120, anisotropic)
     ref = monte_carlo_reference(rel, covs, R).numpy()
-    res = evaluator.evaluate(positions, mean, cov, R, SIGMA)
-    got = res.probability[0, :, 0].numpy()
-    assert np.abs(got - ref).max() <= 0.01
-    # Decisions agree wherever the reference is clear of σ by more than its sampling error.
-    clear = np.abs(ref - SIGMA) > 3e-3
-    assert np.all(res.violation[0, :, 0].numpy()[clear] == (ref > SIGMA)[clear])
+    for evaluator in (
+        AnalyticRisk(),
+        MonteCarloRisk(100_000, generator=torch.Generator().manual_seed(0)),
+    ):
+        res = evaluator.evaluate(positions, mean, cov, R, SIGMA)
+        got = res.probability[0, :, 0].numpy()
+        assert np.abs(got - ref).max() <= 0.01, evaluator.name
+        # Decisions agree wherever the reference is clear of σ by more than its sampling error.
+        clear = np.abs(ref - SIGMA) > 3e-3
+        decided = res.violation[0, :, 0].numpy()[clear]
+        assert np.all(decided == (ref > SIGMA)[clear]), evaluator.name
 
 
 def test_density_mc_against_million_sample_mc():
@@ -254,11 +252,11 @@ def test_mc_pruning_and_chunking_change_nothing():
     assert torch.allclose(a.probability, brute, atol=1e-12)
 
 
-@pytest.mark.parametrize("name,samples", [("analytic", 0), ("mc", 20_000), ("density", 20_000)])
-def test_decisions_agree_with_reference_on_planner_rollouts(name, samples):
+def test_decisions_agree_with_reference_on_planner_rollouts():
     """≥ 99% of (rollout, step, person) decisions match a 10⁶-sample Monte Carlo on the rollouts
-    HA-MPPI samples in the two-person oncoming encounter (a uniform random subset of triples).
-    MonteCarloRisk at the paper's N_mc = 1000 does not reach 99% (binomial noise at σ = 0.05;
+    HA-MPPI samples in the two-person oncoming encounter (a uniform random subset of 300
+    triples), for each evaluator (one test: the reference is most of the cost). MonteCarloRisk
+    at the paper's N_mc = 1000 does not reach 99% (binomial noise at σ = 0.05;
     benchmarks/planner.py reports its agreement); it is tested here at N_mc = 20 000."""
     enc = oncoming_encounter(2)
     planner = HAMPPI(MPPIConfig(num_samples=256), world=enc.world, seed=0)
@@ -267,21 +265,22 @@ def test_decisions_agree_with_reference_on_planner_rollouts(name, samples):
     rollouts = planner.sample_rollouts(enc.state, 256)[:, 1:, :2].to(torch.float64)
     mean = torch.as_tensor(enc.prediction.mean, dtype=torch.float64)
     cov = torch.as_tensor(enc.prediction.cov, dtype=torch.float64)
-    ev = make_risk_evaluator(
-        name,
-        mc_samples=samples,
-        density_samples=samples,
-        generator=torch.Generator().manual_seed(3),
-    )
-    res = ev.evaluate(rollouts, mean, cov, R, SIGMA)
-    gen = np.random.default_rng(8)
-    K, N, H = res.violation.shape
-    idx = gen.choice(K * N * H, 300, replace=False)
+    K, H, N = rollouts.shape[0], mean.shape[0], mean.shape[1]
+    idx = np.random.default_rng(8).choice(K * N * H, 300, replace=False)
     k, n, h = np.unravel_index(idx, (K, N, H))
-    rel = rollouts[k, n] - mean[h, n]
-    ref = monte_carlo_reference(rel, cov[h, n], R).numpy()
-    agree = (res.violation[k, n, h].numpy() == (ref > SIGMA)).mean()
-    assert agree >= 0.99
+    ref = monte_carlo_reference(rollouts[k, n] - mean[h, n], cov[h, n], R).numpy()
+    agree = {}
+    for name, samples in (("analytic", 0), ("mc", 20_000), ("density", 20_000)):
+        ev = make_risk_evaluator(
+            name,
+            mc_samples=samples,
+            density_samples=samples,
+            generator=torch.Generator().manual_seed(3),
+        )
+        res = ev.evaluate(rollouts, mean, cov, R, SIGMA)
+        assert res.violation.shape == (K, N, H)
+        agree[name] = float((res.violation[k, n, h].numpy() == (ref > SIGMA)).mean())
+    assert min(agree.values()) >= 0.99, agree
 
 
 def test_unknown_evaluator_is_a_clear_error():

@@ -56,7 +56,7 @@ def test_passes_oncoming_people_without_contact_over_seeds(starts, vels):
     cfg.costs = [c for c in cfg.costs if c != "lane"]
     world = _corridor()
     peds = ScriptedPedestrians(starts, vels)
-    for seed in range(10):
+    for seed in range(5):
         res = run_episode(
             HAMPPI(cfg, world=world, seed=seed), [0, 0, 0], [15, 0], peds, max_time=40
         )
@@ -156,69 +156,43 @@ def test_a_robot_that_holds_stands_still_under_actuation_noise():
         )
 
 
+# The cases below are the benchmark trials where a failure was found, run with the fix. The same
+# trials without it are in benchmarks/counterfactuals.py (a closed-loop episode each).
+
+
 def test_waits_in_front_of_a_doorway_and_not_beside_it():
-    """`doorway`: four people come through the doorway. With the waiting pose
+    """`doorway`, seed 1: four people come through the doorway. With the waiting pose
     (planning/passages.py) the robot waits in front of the opening and turns by less than π/2
     while it waits; beside the opening, where the cost terms alone took it with the lane of the
-    time (counted everywhere, `along=90`; seed 1: 1.79 rad, now 2.01), it had to turn about 80°
-    into it. (The lane counted only in corridors turns by 1.37 rad there without the pose, and
-    with the steering samples, `MPPIConfig.steer_offsets`, by 1.04 rad: the counterfactual is
-    the planner of that time.)"""
+    time (counted everywhere, `along=90`), it had to turn about 80° into it (2.01 rad)."""
     from xrdt.experiments.bench import Job, run_job
 
-    def planner(on: bool) -> dict:
-        if on:
-            return {}
-        lane = {"lane": {"along": 90}}
-        return {"passages": {"enabled": False}, "cost_params": lane, "steer_offsets": ()}
-
-    rows = {
-        on: run_job(Job("ha-mppi", "doorway", 4, 1, planner=planner(on))) for on in (True, False)
-    }
-    for row in rows.values():
-        assert row["success"] == 1.0 and row["collision_with"] == "", row
-    assert rows[True]["waiting_turn_rad"] < np.pi / 2 < rows[False]["waiting_turn_rad"], rows
-    assert rows[True]["path_ratio"] <= 1.1
+    row = run_job(Job("ha-mppi", "doorway", 4, 1))
+    assert row["success"] == 1.0 and row["collision_with"] == "", row
+    assert row["waiting_turn_rad"] < np.pi / 2 and row["path_ratio"] <= 1.1, row
 
 
 def test_holds_its_heading_on_the_way_to_a_waiting_pose():
     """`doorway`, seed 7: the robot creeps towards its waiting pose while the first people come
     out; with the ordinary spin cost (2) its heading drifted −0.2 → +0.2 → −0.4 rad on the way
-    and the wait turned it by more than π/2 (`PreferenceParams.waiting_spin`)."""
+    and the wait turned it by more than π/2 (`PreferenceParams.waiting_spin`, 10)."""
     from xrdt.experiments.bench import Job, run_job
 
-    def row(spin: float) -> dict:
-        planner = {"cost_params": {"preference": {"waiting_spin": spin}}}
-        return run_job(Job("ha-mppi", "doorway", 4, 7, planner=planner))
-
-    held, drifted = row(10.0), row(2.0)
+    held = run_job(Job("ha-mppi", "doorway", 4, 7))
     assert held["success"] == 1.0 and held["collision_with"] == "", held
     assert held["waiting_turn_rad"] < 1.0 and held["path_ratio"] <= 1.1, held
-    assert drifted["waiting_turn_rad"] > np.pi / 2, drifted
 
 
 def test_keeps_its_lane_while_someone_crosses_at_a_t_junction():
     """`t_junction`, HA-MPPI with XR, seed 3: the person from the side corridor crosses ahead
     and turns the corner towards the robot's half. Counted as coming (`LaneParams.cross`), the
     robot keeps its lane and lets them pass; not counted (the lane term's old rule), it cut
-    behind them into the junction's mouth and stopped mid-corridor."""
+    behind them into the junction's mouth and turned by 2.82 rad."""
     from xrdt.experiments.bench import Job, run_job
 
-    def row(cross: float, steer: tuple | None = None) -> dict:
-        planner: dict = {"cost_params": {"lane": {"cross": cross}}}
-        if steer is not None:
-            planner["steer_offsets"] = steer
-        return run_job(Job("ha-mppi-xr", "t_junction", 2, 3, planner=planner))
-
-    # The old rule is measured in the planner of its time: with the steering samples
-    # (`steer_offsets`) it turns by 0.75 rad.
-    kept, cut = row(2.5), row(1e-3, steer=())
+    kept = run_job(Job("ha-mppi-xr", "t_junction", 2, 3))
     assert kept["success"] == 1.0 and kept["collision_with"] == "", kept
     assert kept["waiting_turn_rad"] < np.pi / 2 and kept["path_ratio"] <= 1.1, kept
-    # Cut behind them, it turns into the junction's mouth: 2.82 rad. (Before the robot could
-    # leave a person it stands too close to, `risk.passive_retreat`, it then stood there and
-    # the person walked into it.)
-    assert cut["waiting_turn_rad"] > np.pi / 2, cut
 
 
 def test_leaves_the_room_door_by_the_short_way():

@@ -40,11 +40,12 @@ def test_same_seed_same_session(tmp_path):
 
 
 def test_gaze_leads_heading_by_about_the_configured_lag(tmp_path):
-    """Measured here (seeds 2, 3): 0.2, 0.6 / 0.7, 1.0 / 1.3, 1.4 s for a configured lead of
-    0.5 / 1.0 / 1.5 s; two 2-minute sessions per setting."""
+    """Measured here (seeds 2, 3): 0.4, 0.7 / 1.2, 0.6 / 1.2, 1.2 s for a configured lead of
+    0.5 / 1.0 / 1.5 s; two 1-minute sessions per setting (2-minute sessions: 0.4, 0.5 / 1.0,
+    0.9 / 1.2, 1.1 s, at twice the test's time)."""
     est = {}
     for lead in (0.5, 1.0, 1.5):
-        cfg = SynthConfig(session_minutes=2.0, scenarios=["t_junction"], gaze_lead=lead)
+        cfg = SynthConfig(session_minutes=1.0, scenarios=["t_junction"], gaze_lead=lead)
         vals = []
         for seed in (2, 3):
             generate_session(tmp_path / "g.mcap", "g", cfg, seed=seed)

@@ -190,13 +190,13 @@ def test_tiny_model_overfits_a_tiny_dataset():
     target = torch.cumsum(torch.randn(B, 12, 3) * 0.3, 1)
     opt = torch.optim.Adam(m.parameters(), lr=3e-3)
     losses = []
-    for _ in range(300):
+    for _ in range(150):  # measured: the loss falls below 1/500 of its first value by then
         loss = torch.nn.functional.mse_loss(m(b, target), target)
         opt.zero_grad()
         loss.backward()
         opt.step()
         losses.append(float(loss.detach()))
-    assert losses[-1] < losses[0] / 10
+    assert losses[-1] < losses[0] / 100
 
 
 def test_scene_autoencoder_round_trip_and_errors():
