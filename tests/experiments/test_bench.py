@@ -33,7 +33,7 @@ def test_two_trial_bench_end_to_end(tmp_path):
             "--out",
             str(tmp_path / "out"),
             "--workers",
-            "2",
+            "1",  # in this process: the pool is tested with the sweeps
         ],
     )
     assert r.exit_code == 0, r.output

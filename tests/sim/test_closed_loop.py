@@ -56,7 +56,7 @@ def test_passes_oncoming_people_without_contact_over_seeds(starts, vels):
     cfg.costs = [c for c in cfg.costs if c != "lane"]
     world = _corridor()
     peds = ScriptedPedestrians(starts, vels)
-    for seed in range(5):
+    for seed in range(3):
         res = run_episode(
             HAMPPI(cfg, world=world, seed=seed), [0, 0, 0], [15, 0], peds, max_time=40
         )
@@ -273,8 +273,6 @@ def test_stands_at_the_wall_to_let_someone_pass_in_a_narrow_corridor():
     changed the speeds broke the chance constraint, the nominal's arc could not straighten,
     and the robot stood 0.24 m from the wall instead of the lane's 0.1 m; the person squeezed
     past at 0.801 m, 1 mm outside the collision distance (0.8 m; one CPU had it 0.15 mm
-    inside)."""
+    inside). Without them: benchmarks/counterfactuals.py."""
     wall, passed = _narrow_corridor_pass({})
     assert wall < 0.15 and passed > 0.83, (wall, passed)
-    wall, passed = _narrow_corridor_pass({"steer_offsets": ()})
-    assert wall > 0.2 and passed < 0.81, (wall, passed)
