@@ -15,6 +15,7 @@ cache folder that cannot be written is skipped (the value is still returned).
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import json
@@ -76,7 +77,10 @@ def cached_array(
         return compute()
     path = folder / f"{entry_key(kind, args)}.npy"
     with lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # a second worker waits here for the first's result
+        # A second worker waits here for the first's result; on a file system without locks
+        # (some network mounts) both measure it.
+        with contextlib.suppress(OSError):
+            fcntl.flock(lock, fcntl.LOCK_EX)
         stored = _load(path)
         if stored is not None and valid(stored):
             return stored
