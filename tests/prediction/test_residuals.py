@@ -27,3 +27,24 @@ def test_calibrated_predictor_rotates_into_the_walking_direction():
         p.predict(50, 0.1)
     with pytest.raises(ValueError, match="cov_walking_frame"):
         CalibratedPredictor(KalmanPredictor(), np.zeros((40, 2)))
+
+
+def test_walks_end_where_people_arrive_not_where_the_simulation_does():
+    # In `corridor` both goals lie 5 cm apart: the first person stops on theirs and the second
+    # jiggles in front of them until max_time. Walks measure walking, so they end before 1 m.
+    from xrdt.sim.scenario import load_scenario
+
+    spec = load_scenario("corridor")
+    goals = [np.asarray(p.goals[-1]) for p in spec.pedestrians]
+    cut = simulated_walks("corridor", trials=2, seed=123)
+    whole = simulated_walks("corridor", trials=2, seed=123, arrival=0.0)
+    assert len(cut) == len(whole) == 4
+    for walk, goal in zip(cut, goals * 2, strict=True):
+        assert np.linalg.norm(walk - goal, axis=1).min() >= 1.0
+    # Kept to the end, the second person's walk holds ~25 s within 1 m of their goal.
+    near = [
+        int((np.linalg.norm(w - g, axis=1) < 1.0).sum())
+        for w, g in zip(whole, goals * 2, strict=True)
+    ]
+    assert max(near) > 150
+    assert max(len(w) for w in cut) < 250 < max(len(w) for w in whole)  # 20 m at ~1.2 m/s; 45 s

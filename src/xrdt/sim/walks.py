@@ -15,31 +15,49 @@ from xrdt.prediction.residuals import measure_residual_covariance
 from xrdt.sim.pedestrians import SocialForceCrowd
 from xrdt.sim.scenario import load_scenario
 
+# Where a walk ends: the first frame within this distance (m) of the person's last goal. From
+# there on a person is arriving, not walking: they stop dead at 0.3 m (`SocialForceCrowd`), or,
+# where someone already stands on a goal next to theirs (`corridor`: goals 5 cm apart), jiggle in
+# front of them until the simulation ends. 1 m is more than the 0.6 m between two people at rest
+# on neighbouring goals. Kept in, those frames were over half of the corridor's windows and made
+# its Σ_h 2.3x wider along track and 6x across at 4 s than walking alone does; an episode's
+# encounters happen while people walk.
+ARRIVAL_M = 1.0
 
-def simulated_walks(scenario: str, trials: int, seed: int, dt: float = 0.1) -> list[np.ndarray]:
+
+def simulated_walks(
+    scenario: str, trials: int, seed: int, dt: float = 0.1, arrival: float = ARRIVAL_M
+) -> list[np.ndarray]:
     """Walks (T, 2) of every person in `trials` randomised runs of a scenario, without a robot,
-    simulated with the social force model at 20 ms and sampled every dt."""
+    simulated with the social force model at 20 ms and sampled every dt; each ends before the
+    person first comes within `arrival` m of their last goal (0: kept to the end)."""
     spec = load_scenario(scenario)
     walks = []
     for k in range(trials):
         trial = spec.sample(seed + k)
         crowd = SocialForceCrowd(trial.walkers, trial.world)
         sub = round(dt / 0.02)
+        goals = np.array([w.waypoints[-1] for w in trial.walkers], dtype=np.float64)
+        arrived = np.zeros(len(goals), dtype=bool)
         frames = []
         for _ in range(round(spec.max_time / dt)):
             frames.append(crowd.pos.copy())
-            # Everyone arrived and at rest: at rest nobody's forces change, so no later frame
-            # moves by the 1e-3 m the cut below counts (the walks came out identical to those
-            # of the whole max_time in every shipped scenario; 2-4x faster in the doorways).
-            if crowd.done.all() and np.abs(crowd.vel).max() < 1e-5:
+            arrived |= np.linalg.norm(crowd.pos - goals, axis=1) < arrival
+            # Every walk has ended (below), or everyone is at rest, when nobody's forces change
+            # and no later frame moves by the 1e-3 m the cut below counts.
+            if arrived.all() or (crowd.done.all() and np.abs(crowd.vel).max() < 1e-5):
                 break
             for _ in range(sub):
                 crowd.step(dt / sub)
         arr = np.stack(frames, axis=1)  # (H, T, 2)
-        for h in range(arr.shape[0]):
-            moving = np.linalg.norm(np.diff(arr[h], axis=0), axis=1) > 1e-3
+        for h in range(len(goals)):
+            walk = arr[h]
+            near = np.linalg.norm(walk - goals[h], axis=1) < arrival
+            if near.any():
+                walk = walk[: int(np.argmax(near))]
+            moving = np.linalg.norm(np.diff(walk, axis=0), axis=1) > 1e-3
             if moving.sum() > 60:
-                walks.append(arr[h][: np.nonzero(moving)[0][-1] + 1])
+                walks.append(walk[: np.nonzero(moving)[0][-1] + 1])
     return walks
 
 
