@@ -99,5 +99,6 @@ planner:
     back: 2.0
     side: null
     reach: 6.0
+    settle: 2.0
     hold: 0.5
   dtype: float32

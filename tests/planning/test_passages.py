@@ -63,6 +63,23 @@ def test_waits_in_front_and_to_the_right_while_someone_comes_through():
     np.testing.assert_allclose(pose[:2], [8.1, 1.2], atol=1e-6)
 
 
+def test_the_spot_stays_once_the_robot_is_close_to_it():
+    goal, far = np.array([12.0, 0.0]), np.array([1.0, 0.0, 0.0])
+    near = np.array([2.5, -1.0, 0.0])  # 1.4 m from the first spot (3.9, −1.0)
+    for settle, side in ((2.0, 1.0), (0.0, 1.5)):
+        y = PassageYield(PassageParams(settle=settle), _doorway(), R, RH, 0.1)
+        assert y.goal(far, goal, _walker([9.0, 0.0], [-1.2, 0.0]))[1] == pytest.approx(-1.0)
+        # Someone now comes out along the edge: the spot would move 0.5 m right; within
+        # `settle` of it the robot keeps its spot (a unicycle reaches it only on an S).
+        pose = y.goal(near, goal, _walker([9.0, -0.75], [-1.2, 0.0]))
+        assert pose[1] == pytest.approx(-side)
+    # A new wait starts afresh, wherever the robot is.
+    y = PassageYield(PassageParams(settle=2.0), _doorway(), R, RH, 0.1)
+    y.goal(far, goal, _walker([9.0, 0.0], [-1.2, 0.0]))
+    y.reset()
+    assert y.goal(near, goal, _walker([9.0, -0.75], [-1.2, 0.0]))[1] == pytest.approx(-1.5)
+
+
 @pytest.mark.parametrize(
     ("state", "walker", "why"),
     [

@@ -65,6 +65,15 @@ class PassageParams(BaseModel):
     reach: float = Field(
         6.0, gt=0, description="wait only for passages within this distance of the robot, m"
     )
+    settle: float = Field(
+        2.0,
+        ge=0,
+        description="once the robot is this close to its waiting spot, m, the spot no longer "
+        "moves further right within that wait (ours): a unicycle reaches a spot moved sideways "
+        "at that range only on an S, and then turns back to face the opening (`doorway` seed "
+        "26: the spot moved 0.19 m right with the robot 1.3-1.7 m from it, and it turned by "
+        "2.2 rad while waiting)",
+    )
     hold: float = Field(
         0.5,
         ge=0,
@@ -147,9 +156,11 @@ class PassageYield:
         self.active: Passage | None = None
         self._poses: dict[tuple[int, float, float, float], np.ndarray] = {}
         self._side = 0.0
+        self._pose: np.ndarray | None = None  # this wait's spot, the last one returned
 
     def reset(self) -> None:
         self._busy_until, self._t, self.active, self._side = -np.inf, 0.0, None, 0.0
+        self._pose = None
 
     def goal(self, state: np.ndarray, goal: np.ndarray, mean: np.ndarray) -> np.ndarray | None:
         """The waiting pose (3,) [x, y, yaw] while a passage on the way is busy, else None.
@@ -183,21 +194,26 @@ class PassageYield:
             if need is not None:
                 self._busy_until = self._t + self.p.hold
                 if self.active is not ps:
-                    self._side = 0.0
+                    self._side, self._pose = 0.0, None
                 self.active = ps
-                self._side = max(self._side, need)
+                settled = self._pose is not None and (
+                    float(np.linalg.norm(p - self._pose[:2])) < self.p.settle
+                )
+                if not settled:
+                    self._side = max(self._side, need)
         return self._held(goal)
 
     def _held(self, goal: np.ndarray) -> np.ndarray | None:
         ps = self.active
         if ps is None or self._t > self._busy_until:
-            self.active = None
+            self.active, self._pose = None, None
             return None
         side = self._side_for(ps)
         key = (id(ps), float(goal[0]), float(goal[1]), round(side, 2))
         if key not in self._poses:
             self._poses[key] = self.waiting_pose(ps, goal, side)
-        return self._poses[key]
+        self._pose = self._poses[key]
+        return self._pose
 
     def _side_for(self, ps: Passage) -> float:
         if self.p.side is not None:
