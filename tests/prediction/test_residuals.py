@@ -48,3 +48,5 @@ def test_walks_end_where_people_arrive_not_where_the_simulation_does():
     ]
     assert max(near) > 150
     assert max(len(w) for w in cut) < 250 < max(len(w) for w in whole)  # 20 m at ~1.2 m/s; 45 s
+    with pytest.raises(ValueError, match="arrival must be a distance"):
+        simulated_walks("corridor", trials=1, seed=0, arrival=-1.0)

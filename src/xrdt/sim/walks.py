@@ -31,6 +31,8 @@ def simulated_walks(
     """Walks (T, 2) of every person in `trials` randomised runs of a scenario, without a robot,
     simulated with the social force model at 20 ms and sampled every dt; each ends before the
     person first comes within `arrival` m of their last goal (0: kept to the end)."""
+    if not arrival >= 0:  # also NaN
+        raise ValueError(f"arrival must be a distance >= 0 m, got {arrival}")
     spec = load_scenario(scenario)
     walks = []
     for k in range(trials):
