@@ -110,6 +110,8 @@ def test_keeps_waiting_for_hold_seconds_after_the_doorway_clears():
 def test_params_reject_bad_values():
     with pytest.raises(ValidationError, match="back"):
         PassageParams(back=-1.0)
+    with pytest.raises(ValidationError, match="settle"):
+        PassageParams(settle=-0.5)
     with pytest.raises(ValidationError, match="clearance"):
         MPPIConfig.model_validate({"passages": {"clearance": float("nan")}})
     with pytest.raises(ValidationError, match="extra"):
