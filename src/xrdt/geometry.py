@@ -42,7 +42,7 @@ def polygon_sdf(points: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
     denom = (ab * ab).sum(-1).clamp_min(1e-18)
     t = ((ap * ab).sum(-1) / denom).clamp(0.0, 1.0)
     closest = a + t.unsqueeze(-1) * ab
-    dist = torch.linalg.vector_norm(p - closest, dim=-1).amin(dim=-1)
+    dist = planar_norm(p - closest).amin(dim=-1)
     # Even-odd crossing test of a ray towards +x.
     py = p[..., 1]
     cond = (a[:, 1] > py) != (b[:, 1] > py)
@@ -180,7 +180,7 @@ class SDFGrid:
             gy, gx = torch.gradient(self.values[0, 0], spacing=self.resolution)
             self._gradient = torch.stack((gx, gy))[None]  # (1, 2, ny, nx)
         g = _bilinear(self._gradient, self._offset, self._scale, points)
-        return g / torch.linalg.vector_norm(g, dim=-1, keepdim=True).clamp_min(1e-6)
+        return g / planar_norm(g).clamp_min(1e-6)[..., None]
 
 
 # Exact SDF samples of recently used worlds, keyed on their polygons and the grid: sampling a
@@ -215,6 +215,14 @@ def _grid_values(
             while sum(v.numel() for v in _GRID_CACHE.values()) > _GRID_CACHE_CELLS:
                 _GRID_CACHE.popitem(last=False)
     return values
+
+
+def planar_norm(v: torch.Tensor) -> torch.Tensor:
+    """Euclidean norm (...,) of planar vectors (..., 2), with torch.hypot on the components:
+    on CPU, torch.linalg.vector_norm over a last dimension of size 2 took 6× as long for a
+    contiguous (1064, 40, 2) batch and 40× for a strided one (a grid lookup's), in the planner's
+    hot path (measured with torch 2.13.0+cpu)."""
+    return torch.hypot(v[..., 0], v[..., 1])
 
 
 def _bilinear(
@@ -406,7 +414,7 @@ class GeodesicField:
         """Unit vector (..., 2) along the shortest free path to the goal at points (..., 2): the
         bearing to the goal round obstacles (zero where the field is flat, at the goal)."""
         d = _bilinear(self._descent, self._offset, self._scale, points).to(points.dtype)
-        return d / torch.linalg.vector_norm(d, dim=-1, keepdim=True).clamp_min(1e-6)
+        return d / planar_norm(d).clamp_min(1e-6)[..., None]
 
     def _cells(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Row and column (P,) of the nearest cell to points (P, 2), clipped to the grid."""

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from scipy.signal import savgol_coeffs
 
-from xrdt.geometry import SDFGrid, World, geodesic_field
+from xrdt.geometry import SDFGrid, World, geodesic_field, planar_norm
 from xrdt.planning.config import MPPIConfig
 from xrdt.planning.costs import (
     ChanceConstraintCost,
@@ -526,7 +526,7 @@ class MPPIPlanner:
         }
         if mean.shape[0] > 0:
             pos = trajectory[None, 1:, :2]
-            d = torch.linalg.vector_norm(pos[:, :, None, :] - mean.permute(1, 0, 2)[None], dim=-1)
+            d = planar_norm(pos[:, :, None, :] - mean.permute(1, 0, 2)[None])
             info["min_distance_to_mean"] = [float(x) for x in d[0].amin(0)]
             if self.chance is not None:
                 res = self.chance.evaluator.evaluate(

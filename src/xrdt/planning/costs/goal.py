@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from pydantic import Field
 
-from xrdt.geometry import geodesic_field
+from xrdt.geometry import geodesic_field, planar_norm
 from xrdt.planning.costs.base import CostContext, CostTerm, RolloutBatch, TermParams
 
 
@@ -40,7 +40,7 @@ class GoalCost(CostTerm):
 
     def _distance(self, batch: RolloutBatch, points: torch.Tensor) -> torch.Tensor:
         if self.world is None or not self.world.polygons:
-            return torch.linalg.vector_norm(points - batch.goal[:2], dim=-1)
+            return planar_norm(points - batch.goal[:2])
         goal = batch.goal[:2].detach().cpu().numpy()
         f = geodesic_field(
             self.world, goal, self.clearance, device=points.device, dtype=points.dtype

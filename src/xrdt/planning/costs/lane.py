@@ -7,7 +7,7 @@ import math
 import torch
 from pydantic import Field
 
-from xrdt.geometry import geodesic_field
+from xrdt.geometry import geodesic_field, planar_norm
 from xrdt.planning.costs.base import CostContext, CostTerm, RolloutBatch, TermParams
 
 
@@ -117,7 +117,7 @@ class KeepRightCost(CostTerm):
         # is no one to keep right for, nor is one walking ahead along the robot's way.
         here = batch.states[0, 0, :2]
         rel = mean[..., :2] - here
-        d = torch.linalg.vector_norm(rel, dim=-1)  # (H, T)
+        d = planar_norm(rel)  # (H, T)
         d_min = d.amin(1)
         # Crossing the robot's way ahead: the predicted path crosses the line of the robot's
         # heading in front of it, within `cross`.
@@ -147,7 +147,7 @@ class KeepRightCost(CostTerm):
         assert self.world is not None
         here = batch.states[0, 0, :2]
         goal = batch.goal[:2]
-        if float(torch.linalg.vector_norm(goal - here)) < self.p.fade:
+        if float(planar_norm(goal - here)) < self.p.fade:
             n = self.sdf.normal(here[None])[0]
             way = torch.stack((-n[1], n[0]))
         else:

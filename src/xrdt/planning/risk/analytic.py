@@ -11,6 +11,7 @@ import torch
 import torch.nn.functional as F
 from scipy import optimize, special, stats
 
+from xrdt.geometry import planar_norm
 from xrdt.planning.risk.base import RiskEvaluator, RiskResult, _is_isotropic, _relative
 
 # kappa = r / s from 1e-2 (s = 100 r: P_coll < 5e-5) to 300 (s = r / 300, where the disc edge is
@@ -227,7 +228,7 @@ class AnalyticRisk(RiskEvaluator):
             empty = positions.new_zeros(K, N, 0)
             return RiskResult(empty, empty.bool(), positions.new_zeros(K, N))
         if distance is None:
-            distance = torch.linalg.vector_norm(_relative(positions, mean), dim=-1)
+            distance = planar_norm(_relative(positions, mean))
         d = distance
         if cov is None:
             violation = d < radius

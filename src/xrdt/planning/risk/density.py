@@ -7,6 +7,7 @@ import math
 
 import torch
 
+from xrdt.geometry import planar_norm
 from xrdt.planning.risk.base import RiskEvaluator, RiskResult, _relative
 
 
@@ -79,7 +80,7 @@ class DensityMCRisk(RiskEvaluator):
         a_major = (0.5 * (sxx + syy) + torch.sqrt((0.5 * (sxx - syy)) ** 2 + sxy**2)).sqrt()
         reach = radius + 7.0 * a_major  # (H, N)
         if distance is None:
-            distance = torch.linalg.vector_norm(_relative(positions, mean), dim=-1)
+            distance = planar_norm(_relative(positions, mean))
         near = distance < reach.transpose(0, 1)[None]
         r2 = radius * radius
         M = self.num_samples
@@ -96,7 +97,7 @@ class DensityMCRisk(RiskEvaluator):
             pts = lo + torch.rand(M, 2, dtype=dtype, device=dev, generator=self.generator) * ext
             pts = pts - centre
             mu = mean[:, t] - centre
-            gap = torch.linalg.vector_norm(pts[:, None, :] - mu[None], dim=-1)  # (M, H)
+            gap = planar_norm(pts[:, None, :] - mu[None])  # (M, H)
             cols = (gap < reach[:, t][None]).any(dim=1).nonzero(as_tuple=True)[0]
             if cols.numel() == 0:
                 continue

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 
+from xrdt.geometry import planar_norm
 from xrdt.planning.risk.base import RiskEvaluator, RiskResult, _cov_factor, _relative
 
 
@@ -53,8 +54,8 @@ class MonteCarloRisk(RiskEvaluator):
         z = torch.randn(N, H, M, 2, dtype=positions.dtype, device=positions.device, generator=gen)
         L = _cov_factor(cov).permute(1, 0, 2, 3)  # (N, H, 2, 2)
         e = torch.einsum("nhij,nhmj->nhmi", L, z)  # (N, H, M, 2) residual samples
-        emax = torch.linalg.vector_norm(e, dim=-1).amax(dim=-1)  # (N, H)
-        d = distance if distance is not None else torch.linalg.vector_norm(rel, dim=-1)
+        emax = planar_norm(e).amax(dim=-1)  # (N, H)
+        d = distance if distance is not None else planar_norm(rel)
         # Rollouts at least r + max‖e‖ from a person's mean are safe for every sample, and those
         # within r − max‖e‖ unsafe for every sample: both are decided without the samples.
         count_safe = torch.where(d - emax >= radius, float(M), 0.0).to(positions.dtype)
