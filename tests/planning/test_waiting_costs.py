@@ -228,6 +228,9 @@ def test_leaving_a_person_it_is_already_too_close_to_is_no_violation():
     # violates nothing (passive safety), and every moving step violates the constraint at once,
     # whichever way it goes, unless the robot moves away from them (`risk.passive_retreat`):
     # otherwise a robot next to a person who waits for it can never leave (the room's door).
+    # A person predicted inside the collision distance (0.78 m) is one avoidance has not kept
+    # away: with `passive_retreat` holding violates for them too, and only moving away does not
+    # (the room, seed 9: a person brushed past the robot at rest at 0.80–0.83 m and touched it).
     steps = 10
     mean = torch.tensor([[[0.82, 0.0]] * steps], dtype=torch.float64)
     cov = 0.0025 * torch.eye(2, dtype=torch.float64).expand(1, steps, 2, 2).clone()
@@ -249,6 +252,16 @@ def test_leaving_a_person_it_is_already_too_close_to_is_no_violation():
         assert violated(towards, np.tile([0.2, 0.0], (1, steps, 1)))
         assert violated(away, go) is not retreat
         assert violated(aside, go) is not retreat  # sideways is not towards them either
+    touching = torch.tensor([[[0.78, 0.0]] * steps], dtype=torch.float64)
+    for retreat in (True, False):
+        cfg = MPPIConfig(num_samples=64, horizon=steps)
+        cfg.risk.passive_retreat = retreat
+        chance = HAMPPI(cfg, seed=0).chance
+        assert chance is not None
+        hold = chance.evaluate(_batch(*_still(0.0, 0.0, 0.0, steps=steps), mean=touching, cov=cov))
+        assert bool(hold.risk.violation.any()) is retreat
+        leave = chance.evaluate(_batch(away, go, mean=touching, cov=cov))
+        assert bool(leave.risk.violation.any()) is not retreat
     # A person 2 m away is not one the robot is too close to: driving at them violates.
     far = torch.tensor([[[2.0 - 0.12 * k, 0.0] for k in range(1, steps + 1)]], dtype=torch.float64)
     cfg = MPPIConfig(num_samples=64, horizon=steps)

@@ -86,7 +86,8 @@ class RiskConfig(BaseModel):
         True,
         description="with passive_safety, a moving step does not violate the chance constraint "
         "for a person the robot is already too close to where it stands, while it moves away "
-        "from them (ours; HA-MPPI's hard mode only, see ChanceConstraintCost._leaving)",
+        "from them; holding does, once their predicted position is inside the collision "
+        "distance (ours; HA-MPPI's hard mode only, see ChanceConstraintCost._leaving)",
     )
     rest_speed: float = Field(
         0.05, ge=0, description="speed, m/s, at or below which the robot counts as at rest"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 
+from xrdt.geometry import planar_norm
 from xrdt.planning.costs.base import CostTerm, RolloutBatch, TermCost
 from xrdt.planning.risk import RiskEvaluator, RiskResult
 
@@ -27,7 +28,13 @@ class ChanceConstraintCost(CostTerm):
 
     `retreat` (hard mode only) extends that to moving away from a person the robot already
     stands too close to (`_leaving`): holding keeps that violation, so without it a robot next
-    to a person who waits for it can only hold, and both wait (the room's door, issue 12).
+    to a person who waits for it can only hold, and both wait (the room's door, issue 12). And
+    once such a person's predicted position at the first step is inside the collision distance
+    of where the robot stands, holding counts as a violation for them: avoidance has not kept
+    them away (the room, seed 9: a person walking to a via point the robot stood on brushed
+    past it at rest at 0.80–0.83 m for 3 s and touched it). Counting holding for every person
+    the robot stands too close to (P > σ at the first step) made it back off from people
+    passing at 0.85–0.95 m: 8 timeouts in 30 `room` trials.
     """
 
     name = "chance"
@@ -59,17 +66,20 @@ class ChanceConstraintCost(CostTerm):
         self.retreat = retreat and mode == "hard"
 
     @staticmethod
-    def _leaving(batch: RolloutBatch, M: int, close: torch.Tensor) -> torch.Tensor:
+    def _leaving(
+        batch: RolloutBatch, M: int, close: torch.Tensor, rest_speed: float
+    ) -> torch.Tensor:
         """(K, M, H) steps at which the robot moves away from a person it is already too close
         to (`close` (H,): every sample violates the constraint for them at the first step, so
         no control avoids it — a violation the robot inherits from where it stands, which
-        holding keeps): its velocity has no component towards their predicted mean."""
+        holding keeps): it moves (speed > `rest_speed`) and its velocity has no component
+        towards their predicted mean."""
         heading = batch.states[:, 1 : M + 1, 2]
         v = batch.controls[:, :M, 0]
         vel = torch.stack((v * torch.cos(heading), v * torch.sin(heading)), -1)  # (K, M, 2)
         offset = batch.ped_mean[:, :M].permute(1, 0, 2)[None] - batch.positions[:, :M, None]
         away = (offset * vel[:, :, None]).sum(-1) <= 0  # (K, M, H)
-        return away & close
+        return away & (v.abs() > rest_speed)[..., None] & close
 
     def violations(self, result: RiskResult) -> torch.Tensor:
         """(K, T) count of violated constraints per step under this term's mode."""
@@ -100,7 +110,13 @@ class ChanceConstraintCost(CostTerm):
             counts = moving[..., None]  # (K, M, 1)
             close = res.violation[:, 0].all(0) if self.retreat else None  # (H,)
             if close is not None and bool(close.any()):
-                counts = counts & ~self._leaving(batch, M, close)  # (K, M, H)
+                # Holding counts for a person predicted inside the collision distance of where
+                # the robot stands: avoidance has not kept them away, so being at rest does not
+                # make the step safe; moving away does.
+                here = batch.states[0, 0, :2]
+                gap = planar_norm(batch.ped_mean[:, 0] - here)  # (H,)
+                touching = close & (gap < self.safety_radius)
+                counts = (counts | touching) & ~self._leaving(batch, M, close, self.rest_speed)
             res = RiskResult(
                 res.probability,
                 res.violation & counts,
