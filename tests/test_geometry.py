@@ -21,6 +21,37 @@ def test_nonconvex_polygon_sign():
     assert d[0] < 0 and d[1] > 0 and d[2] < 0
 
 
+def test_a_few_points_get_every_polygon_at_once_with_the_same_distances():
+    # World.sdf batches all polygons for up to _SDF_BATCHED_POINTS points (the episode's contact
+    # check) and loops over them for more (grids): both give the per-polygon minimum exactly,
+    # for polygons of different vertex counts (a triangle, a square, a concave hexagon), at
+    # random points, at the vertices and for a single (2,) point.
+    import xrdt.geometry as geometry
+
+    tri = np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 1.5]])
+    square = World.box((4.0, 0.5), (1.0, 1.0))
+    concave = np.array([[-3, -1], [0, -1], [0, 0], [-1, 0], [-1, 1], [-3, 1]], dtype=float)
+    world = World(polygons=[tri, square, concave])
+    rng = np.random.default_rng(0)
+    pts = torch.as_tensor(rng.uniform([-4.0, -2.0], [6.0, 2.5], (500, 2)))
+    pts = torch.cat((pts, torch.as_tensor(np.concatenate(world.polygons))))
+
+    def per_polygon(p):
+        out = torch.full(p.shape[:-1], float("inf"), dtype=torch.float64)
+        for poly in world.polygons:
+            out = torch.minimum(out, polygon_sdf(p, torch.as_tensor(poly)))
+        return out
+
+    assert len(pts) <= geometry._SDF_BATCHED_POINTS
+    assert torch.equal(world.sdf(pts), per_polygon(pts))
+    assert (world.sdf(pts) < 0).any() and (world.sdf(pts) > 0).any()
+    assert torch.equal(world.sdf(pts[0]), per_polygon(pts[0]))
+    many = pts.repeat(3, 1)  # more than the batched path takes: the loop
+    assert len(many) > geometry._SDF_BATCHED_POINTS
+    assert torch.equal(world.sdf(many), per_polygon(many))
+    assert float(World().sdf(pts[:1])[0]) == float("inf")
+
+
 def test_corridor_and_grid_agree():
     w = World.corridor(length=10.0, width=2.5, obstacles=[World.box((4.0, 0.3), (1.0, 0.6))])
     grid = SDFGrid(w, resolution=0.02, dtype=torch.float64)

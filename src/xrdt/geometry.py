@@ -29,25 +29,31 @@ def _as_vertices(vertices: np.ndarray | Sequence, name: str) -> np.ndarray:
     return v
 
 
-def polygon_sdf(points: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
-    """Signed distance from points (..., 2) to one simple polygon with vertices (V, 2).
+_SDF_BATCHED_POINTS = 1024  # World.sdf batches all polygons at once up to this many points
 
-    Negative inside (even-odd rule), positive outside; returns (...).
+
+def polygon_sdf(points: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
+    """Signed distance from points (..., 2) to one simple polygon with vertices (V, 2), or to
+    each of P polygons with vertices (P, V, 2) (returns (..., P)).
+
+    Negative inside (even-odd rule), positive outside; returns (...) for one polygon.
     """
     a = vertices
-    b = torch.roll(vertices, -1, dims=0)
+    b = torch.roll(vertices, -1, dims=-2)
     p = points.unsqueeze(-2)  # (..., 1, 2)
-    ab = b - a  # (V, 2)
-    ap = p - a  # (..., V, 2)
+    if vertices.dim() == 3:
+        p = p.unsqueeze(-2)  # (..., 1, 1, 2) against (P, V, 2)
+    ab = b - a  # ([P,] V, 2)
+    ap = p - a  # (..., [P,] V, 2)
     denom = (ab * ab).sum(-1).clamp_min(1e-18)
     t = ((ap * ab).sum(-1) / denom).clamp(0.0, 1.0)
     closest = a + t.unsqueeze(-1) * ab
     dist = planar_norm(p - closest).amin(dim=-1)
     # Even-odd crossing test of a ray towards +x.
     py = p[..., 1]
-    cond = (a[:, 1] > py) != (b[:, 1] > py)
-    x_cross = a[:, 0] + (py - a[:, 1]) * ab[:, 0] / torch.where(
-        ab[:, 1] == 0, torch.full_like(ab[:, 1], 1e-18), ab[:, 1]
+    cond = (a[..., 1] > py) != (b[..., 1] > py)
+    x_cross = a[..., 0] + (py - a[..., 1]) * ab[..., 0] / torch.where(
+        ab[..., 1] == 0, torch.full_like(ab[..., 1], 1e-18), ab[..., 1]
     )
     crossings = (cond & (p[..., 0] < x_cross)).sum(-1)
     inside = (crossings % 2) == 1
@@ -118,9 +124,21 @@ class World:
         """Exact signed distance (...,) from points (..., 2) to the nearest polygon (inf: none)."""
         pts = torch.as_tensor(points, dtype=torch.float64)
         out = torch.full(pts.shape[:-1], float("inf"), dtype=pts.dtype, device=pts.device)
+        if self.polygons and out.numel() <= _SDF_BATCHED_POINTS:
+            # A few points (the episode's contact check, every world step): all polygons in one
+            # batch, the same arithmetic as polygon_sdf, as the per-polygon loop's ~14 small
+            # operations per polygon were 17% of a closed-loop episode at a doorway.
+            return polygon_sdf(pts, self._padded_vertices(pts.device)).amin(dim=-1)
         for poly in self.polygons:
             out = torch.minimum(out, polygon_sdf(pts, torch.as_tensor(poly, device=pts.device)))
         return out
+
+    def _padded_vertices(self, device: torch.device) -> torch.Tensor:
+        """(P, V_max, 2) every polygon's vertices, padded by repeating its last vertex: the
+        degenerate edges that adds cross no ray and are no nearer than the polygon's own."""
+        n = max(len(p) for p in self.polygons)
+        padded = [np.concatenate([p, np.repeat(p[-1:], n - len(p), 0)]) for p in self.polygons]
+        return torch.as_tensor(np.stack(padded), device=device)
 
 
 class SDFGrid:
