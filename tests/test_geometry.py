@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from xrdt.geometry import SDFGrid, World, polygon_sdf
+from xrdt.geometry import SDFGrid, World, planar_norm, polygon_sdf
 
 
 def test_polygon_sdf_square():
@@ -164,3 +164,12 @@ def test_grids_of_the_same_world_share_samples_and_not_storage():
     assert torch.equal(b.values, SDFGrid(World.corridor(width=2.5), dtype=torch.float64).values)
     pts = torch.tensor([[1.0, 0.3], [5.0, -0.9]], dtype=torch.float64)
     assert torch.allclose(b(pts), World.corridor(width=2.5).sdf(pts), atol=b.max_error)
+
+
+def test_planar_norm_is_the_euclidean_norm_and_names_a_bad_shape():
+    v = torch.tensor([[3.0, 4.0], [-1.0, 0.0]], dtype=torch.float64)
+    assert torch.equal(planar_norm(v), torch.tensor([5.0, 1.0], dtype=torch.float64))
+    strided = torch.randn(2, 50).T  # (50, 2) with stride (1, 50), as a grid lookup returns
+    assert torch.allclose(planar_norm(strided), torch.linalg.vector_norm(strided, dim=-1))
+    with pytest.raises(ValueError, match=r"\(\.\.\., 2\), got \(4, 3\)"):
+        planar_norm(torch.zeros(4, 3))

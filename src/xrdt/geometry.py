@@ -240,6 +240,8 @@ def planar_norm(v: torch.Tensor) -> torch.Tensor:
     on CPU, torch.linalg.vector_norm over a last dimension of size 2 took 6× as long for a
     contiguous (1064, 40, 2) batch and 40× for a strided one (a grid lookup's), in the planner's
     hot path (measured with torch 2.13.0+cpu)."""
+    if v.shape[-1:] != (2,):
+        raise ValueError(f"planar_norm needs vectors of shape (..., 2), got {tuple(v.shape)}")
     return torch.hypot(v[..., 0], v[..., 1])
 
 
