@@ -36,6 +36,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from xrdt.geometry import World
+from xrdt.sim.detours import DetourParams, Detours
 from xrdt.sim.negotiation import NegotiationParams, PassingSides, crowd_seed
 
 
@@ -79,6 +80,11 @@ class SocialForceParams(BaseModel):
         "pushed on towards a via point a robot stood on, and both waited)",
     )
     anticipation_horizon: float = Field(4.0, gt=0, description="look-ahead for the robot, s")
+    detour: DetourParams | None = Field(
+        default_factory=DetourParams,
+        description="walking round a still robot that blocks the way (sim/detours.py); "
+        "None: pushing on towards the waypoint",
+    )
 
 
 def ttc_force(x: np.ndarray, v: np.ndarray, r: np.ndarray, p: SocialForceParams) -> np.ndarray:
@@ -190,10 +196,16 @@ class SocialForceCrowd:
             if self.negotiation is None
             else PassingSides(H, self.segs, crowd_seed(self.pos), self.negotiation)
         )
+        detour = self.params.detour
+        self.detours = None if detour is None else Detours(H, self.world, detour)
 
     def stats(self) -> dict[str, float]:
-        """The negotiation's counts (side switches, decisions, time stopped); {} without one."""
-        return {} if self.sides is None else self.sides.stats()
+        """The negotiation's counts (side switches, decisions, time stopped) and the number of
+        detours round a blocking robot (`detours`, when enabled)."""
+        out = {} if self.sides is None else self.sides.stats()
+        if self.detours is not None:
+            out["detours"] = float(self.detours.count)
+        return out
 
     @property
     def size(self) -> int:
@@ -256,6 +268,19 @@ class SocialForceCrowd:
         desired speeds (H,) m/s — to the current waypoint, bent by the passing-side decision
         when the crowd negotiates (shared with the ORCA crowd, whose intent this is)."""
         e, active = self._desired_direction()
+        if self.detours is not None and robot_pos is not None:
+            e, skip = self.detours.steer(
+                dt,
+                self.pos,
+                self.radius,
+                e,
+                active,
+                [w.waypoints[k:] for w, k in zip(self.walkers, self.wp_index, strict=True)],
+                robot_pos,
+                np.zeros(2) if robot_vel is None else robot_vel,
+                robot_radius,
+            )
+            self.wp_index += skip
         if self.sides is None or robot_pos is None:
             return e, active, self.v0
         e, factor = self.sides.adjust(
