@@ -701,3 +701,121 @@ def _print_prediction_table(title: str, rows: dict[str, dict], predictors: list[
 
 if __name__ == "__main__":
     app()
+
+
+# ---- the digital twin (src/xrdt/twin) -----------------------------------------------------
+
+URL_HELP = "Hub address (ws://HOST:PORT)."
+
+
+@app.command()
+@clean_errors
+def serve(
+    port: int = typer.Option(9090, min=0, max=65535, help="Port of the WebSocket and HTTP."),
+    host: str = typer.Option("127.0.0.1", help="Address to listen on."),
+    config: Path | None = typer.Option(None, help="Hub config file (YAML/TOML; twin.HubConfig)."),
+    record: Path | None = typer.Option(None, help="Record every message to this MCAP file."),
+    duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
+    scenario: str | None = typer.Option(None, help="World the planner plans in (config's)."),
+    seed: int | None = typer.Option(None, help="Planner seed and the scenario trial's."),
+) -> None:
+    """The digital-twin hub: rosbridge v2 over WebSocket, HA-MPPI at 10 Hz, watchdog, recording."""
+    import asyncio
+    import logging
+
+    from xrdt.twin.config import HubConfig, load_hub_config
+    from xrdt.twin.hub import run_hub
+
+    cfg = load_hub_config(config) if config else HubConfig()
+    over: dict[str, Any] = {"port": port, "host": host}
+    if scenario is not None:
+        over["scenario"] = scenario
+    if seed is not None:
+        over["seed"] = seed
+    cfg = HubConfig.model_validate({**cfg.model_dump(), **over})
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.getLogger("websockets").setLevel(logging.WARNING)
+
+    def ready(hub: Any) -> None:
+        console.print(
+            f"xrdt hub: ws://{cfg.host}:{hub.port} (HTTP /health /status /schemas), "
+            f"{cfg.method} K={cfg.samples} at {cfg.tick_hz:g} Hz, predictor {cfg.predictor}, "
+            f"world {cfg.scenario}" + (f", recording {record}" if record else ""),
+            highlight=False,
+        )
+
+    asyncio.run(run_hub(cfg, record, duration, ready))
+
+
+@app.command()
+@clean_errors
+def replay(
+    file: Path = typer.Argument(..., help="A hub recording (xrdt serve --record)."),
+    out: Path | None = typer.Option(None, help="Write the comparison as JSON here."),
+) -> None:
+    """Run a recording's inputs through the same tick code; compare plans and commands."""
+    import json
+
+    from xrdt.twin.replay import replay_recording
+
+    rep = replay_recording(file)
+    console.print(rep.summary(), highlight=False)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(rep.as_dict(), indent=2))
+    if not rep.exact:
+        raise typer.Exit(code=1)
+
+
+@app.command("sim-robot")
+@clean_errors
+def sim_robot(
+    url: str = typer.Option("ws://127.0.0.1:9090", help=URL_HELP),
+    scenario: str = typer.Option("corridor", help="Start where this scenario's robot starts."),
+    seed: int = typer.Option(0, help="Scenario trial and noise seed."),
+    start: tuple[float, float, float] | None = typer.Option(None, help="x y yaw instead."),
+    noise: tuple[float, float] = typer.Option((0.02, 0.05), help="Actuation std (m/s, rad/s)."),
+    rate: float = typer.Option(50.0, min=1.0, help="Odometry rate, Hz."),
+    duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
+) -> None:
+    """A simulated robot (unicycle with actuation noise) connected to the hub."""
+    from xrdt.twin.clients.sim_robot import run_sim_robot
+
+    run_sim_robot(url, scenario, seed, start, noise, rate, duration)
+
+
+@app.command("sim-headset")
+@clean_errors
+def sim_headset(
+    url: str = typer.Option("ws://127.0.0.1:9090", help=URL_HELP),
+    scenario: str = typer.Option("corridor", help="Scenario whose people walk."),
+    seed: int = typer.Option(0, help="Scenario trial seed."),
+    people: int | None = typer.Option(None, "--people", min=0, help="Simulate this many people."),
+    person: int | None = typer.Option(None, help="Stream only this person (index)."),
+    plan_aware: bool = typer.Option(False, help="People see the robot's plan (w/ XR-DT)."),
+    human_model: str = typer.Option("social_force", help=f"One of {CROWDS.choices()}."),
+    duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
+) -> None:
+    """Simulated headset wearers streaming pose, gaze, keypoints, segmentation, camera info."""
+    from xrdt.twin.clients.sim_headset import run_sim_headsets
+
+    run_sim_headsets(
+        url, scenario, seed, people, person, plan_aware, human_model, duration, console=console
+    )
+
+
+@app.command()
+@clean_errors
+def live(
+    scenario: str = typer.Option("corridor", help="Scenario."),
+    peds: int = typer.Option(2, min=0, help="People (each a simulated headset)."),
+    seeds: list[int] = typer.Option([0], "--seed", help="Trial seed (repeat for several)."),
+    method: str = typer.Option("ha-mppi", help="ha-mppi (people plan-unaware) or ha-mppi-xr."),
+    out: Path = typer.Option(Path("out/live"), help="Output folder."),
+    compare: bool = typer.Option(True, help="Also run the same seeds in process (xrdt bench)."),
+    port: int = typer.Option(0, min=0, help="Hub port (0: a free one)."),
+) -> None:
+    """Hub + sim robot + sim headsets as separate processes on loopback; one episode per seed."""
+    from xrdt.twin.clients.live import run_live
+
+    run_live(scenario, peds, seeds, method, out, compare, port, console)

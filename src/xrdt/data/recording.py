@@ -146,11 +146,20 @@ class SessionWriter:
         with self._lock:
             self._flush_locked()
 
-    def _channel(self, topic: str, schema_name: str, encoding: str, schema: Any) -> int:
-        """Channel id of a topic; `schema` (bytes or a callable giving them) is only built when
-        the schema is first registered."""
-        if topic in self._channels:
-            cid, name = self._channels[topic]
+    def _channel(
+        self,
+        topic: str,
+        schema_name: str,
+        encoding: str,
+        schema: Any,
+        metadata: dict[str, str] | None = None,
+    ) -> int:
+        """Channel id of a topic (and channel metadata: one topic may have several channels,
+        e.g. one per sender); `schema` (bytes or a callable giving them) is only built when the
+        schema is first registered."""
+        key = topic if not metadata else f"{topic}\0{sorted(metadata.items())}"
+        if key in self._channels:
+            cid, name = self._channels[key]
             if name != schema_name:
                 raise ValueError(f"topic {topic} carries {name}, not {schema_name}")
             return cid
@@ -159,9 +168,33 @@ class SessionWriter:
                 enc = "jsonschema" if encoding == "json" else ""
                 data = schema() if callable(schema) else schema
                 self._schemas[schema_name] = self._writer.register_schema(schema_name, enc, data)
-            cid = self._writer.register_channel(topic, encoding, self._schemas[schema_name])
-            self._channels[topic] = (cid, schema_name)
+            cid = self._writer.register_channel(
+                topic, encoding, self._schemas[schema_name], metadata=metadata or {}
+            )
+            self._channels[key] = (cid, schema_name)
             return cid
+
+    def write_json(
+        self,
+        topic: str,
+        schema_name: str,
+        schema: Any,
+        data: bytes,
+        log_time: float,
+        publish_time: float,
+        metadata: dict[str, str] | None = None,
+    ) -> None:
+        """JSON bytes of any type on a `jsonschema` channel (`schema`: the JSON schema as bytes,
+        or a callable giving them), logged at `log_time` (receive stamp, s) with the sender's
+        `publish_time`; channel `metadata` (e.g. the sender) tells channels of one topic apart.
+        Read back with `read_session(path, keep_raw=True)`."""
+        cid = self._channel(topic, schema_name, "json", schema, metadata)
+        self._add(cid, log_time, publish_time, data)
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A named metadata record (string values)."""
+        with self._lock:
+            self._writer.add_metadata(name, data)
 
     def write(self, topic: str, msg: Stamped) -> None:
         """A structured message; logged at its receive stamp."""
@@ -221,8 +254,24 @@ class SessionWriter:
 
 
 @dataclass
+class RawMessage:
+    """A message of a type outside the recording schema, as written (`keep_raw=True`): its
+    topic, schema name, channel metadata, times (s) and sequence number, and its bytes."""
+
+    topic: str
+    schema: str
+    channel: dict[str, str]
+    log_time: float
+    publish_time: float
+    sequence: int
+    data: bytes
+
+
+@dataclass
 class Session:
-    """A read session: messages[topic] (in file order), frames[topic], metadata, problems."""
+    """A read session: messages[topic] (in file order), frames[topic], metadata, problems;
+    `raw` holds messages of other JSON types when read with keep_raw=True, and `extra` the
+    metadata records other than the session's."""
 
     metadata: SessionMetadata | None
     # by topic; each list holds one schema type (HeadsetPose, EyeGaze, ...), so typed as Any
@@ -230,10 +279,15 @@ class Session:
     frames: dict[str, list[Frame]] = field(default_factory=lambda: defaultdict(list))
     problems: list[str] = field(default_factory=list)
     truncated: bool = False
+    raw: list[RawMessage] = field(default_factory=list)
+    extra: dict[str, dict[str, str]] = field(default_factory=dict)
+    keep_raw: bool = False
 
     def count(self) -> int:
-        return sum(len(v) for v in self.messages.values()) + sum(
-            len(v) for v in self.frames.values()
+        return (
+            sum(len(v) for v in self.messages.values())
+            + sum(len(v) for v in self.frames.values())
+            + len(self.raw)
         )
 
 
@@ -247,15 +301,17 @@ MAX_RATIO = 1024
 MAX_CHUNK_BYTES = 1 << 31
 
 
-def read_session(path: str | Path) -> Session:
+def read_session(path: str | Path, keep_raw: bool = False) -> Session:
     """Read a session file; never raises for damaged content (see the module docstring).
 
+    keep_raw: keep messages on JSON channels of types outside the recording schema (e.g. the
+    twin hub's ROS messages) in `Session.raw` instead of reporting them as unknown.
     Raises FileNotFoundError for a missing file only. A file that is not MCAP at all gives an
     empty session whose problems say so."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"session file not found: {path}")
-    session = Session(metadata=None)
+    session = Session(metadata=None, keep_raw=keep_raw)
     with open(path, "rb") as f:
         head = f.read(len(MAGIC))
         if head != MAGIC:
@@ -466,6 +522,8 @@ class _McapScan:
                 s.metadata = SessionMetadata.model_validate(meta)
             except ValidationError as exc:
                 s.problems.append(f"malformed session metadata: {exc.errors()[0]['msg']}")
+        elif isinstance(rec, Metadata):
+            s.extra[rec.name] = dict(rec.metadata)
         elif isinstance(rec, Message):
             _decode(rec, self.channels, self.schemas, s)
         elif isinstance(rec, Footer):
@@ -492,6 +550,19 @@ def _decode(
             s.problems.append(f"malformed frame on {ch.topic} at {t:.3f} s: {exc}")
         return
     model: type[BaseModel] | None = MESSAGE_TYPES.get(name)
+    if model is None and s.keep_raw and ch.message_encoding == "json":
+        s.raw.append(
+            RawMessage(
+                ch.topic,
+                name,
+                dict(ch.metadata),
+                t,
+                rec.publish_time / 1e9,
+                rec.sequence,
+                bytes(rec.data),
+            )
+        )
+        return
     if model is None:
         s.problems.append(f"unknown message type {name!r} on {ch.topic} at {t:.3f} s (kept out)")
         return

@@ -1,0 +1,66 @@
+"""The hub's configuration (`xrdt serve --config FILE`, YAML or TOML): what it plans with (the
+experiments' `SetupConfig`: scenario world, predictor, planner settings, robot), how fast, and
+its safety and input limits."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from xrdt.config_files import load_config
+from xrdt.experiments.config import PlannerName, SetupConfig
+
+
+class WatchdogConfig(BaseModel):
+    """When the hub holds the robot (zero velocity), ours: the paper gives none."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    odom_max_age: float = Field(0.3, gt=0, description="odometry older than this holds, s")
+    person_max_age: float = Field(
+        0.5, gt=0, description="a tracked person unseen for this long holds, s"
+    )
+    forget_after: float = Field(
+        5.0, gt=0, description="a person unseen this long is dropped and no longer holds, s"
+    )
+    check_hz: float = Field(20.0, gt=0, description="how often freshness is checked")
+    hold_on_operator_loss: bool = Field(
+        True, description="hold when the client that set the goal disconnects"
+    )
+
+
+class HubConfig(SetupConfig):
+    """`xrdt serve`: the twin hub."""
+
+    host: str = Field("127.0.0.1", description="address to listen on")
+    port: int = Field(9090, ge=0, le=65535, description="WebSocket + HTTP port (rosbridge's)")
+    method: PlannerName = Field("ha-mppi", description="a name of planning.PLANNERS")
+    peds: int | None = Field(None, ge=0, description="people of the scenario's trial (world)")
+    tick_hz: float = Field(10.0, gt=0, le=100, description="planning rate")
+    deadline_ms: float | None = Field(
+        None, gt=0, description="a tick longer than this is a miss (default: the period)"
+    )
+    goal_tolerance: float = Field(0.3, gt=0, description="goal reached within this, m")
+    device: str = Field("cpu", description="torch device of the planner and predictor")
+    threads: int = Field(1, ge=1, description="torch threads of the tick (1: exact replay)")
+    watchdog: WatchdogConfig = Field(default_factory=WatchdogConfig)
+    max_message_bytes: int = Field(4 << 20, gt=0, description="largest accepted frame, bytes")
+    rate_limit: float = Field(1000.0, gt=0, description="messages per second per client")
+    rate_burst: float = Field(2000.0, gt=0, description="messages a client may send at once")
+    queue_length: int = Field(
+        100, ge=1, description="per-subscription queue when the client asks for 0"
+    )
+    max_extrapolation: float = Field(0.2, ge=0, description="stream extrapolation to a tick, s")
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.tick_hz
+
+    @property
+    def deadline(self) -> float:
+        return (self.deadline_ms / 1e3) if self.deadline_ms else self.period
+
+
+def load_hub_config(path: str | Path) -> HubConfig:
+    return load_config(path, HubConfig, what="hub config")

@@ -1,0 +1,559 @@
+"""The digital-twin hub (`xrdt serve`): one asyncio process that speaks rosbridge v2 over
+WebSocket, keeps the twin state, plans at `tick_hz`, and holds the robot when its data goes stale.
+
+* Transport: the `websockets` library (asyncio), HTTP on the same port through its
+  `process_request` hook: `/health`, `/status` (clients, rates, tick timings, watchdog) and
+  `/schemas` (every message type's JSON schema). `benchmarks/ws_servers.py` measured it against
+  Starlette + uvicorn for this traffic; see the README.
+* Inputs are validated (`twin.protocol`, `twin.messages`); a bad message gets a `status` error
+  naming the problem on that connection only. Each client has a token-bucket rate limit and a
+  frame size limit; nothing a client sends can stop the hub or reach another client unchecked.
+* Outputs: each subscription has its own bounded queue (`queue_length`; the config's default
+  when the client asks for 0) and `throttle_rate`; one sender task per client drains its queues,
+  so a slow subscriber loses its own oldest messages and never delays the tick or others.
+* Ticks: at tick start the state is snapshotted (recorded as an event), the `TickEngine` runs in
+  a worker thread, and its messages are published; a tick that overruns its deadline is counted,
+  logged and its command replaced by zero; the next tick starts on the schedule, never queued.
+* Watchdog (`twin.watchdog`): checked at every tick and `check_hz` in between; a hold publishes
+  zero velocity at once and on every tick until the data is fresh again.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import math
+import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from http import HTTPStatus
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from websockets.asyncio.server import Server, ServerConnection, serve
+from websockets.datastructures import Headers
+from websockets.exceptions import ConnectionClosed
+from websockets.http11 import Request, Response
+
+from xrdt.twin import messages as msgs
+from xrdt.twin import protocol as proto
+from xrdt.twin.config import HubConfig
+from xrdt.twin.record import HubEvent, HubRecorder
+from xrdt.twin.state import TwinState
+from xrdt.twin.tick import (
+    TickEngine,
+    TickOutput,
+    overlays_msg,
+    plan_msg,
+    predictions_msg,
+    state_msg,
+    twist,
+)
+from xrdt.twin.watchdog import hold_reasons
+
+log = logging.getLogger("xrdt.hub")
+HUB_TOPICS = {p for p, _, who in proto.TOPICS if who == "hub"}
+
+
+@dataclass
+class Outgoing:
+    """A message to deliver, encoded once per (compression, fragment size)."""
+
+    topic: str
+    msg: dict[str, Any]
+    seq: int
+    frames: dict[tuple[str, int | None], list[str | bytes]] = field(default_factory=dict)
+
+    def encoded(self, compression: str, fragment_size: int | None) -> list[str | bytes]:
+        key = (compression, fragment_size)
+        if key not in self.frames:
+            self.frames[key] = proto.encode_publish(
+                self.topic, self.msg, compression, fragment_size, self.seq
+            )
+        return self.frames[key]
+
+
+@dataclass
+class Subscription:
+    topic: str
+    queue: deque[Outgoing]
+    throttle: float  # s between messages
+    compression: str
+    fragment_size: int | None
+    last_sent: float = -math.inf
+    dropped: int = 0
+
+
+class Client:
+    """One connection: its subscriptions and queues, advertised topics, rate limit."""
+
+    def __init__(self, cid: str, ws: ServerConnection, cfg: HubConfig) -> None:
+        self.id, self.ws = cid, ws
+        self.subs: dict[str, Subscription] = {}
+        self.advertised: dict[str, str] = {}
+        self.control: deque[str] = deque(maxlen=1000)  # status and service responses
+        self.wake = asyncio.Event()
+        self.tokens, self.stamp = cfg.rate_burst, time.monotonic()
+        self.reassembly = proto.Reassembly(cfg.max_message_bytes)
+        self.received = self.sent = self.errors = 0
+        self.connected = time.time()
+        self.sender: asyncio.Task[None] | None = None
+
+    def allow(self, rate: float, burst: float) -> bool:
+        now = time.monotonic()
+        self.tokens = min(burst, self.tokens + (now - self.stamp) * rate)
+        self.stamp = now
+        if self.tokens < 1.0:
+            return False
+        self.tokens -= 1.0
+        return True
+
+    def reply(self, text: str) -> None:
+        self.control.append(text)
+        self.wake.set()
+
+    def enqueue(self, out: Outgoing) -> None:
+        sub = self.subs.get(out.topic)
+        if sub is None:
+            return
+        if len(sub.queue) == sub.queue.maxlen:
+            sub.dropped += 1  # the deque drops its oldest
+        sub.queue.append(out)
+        self.wake.set()
+
+
+class Hub:
+    """The twin hub. `await hub.start()`, then `await hub.stop()` (or `run_hub(cfg)`)."""
+
+    def __init__(self, cfg: HubConfig, record: str | Path | None = None) -> None:
+        self.cfg = cfg
+        self.state = TwinState(cfg.max_extrapolation, cfg.watchdog.forget_after)
+        self.engine = TickEngine(cfg)
+        self._record = record
+        self.recorder: HubRecorder | None = None  # opened once the port is bound
+        self.clients: dict[str, Client] = {}
+        self._next_client = 0
+        self._seq = 0
+        self.server: Server | None = None
+        self._tasks: list[asyncio.Task[None]] = []
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="xrdt-tick")
+        self.port = cfg.port
+        # statistics for /status
+        self.ticks = 0
+        self.misses = 0
+        self.tick_ms: deque[float] = deque(maxlen=600)
+        self.reasons: list[str] = ["no odometry"]
+        self.held = True
+        self.holds = 0
+        self.last_command = np.zeros(2)
+        self.topic_counts: dict[str, int] = {}
+        self.started = time.time()
+        self.bad_messages = 0
+        self.internal_errors = 0
+        self._last_out: TickOutput | None = None
+
+    # ---- lifecycle ----------------------------------------------------------------------
+    async def start(self) -> None:
+        try:
+            self.server = await serve(
+                self._connection,
+                self.cfg.host,
+                self.cfg.port,
+                process_request=self._http,
+                max_size=4 * self.cfg.max_message_bytes,  # beyond this the socket is closed
+                max_queue=64,
+                compression=None,
+            )
+        except OSError as exc:
+            raise ValueError(
+                f"cannot listen on {self.cfg.host}:{self.cfg.port}: {exc.strerror or exc}"
+            ) from exc
+        if self._record:
+            self.recorder = HubRecorder(self._record, self.cfg)
+        self.port = self.server.sockets[0].getsockname()[1] if self.server.sockets else 0
+        loop = asyncio.get_running_loop()
+        self._tasks = [loop.create_task(self._tick_loop()), loop.create_task(self._watch_loop())]
+        log.info("xrdt hub on ws://%s:%d", self.cfg.host, self.port)
+
+    async def stop(self) -> None:
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await t
+        if self.server is not None:
+            self.server.close()
+            await self.server.wait_closed()
+        self._pool.shutdown(wait=True)
+        if self.recorder is not None:
+            self.recorder.close()
+
+    # ---- HTTP -------------------------------------------------------------------------
+    def _http(self, conn: ServerConnection, request: Request) -> Response | None:
+        path = request.path.split("?", 1)[0]
+        if request.headers.get("Upgrade", "").lower() == "websocket":
+            return None
+        if path == "/health":
+            body: Any = {"ok": True, "uptime_s": time.time() - self.started}
+        elif path == "/status":
+            body = self.status()
+        elif path == "/schemas":
+            body = msgs.json_schemas()
+        else:
+            return Response(
+                HTTPStatus.NOT_FOUND, "Not Found", Headers({"Content-Type": "text/plain"}),
+                b"xrdt hub: WebSocket on /, HTTP on /health, /status, /schemas\n",
+            )  # fmt: skip
+        data = json.dumps(body, allow_nan=False, default=str).encode()
+        headers = Headers({"Content-Type": "application/json", "Content-Length": str(len(data))})
+        return Response(HTTPStatus.OK, "OK", headers, data)
+
+    def status(self) -> dict[str, Any]:
+        ms = np.array(self.tick_ms) if self.tick_ms else np.zeros(1)
+        up = max(time.time() - self.started, 1e-9)
+        return {
+            "uptime_s": up,
+            "ticks": self.ticks,
+            "tick_hz": self.cfg.tick_hz,
+            "deadline_ms": 1e3 * self.cfg.deadline,
+            "deadline_misses": self.misses,
+            "tick_ms": {
+                "p50": float(np.percentile(ms, 50)),
+                "p99": float(np.percentile(ms, 99)),
+                "max": float(ms.max()),
+            },
+            "watchdog": {"state": "hold" if self.held else "ok", "reasons": self.reasons},
+            "holds": self.holds,
+            "estop": self.state.estop,
+            "command": [float(x) for x in self.last_command],
+            "bad_messages": self.bad_messages,
+            "internal_errors": self.internal_errors,
+            "rates_hz": {k: v / up for k, v in sorted(self.topic_counts.items())},
+            "recording": None if self.recorder is None else str(self.recorder.path),
+            "clients": [
+                {
+                    "id": c.id,
+                    "remote": str(c.ws.remote_address),
+                    "connected_s": time.time() - c.connected,
+                    "received": c.received,
+                    "sent": c.sent,
+                    "errors": c.errors,
+                    "advertised": sorted(c.advertised),
+                    "subscriptions": {
+                        t: {"queued": len(s.queue), "dropped": s.dropped}
+                        for t, s in sorted(c.subs.items())
+                    },
+                }
+                for c in self.clients.values()
+            ],
+        }
+
+    # ---- connections ------------------------------------------------------------------
+    async def _connection(self, ws: ServerConnection) -> None:
+        cid = str(self._next_client)
+        self._next_client += 1
+        c = Client(cid, ws, self.cfg)
+        self.clients[cid] = c
+        self._event(HubEvent(kind="connect", t=time.time(), client=cid))
+        c.sender = asyncio.get_running_loop().create_task(self._sender(c))
+        try:
+            async for raw in ws:
+                try:
+                    self._incoming(c, raw)
+                except proto.ProtocolError as exc:
+                    self.bad_messages += 1
+                    c.errors += 1
+                    c.reply(proto.status(str(exc), op_id=exc.op_id))
+                except Exception as exc:  # a bug must not take the hub down
+                    self.internal_errors += 1
+                    log.exception("internal error on a message of client %s", cid)
+                    c.reply(proto.status(f"internal error: {type(exc).__name__}: {exc}"))
+        except ConnectionClosed:
+            pass
+        finally:
+            del self.clients[cid]
+            if c.sender is not None:
+                c.sender.cancel()
+            self.state.client_left(cid)
+            self._event(HubEvent(kind="disconnect", t=time.time(), client=cid))
+
+    async def _sender(self, c: Client) -> None:
+        """Drain the client's control replies and subscription queues, honouring throttles."""
+        try:
+            while True:
+                await c.wake.wait()
+                c.wake.clear()
+                while True:
+                    progressed = False
+                    while c.control:
+                        await c.ws.send(c.control.popleft())
+                        progressed = True
+                    now = time.monotonic()
+                    soonest = math.inf
+                    for sub in list(c.subs.values()):
+                        if not sub.queue:
+                            continue
+                        due = sub.last_sent + sub.throttle
+                        if now < due:
+                            soonest = min(soonest, due)
+                            continue
+                        out = sub.queue.popleft()
+                        for frame in out.encoded(sub.compression, sub.fragment_size):
+                            await c.ws.send(frame)
+                        c.sent += 1
+                        sub.last_sent = time.monotonic()
+                        progressed = True
+                    if not progressed:
+                        break
+                if soonest < math.inf:
+                    asyncio.get_running_loop().call_later(
+                        max(0.0, soonest - time.monotonic()), c.wake.set
+                    )
+        except (ConnectionClosed, asyncio.CancelledError):
+            pass
+
+    def _incoming(self, c: Client, raw: str | bytes) -> None:
+        c.received += 1
+        if len(raw) > self.cfg.max_message_bytes:
+            raise proto.ProtocolError(
+                f"message of {len(raw)} bytes exceeds the limit of {self.cfg.max_message_bytes}"
+            )
+        if not c.allow(self.cfg.rate_limit, self.cfg.rate_burst):
+            raise proto.ProtocolError(
+                f"rate limit: more than {self.cfg.rate_limit:g} messages/s "
+                f"(burst {self.cfg.rate_burst:g}); message dropped"
+            )
+        self._handle(c, proto.parse(raw), time.time())
+
+    def _handle(self, c: Client, op: proto.Op, now: float) -> None:
+        if isinstance(op, proto.Publish):
+            self._publish_in(c, op, now)
+        elif isinstance(op, proto.Subscribe):
+            self._subscribe(c, op)
+        elif isinstance(op, proto.Unsubscribe):
+            c.subs.pop(op.topic, None)
+        elif isinstance(op, proto.Advertise):
+            self._advertise(c, op)
+        elif isinstance(op, proto.Unadvertise):
+            c.advertised.pop(op.topic, None)
+        elif isinstance(op, proto.CallService):
+            self._service(c, op, now)
+        elif isinstance(op, proto.Fragment):
+            whole = c.reassembly.add(op)
+            if whole is not None:
+                inner = proto.parse(whole)
+                if isinstance(inner, proto.Fragment):
+                    raise proto.ProtocolError("a fragment may not carry fragments", op.id)
+                self._handle(c, inner, now)
+        elif isinstance(op, proto.Png):
+            inner = proto.parse(proto.png_decode(op.data, self.cfg.max_message_bytes))
+            if isinstance(inner, proto.Png | proto.Fragment):
+                raise proto.ProtocolError("a png op may not carry png or fragment ops", op.id)
+            self._handle(c, inner, now)
+        # auth (issue 14 adds tokens) and set_level need no answer
+
+    def _advertise(self, c: Client, op: proto.Advertise) -> None:
+        tname = msgs.normalise_type(op.type)
+        if tname not in msgs.SCHEMAS:
+            raise proto.ProtocolError(
+                f"advertise {op.topic}: unknown message type {op.type!r}", op.id
+            )
+        known = proto.topic_type(op.topic)
+        if known is not None:
+            if known[0] != tname:
+                raise proto.ProtocolError(
+                    f"advertise {op.topic}: the topic carries {known[0]}, not {op.type}", op.id
+                )
+            if known[1] == "hub":
+                raise proto.ProtocolError(f"{op.topic} is published by the hub only", op.id)
+        c.advertised[op.topic] = tname
+
+    def _publish_in(self, c: Client, op: proto.Publish, now: float) -> None:
+        known = proto.topic_type(op.topic)
+        tname = c.advertised.get(op.topic) or (known[0] if known else None)
+        if tname is None:
+            raise proto.ProtocolError(
+                f"publish {op.topic}: advertise the topic with its type first", op.id
+            )
+        if known is not None and known[1] == "hub":
+            raise proto.ProtocolError(f"{op.topic} is published by the hub only", op.id)
+        msg = proto.validate_msg(tname, op.msg, f"publish {op.topic}")
+        sent = msg.header.stamp.to_sec() if hasattr(msg, "header") else now
+        if self.recorder is not None:
+            self.recorder.inbound(op.topic, tname, c.id, proto.dumps(op.msg).encode(), now, sent)
+        self.topic_counts[op.topic] = self.topic_counts.get(op.topic, 0) + 1
+        if known is not None:
+            self.state.ingest(op.topic, c.id, msg, now)
+        self._fan_out(op.topic, op.msg, exclude=c)
+
+    def _subscribe(self, c: Client, op: proto.Subscribe) -> None:
+        known = proto.topic_type(op.topic)
+        if op.type and known and msgs.normalise_type(op.type) != known[0]:
+            raise proto.ProtocolError(
+                f"subscribe {op.topic}: the topic carries {known[0]}, not {op.type}", op.id
+            )
+        q = op.queue_length or self.cfg.queue_length
+        old = c.subs.get(op.topic)
+        c.subs[op.topic] = Subscription(
+            op.topic,
+            deque(old.queue if old else (), maxlen=q),
+            op.throttle_rate / 1e3,
+            op.compression,
+            op.fragment_size,
+        )
+
+    def _service(self, c: Client, op: proto.CallService, now: float) -> None:
+        def respond(values: Any, ok: bool) -> None:
+            body = {"op": "service_response", "service": op.service, "values": values, "result": ok}
+            if op.id is not None:
+                body["id"] = op.id
+            c.reply(proto.dumps(body))
+
+        if op.service != "/xrdt/estop":
+            respond(f"unknown service {op.service!r}; the hub offers /xrdt/estop", False)
+            raise proto.ProtocolError(f"unknown service {op.service!r}", op.id)
+        req = proto.validate_msg("std_srvs/srv/SetBool_Request", op.args or {}, op.service)
+        assert isinstance(req, msgs.SetBoolRequest)
+        self.state.set_estop(req.data)
+        self._event(HubEvent(kind="estop", t=now, client=c.id, value=req.data))
+        if req.data:
+            self._hold(["estop"], now)
+        respond({"success": True, "message": "holding" if req.data else "released"}, True)
+
+    # ---- output -----------------------------------------------------------------------
+    def _event(self, ev: HubEvent) -> None:
+        if self.recorder is not None:
+            self.recorder.event(ev)
+
+    def _fan_out(self, topic: str, msg: dict[str, Any], exclude: Client | None = None) -> None:
+        self._seq += 1
+        out = Outgoing(topic, msg, self._seq)
+        for c in self.clients.values():
+            if c is not exclude and topic in c.subs:
+                c.enqueue(out)
+
+    def publish(self, topic: str, msg: dict[str, Any], t: float) -> None:
+        """Publish a hub message (recorded) to every subscriber."""
+        if self.recorder is not None:
+            tname = proto.topic_type(topic)
+            assert tname is not None
+            self.recorder.outbound(topic, tname[0], proto.dumps(msg).encode(), t)
+        self._fan_out(topic, msg)
+
+    def _hold(self, reasons: list[str], now: float) -> None:
+        """Hold the robot now: zero velocity, published at once on a change to a hold."""
+        if not self.held:
+            self.holds += 1
+            log.warning("hold: %s", "; ".join(reasons))
+            self.last_command = np.zeros(2)
+            self.publish("/robot/cmd_vel", twist(np.zeros(2)), now)
+        self.held = True
+        self.reasons = reasons
+
+    async def _watch_loop(self) -> None:
+        period = 1.0 / self.cfg.watchdog.check_hz
+        while True:
+            await asyncio.sleep(period)
+            now = time.time()
+            reasons = self._reasons(now)
+            if reasons:
+                self._hold(reasons, now)
+
+    def _reasons(self, now: float) -> list[str]:
+        """The watchdog's view now, from the state without numbering a tick."""
+        snap = self.state.snapshot(now, commit=False)
+        last = self._last_out
+        missed = last is not None and last.compute_ms > 1e3 * self.cfg.deadline
+        return hold_reasons(snap, self.cfg.watchdog, missed)
+
+    async def _tick_loop(self) -> None:
+        loop = asyncio.get_running_loop()
+        period = self.cfg.period
+        next_t = time.monotonic()
+        while True:
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay < 0:  # overran: skip the missed slots, never queue them
+                next_t += math.ceil(-delay / period) * period
+                delay = next_t - time.monotonic()
+            await asyncio.sleep(delay)
+            t = time.time()
+            snap = self.state.snapshot(t)
+            self._event(HubEvent(kind="tick", t=t, tick=snap.tick))
+            try:
+                out = await loop.run_in_executor(self._pool, self.engine.step, snap)
+            except Exception:
+                self.internal_errors += 1
+                log.exception("tick %d failed; holding", snap.tick)
+                self._hold([f"tick {snap.tick} failed"], time.time())
+                continue
+            self._last_out = out
+            self._publish_tick(out, snap)
+
+    def _publish_tick(self, out: TickOutput, snap: Any) -> None:
+        self.ticks += 1
+        self.tick_ms.append(out.compute_ms)
+        missed = out.compute_ms > 1e3 * self.cfg.deadline
+        if missed:
+            self.misses += 1
+            log.warning(
+                "tick %d missed its deadline: %.1f ms > %.0f ms",
+                out.tick, out.compute_ms, 1e3 * self.cfg.deadline,
+            )  # fmt: skip
+        # The gate uses the state now, after planning: an estop or a stale stream that arrived
+        # during the tick wins over its command.
+        now = time.time()
+        reasons = hold_reasons(snap, self.cfg.watchdog, missed) or self._reasons(now)
+        if reasons:
+            self._hold(reasons, now)
+            command = np.zeros(2)
+        else:
+            self.held, self.reasons = False, []
+            command = out.planned
+        self.last_command = command
+        dt = self.engine.dt
+        self.publish("/robot/cmd_vel", twist(command), now)
+        self.publish("/xrdt/plan", plan_msg(out, dt), now)
+        self.publish("/xrdt/predictions", predictions_msg(out, dt), now)
+        held = bool(reasons)
+        radius = self.engine.robot.limits.radius
+        self.publish("/xrdt/overlays", overlays_msg(out, snap, radius, held), now)
+        self.publish(
+            "/xrdt/state",
+            state_msg(out, snap, command, reasons, out.compute_ms, self.misses),
+            now,
+        )
+
+
+async def run_hub(
+    cfg: HubConfig,
+    record: str | Path | None = None,
+    duration: float | None = None,
+    ready: Any = None,
+) -> Hub:
+    """Serve until cancelled (Ctrl-C, SIGTERM) or for `duration` s; `ready(hub)` is called once
+    it listens. The recording is closed cleanly on the way out."""
+    import signal
+
+    hub = Hub(cfg, record)
+    await hub.start()
+    if ready is not None:
+        ready(hub)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, stop.set)
+    try:
+        if duration is None:
+            await stop.wait()
+        else:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), duration)
+    finally:
+        await hub.stop()
+    return hub

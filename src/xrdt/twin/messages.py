@@ -1,0 +1,388 @@
+"""The live protocol's message types as pydantic models of their rosbridge JSON layout.
+
+Standard ROS 2 types (`nav_msgs/msg/Odometry`, `geometry_msgs/msg/Twist`, ...) follow the field
+layout rosbridge gives them in JSON (ROS 2 stamps `{sec, nanosec}`; ROS 1 clients' `{secs,
+nsecs}` are accepted too, so ROS#'s ROS 1 mode works); `xrdt_msgs/msg/*` are ours. Unknown
+fields and non-finite numbers are errors, so a message that validates is one the hub can use.
+`SCHEMAS` maps every type name to its model: the hub validates with it, serves its JSON schema
+at `/schemas`, and records channels with it (MCAP `jsonschema` encoding, which Foxglove reads).
+"""
+
+from __future__ import annotations
+
+import base64
+import math
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+
+class Msg(BaseModel):
+    """Base of every message: unknown fields and NaN/inf are errors."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class Time(Msg):
+    """builtin_interfaces/msg/Time."""
+
+    sec: int = 0
+    nanosec: int = Field(0, ge=0, lt=1_000_000_000)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _ros1(cls, v: Any) -> Any:
+        # ROS 1 clients (roslibjs/ROS# in ROS 1 mode) send {secs, nsecs}.
+        if isinstance(v, dict) and ("secs" in v or "nsecs" in v):
+            v = dict(v)
+            v["sec"] = v.pop("secs", 0)
+            v["nanosec"] = v.pop("nsecs", 0)
+        return v
+
+    def to_sec(self) -> float:
+        return self.sec + self.nanosec * 1e-9
+
+    @staticmethod
+    def of(t: float) -> Time:
+        sec = math.floor(t)
+        ns = min(999_999_999, round((t - sec) * 1e9))
+        return Time(sec=sec, nanosec=ns)
+
+
+class Header(Msg):
+    stamp: Time = Field(default_factory=Time)
+    frame_id: str = "map"
+    seq: int | None = Field(None, description="ROS 1 only; ignored")
+
+
+class Vector3(Msg):
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+
+
+class Quaternion(Msg):
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    w: float = 1.0
+
+    def yaw(self) -> float:
+        """Rotation about z (rad), from a quaternion that need not be normalised."""
+        n = math.sqrt(self.x**2 + self.y**2 + self.z**2 + self.w**2)
+        if n < 1e-9:
+            raise ValueError("orientation quaternion has zero norm")
+        x, y, z, w = self.x / n, self.y / n, self.z / n, self.w / n
+        return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+    def pitch(self) -> float:
+        n = math.sqrt(self.x**2 + self.y**2 + self.z**2 + self.w**2) or 1.0
+        x, y, z, w = self.x / n, self.y / n, self.z / n, self.w / n
+        return math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+
+    @staticmethod
+    def of_yaw(yaw: float, pitch: float = 0.0) -> Quaternion:
+        cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+        cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+        return Quaternion(x=-sy * sp, y=cy * sp, z=sy * cp, w=cy * cp)
+
+
+class Pose(Msg):
+    position: Vector3 = Field(default_factory=Vector3)
+    orientation: Quaternion = Field(default_factory=Quaternion)
+
+
+class PoseStamped(Msg):
+    """geometry_msgs/msg/PoseStamped."""
+
+    header: Header = Field(default_factory=Header)
+    pose: Pose = Field(default_factory=Pose)
+
+
+class Twist(Msg):
+    """geometry_msgs/msg/Twist: linear.x = v (m/s), angular.z = ω (rad/s)."""
+
+    linear: Vector3 = Field(default_factory=Vector3)
+    angular: Vector3 = Field(default_factory=Vector3)
+
+
+class PoseWithCovariance(Msg):
+    pose: Pose = Field(default_factory=Pose)
+    covariance: list[float] = Field(
+        default_factory=lambda: [0.0] * 36, min_length=36, max_length=36
+    )
+
+
+class TwistWithCovariance(Msg):
+    twist: Twist = Field(default_factory=Twist)
+    covariance: list[float] = Field(
+        default_factory=lambda: [0.0] * 36, min_length=36, max_length=36
+    )
+
+
+class Odometry(Msg):
+    """nav_msgs/msg/Odometry (pose in `map`, twist in the robot's frame)."""
+
+    header: Header = Field(default_factory=Header)
+    child_frame_id: str = "base_link"
+    pose: PoseWithCovariance = Field(default_factory=PoseWithCovariance)
+    twist: TwistWithCovariance = Field(default_factory=TwistWithCovariance)
+
+
+class Path(Msg):
+    """nav_msgs/msg/Path."""
+
+    header: Header = Field(default_factory=Header)
+    poses: list[PoseStamped] = Field(default_factory=list)
+
+
+class Image(Msg):
+    """sensor_msgs/msg/Image; `data` is base64 in JSON, as rosbridge sends uint8[]."""
+
+    header: Header = Field(default_factory=Header)
+    height: int = Field(ge=0, le=8192)
+    width: int = Field(ge=0, le=8192)
+    encoding: str = "mono8"
+    is_bigendian: int = 0
+    step: int = Field(ge=0)
+    data: str = Field(json_schema_extra={"contentEncoding": "base64"})
+
+    @model_validator(mode="after")
+    def _size(self) -> Image:
+        if self.encoding != "mono8":
+            raise ValueError(f"encoding must be mono8 (class labels), got {self.encoding!r}")
+        try:
+            n = len(base64.b64decode(self.data, validate=True))
+        except ValueError as exc:
+            raise ValueError(f"data is not base64: {exc}") from exc
+        if self.step != self.width or n != self.height * self.step:
+            raise ValueError(
+                f"data holds {n} bytes; a {self.width}x{self.height} mono8 image with step "
+                f"{self.step} holds {self.height * self.width}"
+            )
+        return self
+
+    def pixels(self) -> Any:
+        import numpy as np
+
+        raw = np.frombuffer(base64.b64decode(self.data), dtype=np.uint8)
+        return raw.reshape(self.height, self.width).copy()
+
+    @staticmethod
+    def of(pixels: Any, stamp: float) -> Image:
+        import numpy as np
+
+        a = np.ascontiguousarray(pixels, dtype=np.uint8)
+        return Image(
+            header=Header(stamp=Time.of(stamp), frame_id="camera"),
+            height=a.shape[0],
+            width=a.shape[1],
+            step=a.shape[1],
+            data=base64.b64encode(a.tobytes()).decode(),
+        )
+
+
+class RegionOfInterest(Msg):
+    x_offset: int = 0
+    y_offset: int = 0
+    height: int = 0
+    width: int = 0
+    do_rectify: bool = False
+
+
+class CameraInfo(Msg):
+    """sensor_msgs/msg/CameraInfo (pinhole: k = [fx 0 cx; 0 fy cy; 0 0 1])."""
+
+    header: Header = Field(default_factory=Header)
+    height: int = Field(gt=0)
+    width: int = Field(gt=0)
+    distortion_model: str = "plumb_bob"
+    d: list[float] = Field(default_factory=list)
+    k: list[float] = Field(min_length=9, max_length=9)
+    r: list[float] = Field(default_factory=lambda: [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0])
+    p: list[float] = Field(default_factory=lambda: [0.0] * 12)
+    binning_x: int = 0
+    binning_y: int = 0
+    roi: RegionOfInterest = Field(default_factory=RegionOfInterest)
+
+    @field_validator("k")
+    @classmethod
+    def _focal(cls, k: list[float]) -> list[float]:
+        if k[0] <= 0 or k[4] <= 0:
+            raise ValueError("k[0] (fx) and k[4] (fy) must be positive")
+        return k
+
+
+class EyeGaze(Msg):
+    """xrdt_msgs/msg/EyeGaze: the gaze ray in `map` (origin, unit direction), the tracker's
+    validity, and the fixation in the headset camera's pixels (u, v) where the headset knows it."""
+
+    header: Header = Field(default_factory=Header)
+    origin: Vector3 = Field(default_factory=Vector3)
+    direction: Vector3 = Field(default_factory=lambda: Vector3(x=1.0))
+    valid: bool = True
+    u: float | None = None
+    v: float | None = None
+
+    @model_validator(mode="after")
+    def _unit(self) -> EyeGaze:
+        d = self.direction
+        n = math.sqrt(d.x**2 + d.y**2 + d.z**2)
+        if abs(n - 1.0) > 1e-3:
+            raise ValueError(f"direction must be a unit vector, its norm is {n:.4g}")
+        return self
+
+
+class Keypoint(Msg):
+    x: float
+    y: float
+    score: float = Field(1.0, ge=0, le=1)
+
+
+class PersonKeypoints(Msg):
+    id: int
+    keypoints: list[Keypoint] = Field(min_length=17, max_length=17)
+
+
+class Keypoints2D(Msg):
+    """xrdt_msgs/msg/Keypoints2D: 17 COCO joints (pixels) per person in view."""
+
+    header: Header = Field(default_factory=Header)
+    people: list[PersonKeypoints] = Field(default_factory=list, max_length=256)
+
+
+class TrackedPerson(Msg):
+    id: int
+    position: Vector3
+    velocity: Vector3 = Field(default_factory=Vector3)
+
+
+class TrackedPersonArray(Msg):
+    """xrdt_msgs/msg/TrackedPersonArray: people seen by a tracker (no headset), in `map`."""
+
+    header: Header = Field(default_factory=Header)
+    people: list[TrackedPerson] = Field(default_factory=list, max_length=1024)
+
+
+class PersonPrediction(Msg):
+    id: int
+    t0: float = Field(description="time of the first predicted step minus dt, s (hub clock)")
+    dt: float = Field(gt=0)
+    means: list[list[float]] = Field(description="(N, 2) predicted positions, m")
+    covariances: list[list[float]] = Field(description="(N, 4) row-major 2x2 covariances, m²")
+
+
+class PredictionArray(Msg):
+    """xrdt_msgs/msg/PredictionArray."""
+
+    header: Header = Field(default_factory=Header)
+    predictions: list[PersonPrediction] = Field(default_factory=list)
+
+
+class Color(Msg):
+    r: float = Field(1.0, ge=0, le=1)
+    g: float = Field(1.0, ge=0, le=1)
+    b: float = Field(1.0, ge=0, le=1)
+    a: float = Field(1.0, ge=0, le=1)
+
+
+class Overlay(Msg):
+    """One thing the AR layer draws: a polyline (path), a box (footprint), an ellipse
+    (uncertainty, points = [centre], size = semi-axes, angle) or a label."""
+
+    id: str
+    kind: Literal["path", "box", "ellipse", "label"]
+    points: list[Vector3] = Field(default_factory=list)
+    size: Vector3 = Field(default_factory=Vector3)
+    angle: float = 0.0
+    color: Color = Field(default_factory=Color)
+    text: str = ""
+
+
+class OverlayArray(Msg):
+    """xrdt_msgs/msg/OverlayArray."""
+
+    header: Header = Field(default_factory=Header)
+    overlays: list[Overlay] = Field(default_factory=list)
+
+
+class TwinRobot(Msg):
+    x: float
+    y: float
+    yaw: float
+    v: float
+    omega: float
+    age: float = Field(description="age of the odometry at the tick, s")
+
+
+class TwinPerson(Msg):
+    id: int
+    x: float
+    y: float
+    source: str = Field(description="headset/<id> or tracked")
+    age: float = Field(description="age of the newest observation at the tick, s")
+
+
+class Watchdog(Msg):
+    state: Literal["ok", "hold"]
+    reasons: list[str] = Field(default_factory=list)
+
+
+class TwinState(Msg):
+    """xrdt_msgs/msg/TwinState: what one tick saw and did."""
+
+    header: Header = Field(default_factory=Header)
+    tick: int
+    robot: TwinRobot | None = None
+    people: list[TwinPerson] = Field(default_factory=list)
+    goal: list[float] | None = None
+    risk: list[float] = Field(default_factory=list, description="per person, the planner's")
+    command: list[float] = Field(description="[v, ω] published")
+    planned: list[float] = Field(description="[v, ω] the planner chose, before the gate")
+    watchdog: Watchdog
+    estop: bool = False
+    tick_ms: float = 0.0
+    deadline_misses: int = 0
+
+
+class SetBoolRequest(Msg):
+    """std_srvs/srv/SetBool request."""
+
+    data: bool = False
+
+
+class SetBoolResponse(Msg):
+    success: bool
+    message: str = ""
+
+
+#: Every message type of the protocol by its ROS name.
+SCHEMAS: dict[str, type[Msg]] = {
+    "nav_msgs/msg/Odometry": Odometry,
+    "nav_msgs/msg/Path": Path,
+    "geometry_msgs/msg/Twist": Twist,
+    "geometry_msgs/msg/PoseStamped": PoseStamped,
+    "sensor_msgs/msg/Image": Image,
+    "sensor_msgs/msg/CameraInfo": CameraInfo,
+    "xrdt_msgs/msg/EyeGaze": EyeGaze,
+    "xrdt_msgs/msg/Keypoints2D": Keypoints2D,
+    "xrdt_msgs/msg/TrackedPersonArray": TrackedPersonArray,
+    "xrdt_msgs/msg/PredictionArray": PredictionArray,
+    "xrdt_msgs/msg/OverlayArray": OverlayArray,
+    "xrdt_msgs/msg/TwinState": TwinState,
+    "std_srvs/srv/SetBool_Request": SetBoolRequest,
+    "std_srvs/srv/SetBool_Response": SetBoolResponse,
+}
+
+
+def normalise_type(name: str) -> str:
+    """`nav_msgs/Odometry` (ROS 1 and roslibpy's short form) → `nav_msgs/msg/Odometry`."""
+    parts = name.split("/")
+    if len(parts) == 2:
+        return f"{parts[0]}/msg/{parts[1]}"
+    return name
+
+
+def json_schemas() -> dict[str, Any]:
+    """Every type's JSON schema, by type name (`/schemas`)."""
+    return {name: model.model_json_schema() for name, model in SCHEMAS.items()}

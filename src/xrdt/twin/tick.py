@@ -1,0 +1,249 @@
+"""One tick of the twin: snapshot → predictor → planner → the messages the hub publishes.
+
+`TickEngine.step` is the only place the live hub and `xrdt replay` plan: the same snapshots in
+the same order give the same plans and commands (the planner's warm start and the predictor's
+tracks are the engine's state). The engine holds no network code and no planner math.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from xrdt.twin import messages as m
+from xrdt.twin.config import HubConfig
+from xrdt.twin.state import Snapshot
+
+
+@dataclass
+class TickOutput:
+    """What a tick decided: the planner's command [v, ω] clamped to the robot's limits, the plan
+    (N+1, 3), per-person predictions and risks, and the tick's compute time (ms)."""
+
+    tick: int
+    t: float
+    planned: np.ndarray  # (2,)
+    plan: np.ndarray  # (N+1, 3), empty (0, 3) when not planning
+    track_ids: list[int]
+    mean: np.ndarray  # (H, N, 2)
+    cov: np.ndarray | None  # (H, N, 2, 2)
+    risk: list[float]
+    status: str  # "planning", "no goal", "no odometry", "goal reached"
+    compute_ms: float
+
+
+def clamp(u: np.ndarray, limits: Any) -> np.ndarray:
+    """[v, ω] within the robot's limits whatever the planner says (NaN → 0)."""
+    v, w = (float(x) if math.isfinite(float(x)) else 0.0 for x in u)
+    return np.array(
+        [min(max(v, limits.v_min), limits.v_max), min(max(w, -limits.omega_max), limits.omega_max)]
+    )
+
+
+class TickEngine:
+    """The predictor and planner of a hub config, stepped once per tick."""
+
+    def __init__(self, cfg: HubConfig) -> None:
+        from xrdt.experiments.predictors import LIVE_PREDICTORS, LiveSetup
+        from xrdt.planning import PLANNERS
+        from xrdt.robot import ROBOTS, Unicycle
+        from xrdt.sim.scenario import load_scenario
+
+        torch.set_num_threads(cfg.threads)
+        self.cfg = cfg
+        self.trial = load_scenario(cfg.scenario).sample(cfg.seed, cfg.peds)
+        self.world = self.trial.world
+        self.robot = Unicycle(ROBOTS.get(cfg.robot))
+        self.planner = PLANNERS.get(cfg.method)(
+            cfg.mppi_config(), world=self.world, seed=cfg.seed, robot=self.robot, device=cfg.device
+        )
+        setup = LiveSetup(cfg.scenario, self.trial, cfg.seed, cfg.atlas_run)
+        self.predictor, _ = LIVE_PREDICTORS.get(cfg.predictor).build(setup)
+        self.horizon = self.planner.config.horizon
+        self.dt = self.planner.config.dt
+        self._last_goal: np.ndarray | None = None
+
+    def step(self, snap: Snapshot) -> TickOutput:
+        t0 = time.perf_counter()
+        N = self.horizon
+        if snap.people:
+            ego = {k: v for k, v in snap.ego.items() if k in snap.people}
+            self.predictor.observe(snap.t, snap.people, ego=ego or None)
+        pred = self.predictor.predict(N, self.dt)
+        ids = list(self.predictor.track_ids())
+        mean = np.asarray(pred.mean, dtype=np.float64)[..., :2]
+        cov = None if pred.cov is None else np.asarray(pred.cov, dtype=np.float64)
+        planned, plan, risk = np.zeros(2), np.zeros((0, 3)), [0.0] * len(ids)
+        if snap.robot is None:
+            status = "no odometry"
+        elif snap.goal is None:
+            status = "no goal"
+        elif np.linalg.norm(snap.robot[:2] - snap.goal[:2]) < self.cfg.goal_tolerance:
+            status = "goal reached"
+        else:
+            status = "planning"
+            if self._last_goal is None or not np.array_equal(self._last_goal, snap.goal):
+                self.planner.reset()  # a new goal: no warm start towards the old one
+                self._last_goal = snap.goal.copy()
+            out = self.planner.step(snap.robot[:3], snap.goal, pred)
+            planned = clamp(out.control.detach().cpu().double().numpy(), self.robot.limits)
+            plan = out.trajectory.detach().cpu().double().numpy()
+            risk = [float(r) for r in out.info.get("risk", risk)]
+        return TickOutput(
+            tick=snap.tick,
+            t=snap.t,
+            planned=planned,
+            plan=plan,
+            track_ids=ids,
+            mean=mean,
+            cov=cov,
+            risk=risk,
+            status=status,
+            compute_ms=1e3 * (time.perf_counter() - t0),
+        )
+
+
+# ---- the messages of a tick -------------------------------------------------------------
+
+
+def _header(t: float) -> m.Header:
+    return m.Header(stamp=m.Time.of(t), frame_id="map")
+
+
+def twist(u: np.ndarray) -> dict[str, Any]:
+    return {
+        "linear": {"x": float(u[0]), "y": 0.0, "z": 0.0},
+        "angular": {"x": 0.0, "y": 0.0, "z": float(u[1])},
+    }
+
+
+def plan_msg(out: TickOutput, dt: float) -> dict[str, Any]:
+    poses = [
+        m.PoseStamped(
+            header=_header(out.t + k * dt),
+            pose=m.Pose(
+                position=m.Vector3(x=float(s[0]), y=float(s[1])),
+                orientation=m.Quaternion.of_yaw(float(s[2])),
+            ),
+        )
+        for k, s in enumerate(out.plan)
+    ]
+    return m.Path(header=_header(out.t), poses=poses).model_dump()
+
+
+def predictions_msg(out: TickOutput, dt: float) -> dict[str, Any]:
+    preds = []
+    for h, tid in enumerate(out.track_ids):
+        cov = out.cov[h] if out.cov is not None else np.zeros((out.mean.shape[1], 2, 2))
+        preds.append(
+            m.PersonPrediction(
+                id=tid,
+                t0=out.t,
+                dt=dt,
+                means=out.mean[h].tolist(),
+                covariances=cov.reshape(-1, 4).tolist(),
+            )
+        )
+    return m.PredictionArray(header=_header(out.t), predictions=preds).model_dump()
+
+
+ROBOT_BLUE = m.Color(r=0.12, g=0.47, b=0.71, a=1.0)
+PERSON_ORANGE = m.Color(r=1.0, g=0.5, b=0.05, a=1.0)
+
+
+def overlays_msg(out: TickOutput, snap: Snapshot, radius: float, held: bool) -> dict[str, Any]:
+    """The AR layer: the robot's plan and footprint, each person's predicted path with its 2σ
+    ellipse at the end of the horizon, and a status label."""
+    ov: list[m.Overlay] = []
+    if len(out.plan):
+        ov.append(
+            m.Overlay(
+                id="robot/plan",
+                kind="path",
+                points=[m.Vector3(x=float(s[0]), y=float(s[1])) for s in out.plan],
+                color=ROBOT_BLUE,
+            )
+        )
+    if snap.robot is not None:
+        ov.append(
+            m.Overlay(
+                id="robot/footprint",
+                kind="box",
+                points=[m.Vector3(x=float(snap.robot[0]), y=float(snap.robot[1]))],
+                size=m.Vector3(x=2 * radius, y=2 * radius, z=0.4),
+                angle=float(snap.robot[2]),
+                color=m.Color(r=0.8, g=0.1, b=0.1) if held else ROBOT_BLUE,
+            )
+        )
+    for h, tid in enumerate(out.track_ids):
+        path = out.mean[h]
+        ov.append(
+            m.Overlay(
+                id=f"person/{tid}/path",
+                kind="path",
+                points=[m.Vector3(x=float(p[0]), y=float(p[1])) for p in path],
+                color=PERSON_ORANGE,
+            )
+        )
+        if out.cov is not None and len(path):
+            vals, vecs = np.linalg.eigh(out.cov[h, -1])
+            ov.append(
+                m.Overlay(
+                    id=f"person/{tid}/2sigma",
+                    kind="ellipse",
+                    points=[m.Vector3(x=float(path[-1, 0]), y=float(path[-1, 1]))],
+                    size=m.Vector3(
+                        x=2 * math.sqrt(max(vals[1], 0.0)), y=2 * math.sqrt(max(vals[0], 0.0))
+                    ),
+                    angle=float(math.atan2(vecs[1, 1], vecs[0, 1])),
+                    color=m.Color(r=1.0, g=0.5, b=0.05, a=0.35),
+                )
+            )
+    ov.append(m.Overlay(id="status", kind="label", text="HOLD" if held else out.status))
+    return m.OverlayArray(header=_header(out.t), overlays=ov).model_dump()
+
+
+def state_msg(
+    out: TickOutput,
+    snap: Snapshot,
+    command: np.ndarray,
+    reasons: list[str],
+    tick_ms: float,
+    misses: int,
+) -> dict[str, Any]:
+    robot = None
+    if snap.robot is not None:
+        r = snap.robot
+        robot = m.TwinRobot(
+            x=float(r[0]), y=float(r[1]), yaw=float(r[2]), v=float(r[3]), omega=float(r[4]),
+            age=float(snap.robot_age),
+        )  # fmt: skip
+    people = [
+        m.TwinPerson(
+            id=tid,
+            x=float(p[0]),
+            y=float(p[1]),
+            source=snap.sources[tid],
+            age=float(snap.ages[tid]),
+        )
+        for tid, p in sorted(snap.people.items())
+    ]
+    return m.TwinState(
+        header=_header(out.t),
+        tick=out.tick,
+        robot=robot,
+        people=people,
+        goal=None if snap.goal is None else [float(x) for x in snap.goal],
+        risk=out.risk,
+        command=[float(command[0]), float(command[1])],
+        planned=[float(out.planned[0]), float(out.planned[1])],
+        watchdog=m.Watchdog(state="hold" if reasons else "ok", reasons=reasons),
+        estop=snap.estop,
+        tick_ms=tick_ms,
+        deadline_misses=misses,
+    ).model_dump()
