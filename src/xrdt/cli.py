@@ -711,8 +711,10 @@ URL_HELP = "Hub address (ws://HOST:PORT)."
 @app.command()
 @clean_errors
 def serve(
-    port: int = typer.Option(9090, min=0, max=65535, help="Port of the WebSocket and HTTP."),
-    host: str = typer.Option("127.0.0.1", help="Address to listen on."),
+    port: int | None = typer.Option(
+        None, min=0, max=65535, help="Port of the WebSocket and HTTP [default: config's, 9090]."
+    ),
+    host: str | None = typer.Option(None, help="Address [default: config's, 127.0.0.1]."),
     config: Path | None = typer.Option(None, help="Hub config file (YAML/TOML; twin.HubConfig)."),
     record: Path | None = typer.Option(None, help="Record every message to this MCAP file."),
     duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
@@ -727,7 +729,11 @@ def serve(
     from xrdt.twin.hub import run_hub
 
     cfg = load_hub_config(config) if config else HubConfig()
-    over: dict[str, Any] = {"port": port, "host": host}
+    over: dict[str, Any] = {}
+    if port is not None:
+        over["port"] = port
+    if host is not None:
+        over["host"] = host
     if scenario is not None:
         over["scenario"] = scenario
     if seed is not None:

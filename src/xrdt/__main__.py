@@ -1,0 +1,5 @@
+"""`python -m xrdt`: the `xrdt` command."""
+
+from xrdt.cli import app
+
+app()

@@ -1,0 +1,85 @@
+"""A small blocking rosbridge client for the simulated robot and headsets.
+
+Our sim clients speak the protocol with `websockets`' threaded client (their loops are plain
+fixed-rate loops, which suits a blocking client); the protocol tests use stock roslibpy instead,
+so this client is never what proves the hub works.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+from collections.abc import Callable
+from typing import Any
+
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import ClientConnection, connect
+
+log = logging.getLogger("xrdt.client")
+Callback = Callable[[dict[str, Any]], None]
+
+
+class Connection:
+    """`with Connection(url) as c: c.advertise(...); c.publish(...); c.subscribe(..., cb)`.
+
+    Callbacks run on the receiver thread. `status` ops from the hub are kept in `errors`."""
+
+    def __init__(self, url: str, open_timeout: float = 10.0) -> None:
+        if not url.startswith(("ws://", "wss://")):
+            raise ValueError(f"--url must start with ws:// or wss://, got {url!r}")
+        try:
+            self.ws: ClientConnection = connect(url, open_timeout=open_timeout, max_size=None)
+        except (OSError, TimeoutError) as exc:
+            raise ValueError(f"cannot connect to the hub at {url}: {exc}") from exc
+        self.url = url
+        self.callbacks: dict[str, Callback] = {}
+        self.errors: list[str] = []
+        self.closed = threading.Event()
+        self._lock = threading.Lock()
+        self._rx = threading.Thread(target=self._receive, daemon=True, name="xrdt-rx")
+        self._rx.start()
+
+    def _receive(self) -> None:
+        try:
+            for raw in self.ws:
+                op = json.loads(raw)
+                if op.get("op") == "publish" and op.get("topic") in self.callbacks:
+                    try:
+                        self.callbacks[op["topic"]](op["msg"])
+                    except Exception:
+                        log.exception("callback of %s failed", op["topic"])
+                elif op.get("op") == "status":
+                    self.errors.append(str(op.get("msg")))
+                    log.warning("hub: %s", op.get("msg"))
+        except ConnectionClosed:
+            pass
+        finally:
+            self.closed.set()
+
+    def send(self, op: dict[str, Any]) -> None:
+        with self._lock:
+            self.ws.send(json.dumps(op, separators=(",", ":"), allow_nan=False))
+
+    def advertise(self, topic: str, type_name: str) -> None:
+        self.send({"op": "advertise", "topic": topic, "type": type_name})
+
+    def publish(self, topic: str, msg: dict[str, Any]) -> None:
+        self.send({"op": "publish", "topic": topic, "msg": msg})
+
+    def subscribe(self, topic: str, cb: Callback, queue_length: int = 1, **opts: Any) -> None:
+        self.callbacks[topic] = cb
+        self.send({"op": "subscribe", "topic": topic, "queue_length": queue_length, **opts})
+
+    def call(self, service: str, args: dict[str, Any]) -> None:
+        self.send({"op": "call_service", "service": service, "args": args})
+
+    def close(self) -> None:
+        self.ws.close()
+        self._rx.join(timeout=2)
+
+    def __enter__(self) -> Connection:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,304 @@
+"""`xrdt live`: one episode per seed with the hub, the sim robot and the sim headsets as
+separate processes on loopback, measured from the twin's own state, beside the same seeds run
+in process (`xrdt bench`'s closed loop).
+
+Per seed: the hub starts (recording to DIR/seed<k>/session.mcap), then the robot at the trial's
+start and the headsets of the trial's people; once every person streams, the people walk the
+episode's 2 s of tracking history, then this process (an operator client) sends the trial's goal
+on `/xrdt/goal` and follows `/xrdt/state` until the robot is within 0.3 m of it, touches a
+person, or the trial's time runs out. The metrics (`sim.metrics.episode_metrics`) are computed
+from the ticks' states: the robot's odometry and the people's headset poses as the twin saw them,
+at 10 Hz (the in-process loop checks contacts at 50 Hz on the true positions).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from rich.console import Console
+from rich.table import Table
+
+from xrdt.geometry import shortest_free_path
+from xrdt.sim.metrics import Trajectories, episode_metrics
+from xrdt.sim.scenario import load_scenario
+from xrdt.twin import messages as m
+from xrdt.twin.clients.connection import Connection
+
+METRICS = (
+    ("outcome", "outcome", "{}"),
+    ("robot_duration_s", "robot dur. (s)", "{:.2f}"),
+    ("robot_speed_mps", "robot v (m/s)", "{:.2f}"),
+    ("human_duration_s", "human dur. (s)", "{:.2f}"),
+    ("human_speed_mps", "human v (m/s)", "{:.2f}"),
+    ("min_distance_m", "min dist (m)", "{:.2f}"),
+    ("path_ratio", "path ratio", "{:.2f}"),
+)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _xrdt(*args: str) -> list[str]:
+    return [sys.executable, "-m", "xrdt", *args]
+
+
+def _wait_health(port: int, proc: subprocess.Popen, timeout: float = 120.0) -> None:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if proc.poll() is not None:
+            raise RuntimeError(f"the hub exited with code {proc.returncode} before listening")
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=1) as r:
+                if r.status == 200:
+                    return
+        except OSError:
+            time.sleep(0.2)
+    raise RuntimeError(f"the hub did not answer on port {port} within {timeout:.0f} s")
+
+
+def hub_status(port: int) -> dict[str, Any]:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/status", timeout=2) as r:
+        return dict(json.loads(r.read()))
+
+
+def live_episode(
+    scenario: str,
+    peds: int,
+    seed: int,
+    plan_aware: bool,
+    out: Path,
+    port: int = 0,
+    history: float = 2.0,
+    console: Console | None = None,
+) -> dict[str, Any]:
+    """One networked episode; its metrics row (as `xrdt bench` rows, plus the hub's counts)."""
+    out.mkdir(parents=True, exist_ok=True)
+    spec = load_scenario(scenario)
+    trial = spec.sample(seed, peds, plan_aware=plan_aware)
+    port = port or free_port()
+    url = f"ws://127.0.0.1:{port}"
+    cfg = {"scenario": scenario, "seed": seed, "peds": peds, "method": "ha-mppi", "port": port}
+    (out / "hub.yaml").write_text(yaml.safe_dump(cfg))
+    logs = {k: open(out / f"{k}.log", "w") for k in ("hub", "robot", "headsets")}  # noqa: SIM115
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    procs: dict[str, subprocess.Popen] = {}
+    t_wall = time.perf_counter()
+    try:
+        serve = ("serve", "--config", str(out / "hub.yaml"), "--record", str(out / "session.mcap"))
+        procs["hub"] = subprocess.Popen(
+            _xrdt(*serve), stdout=logs["hub"], stderr=subprocess.STDOUT, env=env
+        )
+        _wait_health(port, procs["hub"])
+        procs["robot"] = subprocess.Popen(
+            _xrdt("sim-robot", "--url", url, "--scenario", scenario, "--seed", str(seed)),
+            stdout=logs["robot"], stderr=subprocess.STDOUT, env=env,
+        )  # fmt: skip
+        states: list[dict[str, Any]] = []
+        op = Connection(url)
+        op.subscribe("/xrdt/state", states.append, queue_length=1000)
+        op.advertise("/xrdt/goal", "geometry_msgs/msg/PoseStamped")
+        procs["headsets"] = subprocess.Popen(
+            _xrdt(
+                "sim-headset", "--url", url, "--scenario", scenario, "--seed", str(seed),
+                "--people", str(peds), *(["--plan-aware"] if plan_aware else []),
+            ),
+            stdout=logs["headsets"], stderr=subprocess.STDOUT, env=env,
+        )  # fmt: skip
+        t_ready = time.monotonic()
+        while not states or len(states[-1]["people"]) < peds or states[-1]["robot"] is None:
+            if time.monotonic() - t_ready > 60:
+                raise RuntimeError("the robot and headsets did not reach the hub within 60 s")
+            for name, p in procs.items():
+                if p.poll() is not None:
+                    raise RuntimeError(f"{name} exited with code {p.returncode}; see {name}.log")
+            time.sleep(0.05)
+        time.sleep(history)  # the people walk while the twin tracks them, as in the bench
+        goal = np.asarray(trial.goal, float)
+        q = m.Quaternion.of_yaw(float(goal[2])) if len(goal) > 2 else m.Quaternion()
+        t0 = time.time()
+        op.publish(
+            "/xrdt/goal",
+            m.PoseStamped(
+                header=m.Header(stamp=m.Time.of(t0)),
+                pose=m.Pose(position=m.Vector3(x=float(goal[0]), y=float(goal[1])), orientation=q),
+            ).model_dump(exclude_none=True),
+        )
+        r_robot, r_human = 0.5, float(max(w.radius for w in trial.walkers)) if peds else 0.3
+        outcome, k = "timeout", 0
+        while time.time() - t0 < spec.max_time:
+            time.sleep(0.02)
+            for st in states[k:]:
+                k += 1
+                if st["header"]["stamp"]["sec"] + st["header"]["stamp"]["nanosec"] * 1e-9 < t0:
+                    continue
+                r = st["robot"]
+                xy = np.array([r["x"], r["y"]])
+                d = [np.hypot(p["x"] - xy[0], p["y"] - xy[1]) for p in st["people"]]
+                if d and min(d) < r_robot + r_human:
+                    outcome = "collision"
+                elif np.linalg.norm(xy - goal[:2]) < 0.3:
+                    outcome = "goal"
+            if outcome != "timeout":
+                break
+        status = hub_status(port)
+        op.close()
+    finally:
+        for name in ("headsets", "robot", "hub"):
+            p = procs.get(name)
+            if p is not None and p.poll() is None:
+                p.send_signal(signal.SIGINT if name == "hub" else signal.SIGTERM)
+        for p in procs.values():
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        for f in logs.values():
+            f.close()
+    return _row(states, t0, trial, goal, outcome, r_robot, r_human, seed, scenario, peds,
+                plan_aware, status, time.perf_counter() - t_wall, out)  # fmt: skip
+
+
+def _row(
+    states: list[dict[str, Any]],
+    t0: float,
+    trial: Any,
+    goal: np.ndarray,
+    outcome: str,
+    r_robot: float,
+    r_human: float,
+    seed: int,
+    scenario: str,
+    peds: int,
+    plan_aware: bool,
+    status: dict[str, Any],
+    wall: float,
+    out: Path,
+) -> dict[str, Any]:
+    def stamp(st: dict[str, Any]) -> float:
+        s = st["header"]["stamp"]
+        return float(s["sec"] + s["nanosec"] * 1e-9)
+
+    sel = [st for st in states if stamp(st) >= t0 and st["robot"] is not None]
+    # Until the episode's end (the first state that decided it).
+    end = len(sel)
+    for i, st in enumerate(sel):
+        xy = np.array([st["robot"]["x"], st["robot"]["y"]])
+        d = [np.hypot(p["x"] - xy[0], p["y"] - xy[1]) for p in st["people"]]
+        if (d and min(d) < r_robot + r_human) or np.linalg.norm(xy - goal[:2]) < 0.3:
+            end = i + 1
+            break
+    sel = sel[:end]
+    times = np.array([stamp(st) - t0 for st in sel])
+    robot = np.array([[st["robot"]["x"], st["robot"]["y"], st["robot"]["yaw"]] for st in sel])
+    people = np.full((len(sel), peds, 2), np.nan)
+    for i, st in enumerate(sel):
+        for p in st["people"]:
+            j = int(p["source"].split("/")[1]) if p["source"].startswith("headset/") else -1
+            if 0 <= j < peds:
+                people[i, j] = (p["x"], p["y"])
+    # A person not yet seen in a state (never, once streaming) keeps their last position.
+    for j in range(peds):
+        for i in range(1, len(sel)):
+            if np.isnan(people[i, j]).any():
+                people[i, j] = people[i - 1, j]
+    goals = np.array([w.waypoints[-1] for w in trial.walkers]).reshape(-1, 2)
+    tr = Trajectories(times, robot, people, r_robot, r_human, goal, outcome, goals)
+    try:
+        shortest = shortest_free_path(trial.world, robot[0], robot[-1], r_robot)
+    except ValueError:
+        shortest = None
+    row: dict[str, Any] = {
+        "method": "ha-mppi-xr" if plan_aware else "ha-mppi",
+        "scenario": scenario,
+        "peds": peds,
+        "seed": seed,
+        "transport": "network",
+        **episode_metrics(tr, shortest_path=shortest),
+        "ticks": status["ticks"],
+        "deadline_misses": status["deadline_misses"],
+        "holds": status["holds"],
+        "tick_ms_p99": status["tick_ms"]["p99"],
+        "wall_s": wall,
+        "recording": str(out / "session.mcap"),
+    }
+    (out / "trajectory.json").write_text(
+        json.dumps({"times": times.tolist(), "robot": robot.tolist(), "people": people.tolist()})
+    )
+    return row
+
+
+def _fmt(v: Any, f: str) -> str:
+    try:
+        return f.format(v)
+    except (ValueError, TypeError):
+        return str(v)
+
+
+def run_live(
+    scenario: str,
+    peds: int,
+    seeds: list[int],
+    method: str,
+    out: Path,
+    compare: bool,
+    port: int,
+    console: Console,
+) -> list[dict[str, Any]]:
+    """`xrdt live`: the networked episodes (and the in-process ones of the same seeds)."""
+    if method not in ("ha-mppi", "ha-mppi-xr"):
+        raise ValueError(f"--method must be ha-mppi or ha-mppi-xr, got {method!r}")
+    load_scenario(scenario).sample(seeds[0], peds)  # fails early on a bad name or count
+    rows = []
+    for seed in seeds:
+        console.print(f"seed {seed}: hub + sim robot + {peds} sim headsets on loopback …")
+        row = live_episode(scenario, peds, seed, method == "ha-mppi-xr", out / f"seed{seed}", port)
+        rows.append(row)
+        console.print(
+            f"  {row['outcome']} in {row['robot_duration_s']:.2f} s, {row['ticks']} ticks, "
+            f"{row['deadline_misses']} deadline misses; recording {row['recording']}"
+        )
+    if compare:
+        from xrdt.experiments.bench import Job, run_job
+
+        for seed in seeds:
+            r = run_job(Job(method, scenario, peds, seed))
+            r["transport"] = "in process"
+            rows.append(r)
+    table = Table(title=f"xrdt live — {scenario}, {peds} people, {method}")
+    for head in ("seed", "transport", *[h for _, h, _ in METRICS]):
+        table.add_column(head, justify="right")
+    for r in sorted(rows, key=lambda r: (r["seed"], r["transport"] != "network")):
+        table.add_row(str(r["seed"]), r["transport"], *[_fmt(r[k], f) for k, _, f in METRICS])
+    for tr in ("network", "in process"):
+        sel = [r for r in rows if r["transport"] == tr]
+        if len(sel) > 1:
+            cells = [
+                "all",
+                f"{tr} mean ± sd",
+                f"{sum(r['outcome'] == 'goal' for r in sel)}/{len(sel)} goal",
+            ]
+            for k, _, _ in METRICS[1:]:
+                v = np.array([float(r[k]) for r in sel], float)
+                v = v[np.isfinite(v)]
+                cells.append(f"{v.mean():.2f} ± {v.std(ddof=1):.2f}" if len(v) > 1 else "–")
+            table.add_row(*cells)
+    console.print(table)
+    out.mkdir(parents=True, exist_ok=True)
+    clean = [{k: v for k, v in r.items() if k != "trajectory"} for r in rows]
+    (out / "results.json").write_text(json.dumps(clean, indent=1, default=float))
+    console.print(f"wrote {out / 'results.json'}")
+    return rows
