@@ -557,3 +557,71 @@ async def run_hub(
     finally:
         await hub.stop()
     return hub
+
+
+class HubThread:
+    """A hub on its own event loop in a background thread, for tests and notebooks:
+
+    with HubThread(HubConfig(port=0)) as h:
+        url = f"ws://127.0.0.1:{h.port}"   # h.hub is the Hub; h.call(fn) runs fn on its loop
+    """
+
+    def __init__(self, cfg: HubConfig, record: str | Path | None = None) -> None:
+        import threading
+
+        self.cfg, self.record = cfg, record
+        self.hub: Hub | None = None
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._loop = asyncio.new_event_loop()
+        self._stop: asyncio.Event | None = None
+        self._thread = threading.Thread(target=self._run, daemon=True, name="xrdt-hub")
+
+    def _run(self) -> None:
+        async def main() -> None:
+            self._stop = asyncio.Event()
+            try:
+                self.hub = Hub(self.cfg, self.record)
+                await self.hub.start()
+            except BaseException as exc:
+                self._error = exc
+                self._ready.set()
+                return
+            self._ready.set()
+            await self._stop.wait()
+            await self.hub.stop()
+
+        self._loop.run_until_complete(main())
+        self._loop.close()
+
+    @property
+    def port(self) -> int:
+        assert self.hub is not None
+        return self.hub.port
+
+    def __enter__(self) -> HubThread:
+        self._thread.start()
+        self._ready.wait(timeout=120)
+        if self._error is not None:
+            raise self._error
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._stop is not None:
+            self._loop.call_soon_threadsafe(self._stop.set)
+        self._thread.join(timeout=30)
+
+    def call(self, fn: Any) -> Any:
+        """Run fn() on the hub's loop and return its result (thread-safe access to the hub)."""
+        import concurrent.futures
+
+        fut: concurrent.futures.Future[Any] = concurrent.futures.Future()
+
+        def go() -> None:
+            try:
+                fut.set_result(fn())
+            except BaseException as exc:
+                fut.set_exception(exc)
+
+        self._loop.call_soon_threadsafe(go)
+        return fut.result(timeout=10)

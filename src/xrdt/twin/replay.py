@@ -76,10 +76,17 @@ class ReplayReport:
         return "\n".join(lines)
 
 
-def replay_recording(path: str | Path) -> ReplayReport:
-    """Replay a hub recording (ValueError when it is not one)."""
+def replay_recording(path: str | Path, override: dict[str, Any] | None = None) -> ReplayReport:
+    """Replay a hub recording (ValueError when it is not one). `override`: config fields to
+    change (e.g. another seed or planner setting): the report then says how far the ticks
+    move from what was recorded."""
     rec = read_recording(path)
     cfg = rec.config
+    if override:
+        from xrdt.experiments.config import merged
+        from xrdt.twin.config import HubConfig
+
+        cfg = HubConfig.model_validate(merged(cfg.model_dump(), override))
     state = TwinState(cfg.max_extrapolation, cfg.watchdog.forget_after)
     engine = TickEngine(cfg)
     replayed: list[TickOutput] = []

@@ -29,7 +29,9 @@ class Connection:
         if not url.startswith(("ws://", "wss://")):
             raise ValueError(f"--url must start with ws:// or wss://, got {url!r}")
         try:
-            self.ws: ClientConnection = connect(url, open_timeout=open_timeout, max_size=None)
+            # Entered by hand: it lives as long as this object (closed in close()).
+            self._cm = connect(url, open_timeout=open_timeout, max_size=None)
+            self.ws: ClientConnection = self._cm.__enter__()
         except (OSError, TimeoutError) as exc:
             raise ValueError(f"cannot connect to the hub at {url}: {exc}") from exc
         self.url = url
@@ -75,7 +77,7 @@ class Connection:
         self.send({"op": "call_service", "service": service, "args": args})
 
     def close(self) -> None:
-        self.ws.close()
+        self._cm.__exit__(None, None, None)
         self._rx.join(timeout=2)
 
     def __enter__(self) -> Connection:

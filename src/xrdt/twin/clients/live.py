@@ -158,9 +158,9 @@ def live_episode(
         op.close()
     finally:
         for name in ("headsets", "robot", "hub"):
-            p = procs.get(name)
-            if p is not None and p.poll() is None:
-                p.send_signal(signal.SIGINT if name == "hub" else signal.SIGTERM)
+            proc = procs.get(name)
+            if proc is not None and proc.poll() is None:
+                proc.send_signal(signal.SIGINT if name == "hub" else signal.SIGTERM)
         for p in procs.values():
             try:
                 p.wait(timeout=20)

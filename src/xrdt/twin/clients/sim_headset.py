@@ -21,7 +21,7 @@ from rich.console import Console
 
 from xrdt.sim.crowds import CROWDS
 from xrdt.sim.scenario import load_scenario
-from xrdt.sim.sensing import Camera, EgocentricRig
+from xrdt.sim.sensing import Camera, EgocentricRig, WalkerState
 from xrdt.twin import messages as m
 from xrdt.twin.clients.connection import Connection
 from xrdt.types import EgoObservation
@@ -120,6 +120,8 @@ def run_sim_headsets(
     if person is not None and not 0 <= person < n:
         raise ValueError(f"--person {person}: the trial has people 0..{n - 1}")
     crowd = CROWDS.get(human_model)(trial.walkers, trial.world)
+    if not isinstance(crowd, WalkerState):
+        raise ValueError(f"human model {human_model!r} does not expose routes for headsets")
     rig = EgocentricRig(trial.world, seed=seed)
     cam = rig.cam
     wearers = [person] if person is not None else list(range(n))

@@ -1,0 +1,36 @@
+"""`xrdt live`: hub, sim robot and sim headsets as separate processes on loopback run an
+episode that agrees with the in-process one, and its recording replays exactly."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+from rich.console import Console
+
+from xrdt.twin.clients.live import run_live
+from xrdt.twin.record import read_recording
+from xrdt.twin.replay import replay_recording
+
+SHORT = str(Path(__file__).parents[1] / "fixtures" / "scenarios" / "short_corridor.yaml")
+
+
+def test_live_episode_matches_in_process_and_replays(tmp_path):
+    out = io.StringIO()
+    rows = run_live(SHORT, 1, [0], "ha-mppi-xr", tmp_path, True, 0, Console(file=out, width=200))
+    net = next(r for r in rows if r["transport"] == "network")
+    local = next(r for r in rows if r["transport"] == "in process")
+    assert net["outcome"] == local["outcome"] == "goal", out.getvalue()
+    assert abs(net["robot_duration_s"] - local["robot_duration_s"]) < 1.0, out.getvalue()
+    assert abs(net["min_distance_m"] - local["min_distance_m"]) < 0.3, out.getvalue()
+    # Hub, robot, headsets and this test share two cores here: a few late ticks may happen
+    # (each is counted and held; benchmarks/hub.py measures them on a quiet machine).
+    assert net["deadline_misses"] <= 0.05 * net["ticks"], net
+    assert "network" in out.getvalue() and "in process" in out.getvalue()
+    rec = read_recording(net["recording"])
+    topics = {r.topic for r in rec.records if r.direction == "in"}
+    for t in ("pose", "gaze", "keypoints", "segmentation", "camera_info"):
+        assert f"/headset/0/{t}" in topics
+    assert {"/robot/odom", "/xrdt/goal"} <= topics
+    report = replay_recording(net["recording"])
+    assert report.exact and report.planned_ticks > 20, report.summary()

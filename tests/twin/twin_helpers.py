@@ -1,0 +1,79 @@
+"""Helpers of the twin tests: stock roslibpy clients (from PyPI) that act as robot, operator and
+viewer, and bounded waits."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Any
+
+import pytest
+
+roslibpy = pytest.importorskip("roslibpy", reason="roslibpy (the dev extra) is not installed")
+
+
+def odom_msg(x: float, y: float, yaw: float = 0.0, stamp: float | None = None) -> dict[str, Any]:
+    t = time.time() if stamp is None else stamp
+    return {
+        "header": {"stamp": {"sec": int(t), "nanosec": int((t % 1) * 1e9)}, "frame_id": "map"},
+        "child_frame_id": "base_link",
+        "pose": {
+            "pose": {
+                "position": {"x": x, "y": y, "z": 0.0},
+                "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)},
+            }
+        },
+    }
+
+
+def goal_msg(x: float, y: float) -> dict[str, Any]:
+    return {"header": {"frame_id": "map"}, "pose": {"position": {"x": x, "y": y, "z": 0.0}}}
+
+
+class OdomFeeder:
+    """A roslibpy 'robot' that publishes a fixed pose at 50 Hz until stopped."""
+
+    def __init__(self, ros: Any, x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -> None:
+        self.topic = roslibpy.Topic(ros, "/robot/odom", "nav_msgs/msg/Odometry")
+        self.topic.advertise()
+        self.pose = (x, y, yaw)
+        self.running = threading.Event()
+        self.last_sent = 0.0
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> OdomFeeder:
+        self.running.set()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+        return self
+
+    def _loop(self) -> None:
+        t_end = time.monotonic() + 60  # bounded
+        while self.running.is_set() and time.monotonic() < t_end:
+            self.topic.publish(roslibpy.Message(odom_msg(*self.pose)))
+            self.last_sent = time.monotonic()
+            time.sleep(0.02)
+
+    def stop(self) -> float:
+        """Stop publishing; the monotonic time of the last message sent."""
+        self.running.clear()
+        if self._thread is not None:
+            self._thread.join()
+        return self.last_sent
+
+
+def connect(port: int) -> Any:
+    ros = roslibpy.Ros(host="127.0.0.1", port=port)
+    ros.run(timeout=10)
+    assert ros.is_connected
+    return ros
+
+
+def wait_for(pred: Any, timeout: float = 5.0, what: str = "condition") -> None:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if pred():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
