@@ -321,6 +321,7 @@ class TwinPerson(Msg):
     y: float
     source: str = Field(description="headset/<id> or tracked")
     age: float = Field(description="age of the newest observation at the tick, s")
+    stamp: float = Field(0.0, description="sender's stamp of that observation (its clock), s")
 
 
 class Watchdog(Msg):

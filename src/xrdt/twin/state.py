@@ -52,10 +52,12 @@ class PersonStream:
     times: deque[float] = field(default_factory=lambda: deque(maxlen=BUFFER))
     xy: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=BUFFER))
     yaw: deque[float] = field(default_factory=lambda: deque(maxlen=BUFFER))
+    sent: float = 0.0  # sender's stamp of the newest sample (its own clock), s
 
-    def add(self, t: float, x: float, y: float, yaw: float = 0.0) -> None:
+    def add(self, t: float, x: float, y: float, yaw: float = 0.0, sent: float = 0.0) -> None:
         if self.times and t < self.times[-1]:
             return  # out of order: older than what we have
+        self.sent = sent
         self.times.append(t)
         self.xy.append((x, y))
         self.yaw.append(yaw)
@@ -97,6 +99,7 @@ class Snapshot:
     people: dict[int, np.ndarray]  # track id -> (2,) position at t
     ages: dict[int, float]  # track id -> age of the newest observation, s
     sources: dict[int, str]
+    sent: dict[int, float]  # track id -> sender's stamp of the newest observation, s
     ego: dict[int, EgoObservation]
     goal: np.ndarray | None  # (2,) or (3,)
     estop: bool
@@ -142,7 +145,9 @@ class TwinState:
             t = self._hub_time(client, msg.header, receive)
             for person in msg.people:
                 key = f"tracked/{person.id}"
-                self._person(key, "tracked").add(t, person.position.x, person.position.y)
+                self._person(key, "tracked").add(
+                    t, person.position.x, person.position.y, sent=msg.header.stamp.to_sec()
+                )
         elif topic == "/xrdt/goal":
             pos, q = msg.pose.position, msg.pose.orientation
             yaw_given = abs(q.w) < 1.0 - 1e-9 or q.z != 0.0
@@ -157,7 +162,7 @@ class TwinState:
                 t = self._hub_time(client, msg.header, receive)
                 p = msg.pose.position
                 self._person(f"headset/{hid}", f"headset/{hid}").add(
-                    t, p.x, p.y, msg.pose.orientation.yaw()
+                    t, p.x, p.y, msg.pose.orientation.yaw(), sent=msg.header.stamp.to_sec()
                 )
             elif kind == "gaze":
                 ok = msg.valid and msg.u is not None and msg.v is not None
@@ -200,6 +205,7 @@ class TwinState:
         people: dict[int, np.ndarray] = {}
         ages: dict[int, float] = {}
         sources: dict[int, str] = {}
+        sent: dict[int, float] = {}
         ego: dict[int, EgoObservation] = {}
         for key in list(self.people):
             stream = self.people[key]
@@ -210,6 +216,7 @@ class TwinState:
             tid = self.ids[key]
             people[tid], ages[tid] = stream.at(t, self.max_extrapolation)
             sources[tid] = stream.source
+            sent[tid] = stream.sent
             if key.startswith("headset/"):
                 f = self.headsets.get(key.split("/", 1)[1], HeadsetFrame())
                 ego[tid] = EgoObservation(
@@ -226,6 +233,7 @@ class TwinState:
             people=people,
             ages=ages,
             sources=sources,
+            sent=sent,
             ego=ego,
             goal=None if self.goal is None else self.goal.copy(),
             estop=self.estop,

@@ -230,6 +230,7 @@ def state_msg(
             y=float(p[1]),
             source=snap.sources[tid],
             age=float(snap.ages[tid]),
+            stamp=float(snap.sent[tid]),
         )
         for tid, p in sorted(snap.people.items())
     ]

@@ -52,11 +52,11 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _xrdt(*args: str) -> list[str]:
+def xrdt_command(*args: str) -> list[str]:
     return [sys.executable, "-m", "xrdt", *args]
 
 
-def _wait_health(port: int, proc: subprocess.Popen, timeout: float = 120.0) -> None:
+def wait_health(port: int, proc: subprocess.Popen, timeout: float = 120.0) -> None:
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         if proc.poll() is not None:
@@ -100,11 +100,11 @@ def live_episode(
     try:
         serve = ("serve", "--config", str(out / "hub.yaml"), "--record", str(out / "session.mcap"))
         procs["hub"] = subprocess.Popen(
-            _xrdt(*serve), stdout=logs["hub"], stderr=subprocess.STDOUT, env=env
+            xrdt_command(*serve), stdout=logs["hub"], stderr=subprocess.STDOUT, env=env
         )
-        _wait_health(port, procs["hub"])
+        wait_health(port, procs["hub"])
         procs["robot"] = subprocess.Popen(
-            _xrdt("sim-robot", "--url", url, "--scenario", scenario, "--seed", str(seed)),
+            xrdt_command("sim-robot", "--url", url, "--scenario", scenario, "--seed", str(seed)),
             stdout=logs["robot"], stderr=subprocess.STDOUT, env=env,
         )  # fmt: skip
         states: list[dict[str, Any]] = []
@@ -112,7 +112,7 @@ def live_episode(
         op.subscribe("/xrdt/state", states.append, queue_length=1000)
         op.advertise("/xrdt/goal", "geometry_msgs/msg/PoseStamped")
         procs["headsets"] = subprocess.Popen(
-            _xrdt(
+            xrdt_command(
                 "sim-headset", "--url", url, "--scenario", scenario, "--seed", str(seed),
                 "--people", str(peds), *(["--plan-aware"] if plan_aware else []),
             ),

@@ -1,0 +1,224 @@
+"""The twin hub under load: hub + sim robot + 8 sim headsets at 10 Hz on loopback, each its own
+process, HA-MPPI K = 1024 with the Kalman predictor (and with an ATLAS run when given).
+
+Measured from two viewer clients (our blocking client) subscribed to /xrdt/overlays and
+/xrdt/state, on the same host clock as the hub:
+* processing latency: tick start (the overlays' header stamp) → overlays received, the later
+  of the two viewers, p50 / p99;
+* frame age: the newest headset pose a tick used (its sender stamp), at delivery of that tick's
+  state, for the person whose frame is oldest, p50 / p99;
+* tick duration (the hub's compute time of a tick) p50 / p99, deadline misses, holds, and the
+  hub process's CPU (user + system time over wall time; 100% = one core).
+The robot drives between its start and goal for the whole run (a new goal when it arrives).
+
+    python benchmarks/hub.py --out out/bench_hub [--duration 60] [--atlas-run RUN]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from rich.console import Console
+from rich.table import Table
+
+from machine import cpu_name  # benchmarks/machine.py, next to this script
+from xrdt.twin import messages as m
+from xrdt.twin.clients.connection import Connection
+from xrdt.twin.clients.live import free_port, hub_status, wait_health, xrdt_command
+
+console = Console()
+SCENARIO = str(Path(__file__).parent / "scenarios" / "hub_hall.yaml")
+TARGETS = {"processing_p99_ms": 50.0, "frame_age_p99_ms": 150.0, "deadline_misses": 0}
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def stamp(msg: dict[str, Any]) -> float:
+    s = msg["header"]["stamp"]
+    return float(s["sec"] + s["nanosec"] * 1e-9)
+
+
+def run(
+    label: str, predictor: str, atlas_run: str | None, headsets: int, duration: float, out: Path
+) -> dict[str, Any]:
+    out.mkdir(parents=True, exist_ok=True)
+    port = free_port()
+    url = f"ws://127.0.0.1:{port}"
+    cfg: dict[str, Any] = {"scenario": SCENARIO, "seed": 0, "peds": headsets, "port": port,
+                           "predictor": predictor, "samples": 1024}  # fmt: skip
+    if atlas_run:
+        cfg["atlas_run"] = atlas_run
+    (out / "hub.yaml").write_text(yaml.safe_dump(cfg))
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    logs = {k: open(out / f"{k}.log", "w") for k in ("hub", "robot", "headsets")}  # noqa: SIM115
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        procs["hub"] = subprocess.Popen(
+            xrdt_command("serve", "--config", str(out / "hub.yaml")),
+            stdout=logs["hub"], stderr=subprocess.STDOUT, env=env,
+        )  # fmt: skip
+        wait_health(port, procs["hub"])
+        procs["robot"] = subprocess.Popen(
+            xrdt_command("sim-robot", "--url", url, "--scenario", SCENARIO),
+            stdout=logs["robot"], stderr=subprocess.STDOUT, env=env,
+        )  # fmt: skip
+        procs["headsets"] = subprocess.Popen(
+            xrdt_command("sim-headset", "--url", url, "--scenario", SCENARIO, "--people",
+                         str(headsets), "--plan-aware"),
+            stdout=logs["headsets"], stderr=subprocess.STDOUT, env=env,
+        )  # fmt: skip
+        lock = threading.Lock()
+        overlays: list[list[tuple[float, float]]] = [[], []]  # per viewer: (stamp, received)
+        states: list[tuple[float, dict[str, Any]]] = []
+
+        def viewer(i: int) -> Any:
+            def cb(msg: dict[str, Any]) -> None:
+                with lock:
+                    overlays[i].append((stamp(msg), time.time()))
+
+            return cb
+
+        views = [Connection(url), Connection(url)]
+        for i, v in enumerate(views):
+            v.subscribe("/xrdt/overlays", viewer(i), queue_length=100)
+        views[0].subscribe(
+            "/xrdt/state", lambda s: states.append((time.time(), s)), queue_length=100
+        )
+        views[1].advertise("/xrdt/goal", "geometry_msgs/msg/PoseStamped")
+        t_wait = time.monotonic()
+        while not states or len(states[-1][1]["people"]) < headsets:
+            if time.monotonic() - t_wait > 90:
+                raise RuntimeError("the headsets did not reach the hub within 90 s")
+            time.sleep(0.1)
+        goals = [np.array([16.0, 0.0]), np.array([0.0, 0.0])]
+        g = 0
+
+        def send_goal() -> None:
+            views[1].publish("/xrdt/goal", m.PoseStamped(
+                pose=m.Pose(position=m.Vector3(x=float(goals[g][0]), y=float(goals[g][1])))
+            ).model_dump(exclude_none=True))  # fmt: skip
+
+        send_goal()
+        time.sleep(1.0)  # the first planning ticks (a new goal) are inside the window too
+        hub_pid = procs["hub"].pid
+        c0, t0 = cpu_seconds(hub_pid), time.time()
+        s0 = hub_status(port)
+        while time.time() - t0 < duration:
+            time.sleep(0.1)
+            r = states[-1][1]["robot"] if states else None
+            if r is not None and np.hypot(r["x"] - goals[g][0], r["y"] - goals[g][1]) < 0.5:
+                g = 1 - g
+                send_goal()
+        c1, t1 = cpu_seconds(hub_pid), time.time()
+        s1 = hub_status(port)
+        for v in views:
+            v.close()
+    finally:
+        for name in ("headsets", "robot", "hub"):
+            p = procs.get(name)
+            if p is not None and p.poll() is None:
+                p.send_signal(signal.SIGINT if name == "hub" else signal.SIGTERM)
+        for p in procs.values():
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        for f in logs.values():
+            f.close()
+    # Per tick: the later of the two viewers.
+    got = [dict(o) for o in overlays]
+    ticks = [t for t in got[0] if t0 <= t <= t1 and t in got[1]]
+    processing = np.array([max(got[0][t], got[1][t]) - t for t in ticks]) * 1e3
+    ages = []
+    tick_ms = []
+    for recv, st in states:
+        if t0 <= stamp(st) <= t1:
+            tick_ms.append(st["tick_ms"])
+            heads = [p["stamp"] for p in st["people"] if p["source"].startswith("headset/")]
+            if heads:
+                ages.append(1e3 * (recv - min(heads)))
+    ages_a, tick_a = np.array(ages), np.array(tick_ms)
+    return {
+        "label": label,
+        "predictor": predictor,
+        "atlas_run": atlas_run,
+        "headsets": headsets,
+        "duration_s": t1 - t0,
+        "ticks": len(ticks),
+        "tick_rate_hz": len(ticks) / (t1 - t0),
+        "processing_p50_ms": float(np.percentile(processing, 50)),
+        "processing_p99_ms": float(np.percentile(processing, 99)),
+        "frame_age_p50_ms": float(np.percentile(ages_a, 50)),
+        "frame_age_p99_ms": float(np.percentile(ages_a, 99)),
+        "tick_p50_ms": float(np.percentile(tick_a, 50)),
+        "tick_p99_ms": float(np.percentile(tick_a, 99)),
+        "deadline_misses": s1["deadline_misses"] - s0["deadline_misses"],
+        "holds": s1["holds"] - s0["holds"],
+        "hub_cpu_percent": 100.0 * (c1 - c0) / (t1 - t0),
+        "internal_errors": s1["internal_errors"],
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("out/bench_hub"))
+    ap.add_argument("--duration", type=float, default=60.0, help="measured seconds per run")
+    ap.add_argument("--headsets", type=int, default=8)
+    ap.add_argument("--atlas-run", default=None, help="an ATLAS run (d = 64) for a second row")
+    a = ap.parse_args()
+    a.out.mkdir(parents=True, exist_ok=True)
+    rows = [run("Kalman + Σ_h", "kf", None, a.headsets, a.duration, a.out / "kf")]
+    if a.atlas_run:
+        rows.append(run("ATLAS", "atlas", a.atlas_run, a.headsets, a.duration, a.out / "atlas"))
+    else:
+        console.print("ATLAS row skipped: give --atlas-run RUN (a trained d = 64 run)")
+    cpu = cpu_name()
+    table = Table(
+        title=f"twin hub, {a.headsets} sim headsets + sim robot, HA-MPPI K = 1024 — {cpu}"
+    )
+    cols = [
+        ("predictor", "label", "{}"), ("ticks", "ticks", "{}"),
+        ("processing p50/p99 (ms)", ("processing_p50_ms", "processing_p99_ms"), "{:.1f}"),
+        ("frame age p50/p99 (ms)", ("frame_age_p50_ms", "frame_age_p99_ms"), "{:.1f}"),
+        ("tick p50/p99 (ms)", ("tick_p50_ms", "tick_p99_ms"), "{:.1f}"),
+        ("deadline misses", "deadline_misses", "{}"), ("hub CPU (%)", "hub_cpu_percent", "{:.0f}"),
+    ]  # fmt: skip
+    for head, _, _ in cols:
+        table.add_column(head, justify="right")
+    for r in rows:
+        cells = []
+        for _, key, f in cols:
+            if isinstance(key, tuple):
+                cells.append(" / ".join(f.format(r[k]) for k in key))
+            else:
+                cells.append(f.format(r[key]))
+        table.add_row(*cells)
+    console.print(table)
+    kf = rows[0]
+    verdict = {k: (kf[k] <= v) for k, v in TARGETS.items()}
+    console.print(f"targets (Kalman row): {TARGETS} → {verdict}")
+    meta = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "targets": TARGETS, "met": verdict}  # fmt: skip
+    (a.out / "hub.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+    console.print(f"wrote {a.out / 'hub.json'}")
+    if kf["internal_errors"]:
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()
