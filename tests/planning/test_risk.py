@@ -283,6 +283,33 @@ def test_decisions_agree_with_reference_on_planner_rollouts():
     assert min(agree.values()) >= 0.99, agree
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_coarse_first_pass_changes_no_decision(dtype):
+    """The decision-only path (a 4-node pass, the full rule within 0.01 of σ) decides exactly as
+    the full rule everywhere, on 2·10⁵ rollout-step-person triples with covariances from
+    isotropic to near-singular (the full rule's decisions come from the probability path)."""
+    rng = np.random.default_rng(5)
+    K, N, H = 500, 20, 20
+    pos = torch.as_tensor(rng.uniform(-3, 3, (K, N, 2)), dtype=dtype)
+    mean = torch.as_tensor(rng.uniform(-1, 1, (H, N, 2)), dtype=dtype)
+    major = 10 ** rng.uniform(-1.5, 0, (H, N))
+    minor = major / 10 ** rng.uniform(0, 3, (H, N))
+    ang = rng.uniform(0, np.pi, (H, N))
+    rot = np.stack(
+        [np.stack([np.cos(ang), -np.sin(ang)], -1), np.stack([np.sin(ang), np.cos(ang)], -1)], -2
+    )
+    d = np.zeros((H, N, 2, 2))
+    d[..., 0, 0], d[..., 1, 1] = major**2, minor**2
+    cov = torch.as_tensor(rot @ d @ np.swapaxes(rot, -1, -2), dtype=dtype)
+    ev = AnalyticRisk()
+    fast = ev.evaluate(pos, mean, cov, R, SIGMA, need_probability=False)
+    full = ev.evaluate(pos, mean, cov, R, SIGMA, need_probability=True)
+    assert full.probability is not None
+    near = ((full.probability - SIGMA).abs() < 0.05).sum()
+    assert near > 1000  # the test set reaches the threshold
+    assert torch.equal(fast.violation, full.violation)
+
+
 def test_unknown_evaluator_is_a_clear_error():
     with pytest.raises(ValueError, match="unknown risk evaluator"):
         make_risk_evaluator("quantum")

@@ -1,0 +1,168 @@
+"""`docs/protocol.md`, generated from the code (`python -m xrdt.twin.protocol_doc > FILE`; a test
+checks the file in the repository is up to date): every topic and service, an example message,
+and every message type's JSON schema, as `/schemas` serves them."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from xrdt.twin import messages as m
+from xrdt.twin.protocol import SERVICES, TOPICS
+
+INTRO = """# The xrdt live twin protocol
+
+The hub (`xrdt serve`, default `ws://127.0.0.1:9090`) speaks the
+[rosbridge v2 protocol](https://github.com/RobotWebTools/rosbridge_suite/blob/ros2/ROSBRIDGE_PROTOCOL.md)
+over WebSocket, so roslibpy, roslibjs and ROS# clients connect unchanged. HTTP on the same port:
+`/health`, `/status` (clients, rates, tick timings, watchdog) and `/schemas` (the JSON schemas
+below). Every pose is in the `map` frame (x along the corridor, y to the left, z up; SI units).
+This file is generated from the code: `python -m xrdt.twin.protocol_doc > docs/protocol.md`.
+
+## Operations
+
+| op | what the hub does |
+|---|---|
+| `advertise` / `unadvertise` | declares a topic a client publishes; the type must match the table below |
+| `publish` | validates `msg` against the topic's type (unknown fields, wrong types and NaN are errors), feeds the twin, forwards to subscribers, records |
+| `subscribe` / `unsubscribe` | `throttle_rate` (ms between messages), `queue_length` (0: the hub's default of 100), `fragment_size` (bytes), `compression` `none`, `png` or `cbor` |
+| `call_service` | `/xrdt/estop` only; answered with `service_response` |
+| `fragment` | reassembled (bounded by the message size limit) and handled as one message |
+| `png` | decoded and handled as the message it carries |
+| `auth`, `set_level` | accepted (tokens and roles come with the robot bridge work) |
+
+A message the hub refuses gets `{"op": "status", "level": "error", "msg": "...", "id": ...}` on
+that connection only, naming the problem (`publish /robot/odom: nav_msgs/msg/Odometry field
+pose.pose.position.x: Input should be a valid number`). Limits (hub config): frames up to 4 MiB,
+1000 messages/s per client (burst 2000); a subscriber that reads too slowly loses its own oldest
+queued messages. ROS 1 clients may send stamps as `{secs, nsecs}` and types as `pkg/Type`.
+
+The hub's tick (10 Hz) samples every stream at the tick time (per-client clock offsets
+estimated from sender vs receive stamps), predicts every person (headset wearers from their
+`pose`, others from `/people/tracked`), plans, and publishes `/robot/cmd_vel`, `/xrdt/plan`,
+`/xrdt/predictions`, `/xrdt/overlays` and `/xrdt/state`. The watchdog publishes zero velocity
+when odometry is older than 300 ms, a tracked person's newest observation older than 500 ms
+(until they are dropped after 5 s), a tick misses its deadline, the client that set the goal
+disconnects, or the estop holds; `/xrdt/state.watchdog` says why.
+
+## A headset in 20 lines (stock roslibpy)
+
+```python
+{example}
+```
+
+## Topics and services
+
+| topic / service | type | published by |
+|---|---|---|
+{table}
+"""
+
+
+def _examples() -> dict[str, Any]:
+    from xrdt.sim.sensing import Camera
+    from xrdt.twin.clients.sim_headset import headset_messages
+    from xrdt.twin.clients.sim_robot import odometry
+    from xrdt.twin.state import Snapshot
+    from xrdt.twin.tick import (
+        TickOutput,
+        overlays_msg,
+        plan_msg,
+        predictions_msg,
+        state_msg,
+        twist,
+    )
+    from xrdt.types import EgoObservation
+
+    t = 1765929600.25
+    cam = Camera(width=4, height=3, fx=2.0, eye_height=1.65, pitch=0.17)
+    obs = EgoObservation(
+        pose=np.array([3.0, 0.5, np.pi]),
+        gaze=np.array([1.4, 1.2]),
+        keypoints=np.zeros((0, 17, 2)),
+        segmentation=np.array([[1, 1, 1, 1], [3, 0, 0, 1], [0, 0, 0, 0]], np.uint8),
+    )
+    head = headset_messages(obs, cam, t, "quest1")
+    plan = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, 0.01, 0.05]])
+    mean = np.array([[[2.9, 0.5], [2.8, 0.5]]])
+    cov = np.array([[np.diag([0.01, 0.004]), np.diag([0.02, 0.006])]])
+    out = TickOutput(12, t, np.array([1.0, 0.05]), plan, [0], mean, cov, [0.0], "planning", 18.2)
+    snap = Snapshot(12, t, np.array([0.0, 0.0, 0.0, 0.9, 0.0]), 0.012, {0: mean[0, 0]},
+                    {0: 0.04}, {0: "headset/quest1"}, {0: t - 0.04}, {}, np.array([16.0, 0.0]),
+                    False, False)  # fmt: skip
+    tracked = m.TrackedPersonArray(
+        header=m.Header(stamp=m.Time.of(t)),
+        people=[m.TrackedPerson(id=4, position=m.Vector3(x=6.0, y=-0.4),
+                                velocity=m.Vector3(x=-1.1))],
+    )  # fmt: skip
+    goal = m.PoseStamped(
+        header=m.Header(stamp=m.Time.of(t)), pose=m.Pose(position=m.Vector3(x=16.0))
+    )
+    ex = {
+        "/robot/odom": odometry(np.array([0.0, 0.0, 0.0]), np.array([0.9, 0.0]), t),
+        "/robot/cmd_vel": twist(np.array([1.0, 0.05])),
+        "/headset/<id>/pose": head["pose"],
+        "/headset/<id>/gaze": head["gaze"],
+        "/headset/<id>/keypoints": m.Keypoints2D(
+            header=m.Header(stamp=m.Time.of(t)),
+            people=[m.PersonKeypoints(id=1, keypoints=[m.Keypoint(x=2.0, y=1.0, score=0.9)] * 17)],
+        ).model_dump(exclude_none=True),
+        "/headset/<id>/segmentation": head["segmentation"],
+        "/headset/<id>/camera_info": head["camera_info"],
+        "/people/tracked": tracked.model_dump(exclude_none=True),
+        "/xrdt/goal": goal.model_dump(exclude_none=True),
+        "/xrdt/plan": plan_msg(out, 0.1),
+        "/xrdt/predictions": predictions_msg(out, 0.1),
+        "/xrdt/overlays": overlays_msg(out, snap, 0.5, False),
+        "/xrdt/state": state_msg(out, snap, out.planned, [], 18.2, 0),
+    }
+    return {k: json.loads(json.dumps(v, default=float)) for k, v in ex.items()}
+
+
+def _pretty(v: Any, indent: int = 0) -> str:
+    """JSON with objects one key a line and lists of numbers on one line."""
+    pad = "  " * indent
+    if isinstance(v, dict) and v:
+        items = [f'{pad}  "{k}": {_pretty(x, indent + 1)}' for k, x in v.items()]
+        return "{\n" + ",\n".join(items) + f"\n{pad}}}"
+    if isinstance(v, list) and v and any(isinstance(x, dict | list) for x in v):
+        items = [f"{pad}  {_pretty(x, indent + 1)}" for x in v]
+        return "[\n" + ",\n".join(items) + f"\n{pad}]"
+    return json.dumps(v)
+
+
+def render() -> str:
+    example = Path(__file__).parents[3] / "examples" / "roslibpy_headset.py"
+    code = example.read_text().split('"""', 2)[2].strip() if example.exists() else ""
+    rows = [f"| `{p}` | `{t}` | {who} |" for p, t, who in TOPICS]
+    rows += [f"| `{s}` (service) | `{t}` | operator |" for s, t in SERVICES.items()]
+    out = [INTRO.replace("{example}", code).replace("{table}", "\n".join(rows))]
+    ex = _examples()
+    for p, t, _ in TOPICS:
+        out.append(f"### `{p}` — `{t}`\n\n```json\n{_pretty(ex[p])}\n```\n")
+    call = {"op": "call_service", "service": "/xrdt/estop", "args": {"data": True}, "id": "e:1"}
+    answer = {
+        "op": "service_response",
+        "service": "/xrdt/estop",
+        "id": "e:1",
+        "values": {"success": True, "message": "holding"},
+        "result": True,
+    }
+    out.append(
+        f"### `/xrdt/estop` — `std_srvs/srv/SetBool`\n\n```json\n{_pretty(call)}\n```\n\n"
+        f"answered by\n\n```json\n{_pretty(answer)}\n```\n"
+    )
+    out.append("## JSON schemas (as served at `/schemas`)\n")
+    for name, schema in m.json_schemas().items():
+        out.append(
+            f"<details><summary><code>{name}</code></summary>\n\n```json\n"
+            f"{json.dumps(schema, indent=1)}\n```\n\n</details>\n"
+        )
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    print(render(), end="")
