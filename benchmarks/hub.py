@@ -20,8 +20,6 @@ import argparse
 import json
 import os
 import platform
-import signal
-import subprocess
 import sys
 import threading
 import time
@@ -29,14 +27,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from rich.console import Console
 from rich.table import Table
 
 from machine import cpu_name  # benchmarks/machine.py, next to this script
 from xrdt.twin import messages as m
 from xrdt.twin.clients.connection import Connection
-from xrdt.twin.clients.live import free_port, hub_status, wait_health, xrdt_command
+from xrdt.twin.clients.live import TwinProcesses, hub_status
 
 console = Console()
 SCENARIO = str(Path(__file__).parent / "scenarios" / "hub_hall.yaml")
@@ -56,32 +53,13 @@ def stamp(msg: dict[str, Any]) -> float:
 def run(
     label: str, predictor: str, atlas_run: str | None, headsets: int, duration: float, out: Path
 ) -> dict[str, Any]:
-    out.mkdir(parents=True, exist_ok=True)
-    port = free_port()
-    url = f"ws://127.0.0.1:{port}"
-    cfg: dict[str, Any] = {"scenario": SCENARIO, "seed": 0, "peds": headsets, "port": port,
+    cfg: dict[str, Any] = {"scenario": SCENARIO, "seed": 0, "peds": headsets,
                            "predictor": predictor, "samples": 1024}  # fmt: skip
     if atlas_run:
         cfg["atlas_run"] = atlas_run
-    (out / "hub.yaml").write_text(yaml.safe_dump(cfg))
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    logs = {k: open(out / f"{k}.log", "w") for k in ("hub", "robot", "headsets")}  # noqa: SIM115
-    procs: dict[str, subprocess.Popen] = {}
-    try:
-        procs["hub"] = subprocess.Popen(
-            xrdt_command("serve", "--config", str(out / "hub.yaml")),
-            stdout=logs["hub"], stderr=subprocess.STDOUT, env=env,
-        )  # fmt: skip
-        wait_health(port, procs["hub"])
-        procs["robot"] = subprocess.Popen(
-            xrdt_command("sim-robot", "--url", url, "--scenario", SCENARIO),
-            stdout=logs["robot"], stderr=subprocess.STDOUT, env=env,
-        )  # fmt: skip
-        procs["headsets"] = subprocess.Popen(
-            xrdt_command("sim-headset", "--url", url, "--scenario", SCENARIO, "--people",
-                         str(headsets), "--plan-aware"),
-            stdout=logs["headsets"], stderr=subprocess.STDOUT, env=env,
-        )  # fmt: skip
+    heads = ["--scenario", SCENARIO, "--people", str(headsets), "--plan-aware"]
+    with TwinProcesses(out, cfg, ["--scenario", SCENARIO], heads) as tw:
+        url, port = tw.url, tw.port
         lock = threading.Lock()
         overlays: list[list[tuple[float, float]]] = [[], []]  # per viewer: (stamp, received)
         states: list[tuple[float, dict[str, Any]]] = []
@@ -115,7 +93,7 @@ def run(
 
         send_goal()
         time.sleep(1.0)  # the first planning ticks (a new goal) are inside the window too
-        hub_pid = procs["hub"].pid
+        hub_pid = tw.procs["hub"].pid
         c0, t0 = cpu_seconds(hub_pid), time.time()
         s0 = hub_status(port)
         while time.time() - t0 < duration:
@@ -128,18 +106,6 @@ def run(
         s1 = hub_status(port)
         for v in views:
             v.close()
-    finally:
-        for name in ("headsets", "robot", "hub"):
-            p = procs.get(name)
-            if p is not None and p.poll() is None:
-                p.send_signal(signal.SIGINT if name == "hub" else signal.SIGTERM)
-        for p in procs.values():
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        for f in logs.values():
-            f.close()
     # Per tick: the later of the two viewers.
     got = [dict(o) for o in overlays]
     ticks = [t for t in got[0] if t0 <= t <= t1 and t in got[1]]

@@ -14,6 +14,10 @@ from xrdt.twin.hub import HubThread
 def hub() -> Iterator[HubThread]:
     # People dropped 1 s after they were last seen, so one test's person does not hold the
     # next test's robot for the default 5 s.
-    cfg = HubConfig(port=0, scenario="corridor", seed=0, watchdog={"forget_after": 1.0})
+    # The engine in a thread (quicker to start); `xrdt serve`, the default, plans in a child
+    # process (test_live.py, test_recording_replay.py's SIGKILL test).
+    cfg = HubConfig(
+        port=0, scenario="corridor", seed=0, watchdog={"forget_after": 1.0}, tick_process=False
+    )
     with HubThread(cfg) as h:
         yield h

@@ -10,8 +10,9 @@ import urllib.request
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from twin_helpers import fuzz_frames
 from websockets.sync.client import connect as ws_connect
+
+from xrdt.twin.fuzzing import fuzz_frames
 
 
 def _replies_until_marker(ws, k: int) -> list[str]:

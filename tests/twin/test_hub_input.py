@@ -48,7 +48,9 @@ BAD = [
 
 @pytest.fixture(scope="module")
 def small_hub():
-    cfg = HubConfig(port=0, max_message_bytes=4096, rate_limit=50, rate_burst=50)
+    cfg = HubConfig(
+        port=0, max_message_bytes=4096, rate_limit=50, rate_burst=50, tick_process=False
+    )
     with HubThread(cfg) as h:
         yield h
 

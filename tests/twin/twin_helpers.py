@@ -3,7 +3,6 @@ viewer, and bounded waits."""
 
 from __future__ import annotations
 
-import json
 import math
 import threading
 import time
@@ -78,62 +77,3 @@ def wait_for(pred: Any, timeout: float = 5.0, what: str = "condition") -> None:
             return
         time.sleep(0.01)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
-def fuzz_frames() -> Any:
-    """A hypothesis strategy of text frames: random ops with random fields, valid protocol
-    messages with one leaf replaced by a random JSON value, and random text."""
-    from hypothesis import strategies as st
-
-    from xrdt.twin.messages import SCHEMAS
-    from xrdt.twin.protocol import OPS, TOPICS
-
-    leaf = (
-        st.none() | st.booleans() | st.integers(-(2**70), 2**70)
-        | st.floats(allow_nan=True, allow_infinity=True) | st.text(max_size=12)
-    )  # fmt: skip
-    value = st.recursive(
-        leaf,
-        lambda c: st.lists(c, max_size=4) | st.dictionaries(st.text(max_size=8), c, max_size=4),
-        max_leaves=12,
-    )
-    topics = st.sampled_from([t.replace("<id>", "3") for t, _, _ in TOPICS] + ["/x", ""])
-    fields = {
-        "id": st.text(max_size=8), "topic": topics | st.text(max_size=10), "msg": value,
-        "type": st.sampled_from(sorted(SCHEMAS)) | st.text(max_size=10),
-        "throttle_rate": st.integers(-5, 10_000), "queue_length": st.integers(-5, 50_000),
-        "compression": st.sampled_from(["none", "png", "cbor", "zip"]),
-        "fragment_size": st.integers(-1, 1000), "service": st.sampled_from(["/xrdt/estop", "/x"]),
-        "args": value, "data": st.text(max_size=30), "num": st.integers(-2, 5),
-        "total": st.integers(-2, 5),
-    }  # fmt: skip
-    ops = st.fixed_dictionaries(
-        {"op": st.sampled_from([*OPS, "bogus", ""])},
-        optional=fields,  # type: ignore[arg-type]
-    )
-    good = {
-        "/robot/odom": odom_msg(1.0, 0.0),
-        "/xrdt/goal": goal_msg(3.0, 0.0),
-        "/people/tracked": {"people": [{"id": 1, "position": {"x": 4.0, "y": 0.0, "z": 0.0}}]},
-    }
-
-    def mutate(base: dict[str, Any], path: list[str], new: Any) -> dict[str, Any]:
-        out = json.loads(json.dumps(base))
-        node = out
-        for key in path[:-1]:
-            node = node.setdefault(key, {}) if isinstance(node, dict) else node
-        if isinstance(node, dict) and path:
-            node[path[-1]] = new
-        return out
-
-    paths = st.lists(
-        st.sampled_from(["header", "stamp", "sec", "pose", "position", "x", "people", "id"]),
-        min_size=1, max_size=4,
-    )  # fmt: skip
-    mutated = st.builds(
-        lambda topic, path, new: {"op": "publish", "topic": topic,
-                                  "msg": mutate(good[topic], path, new)},
-        st.sampled_from(sorted(good)), paths, value,
-    )  # fmt: skip
-    as_text = (ops | mutated).map(lambda d: json.dumps(d, allow_nan=True))
-    return as_text | st.text(max_size=60)

@@ -44,6 +44,9 @@ class HubConfig(SetupConfig):
     goal_tolerance: float = Field(0.3, gt=0, description="goal reached within this, m")
     device: str = Field("cpu", description="torch device of the planner and predictor")
     threads: int = Field(1, ge=1, description="torch threads of the tick (1: exact replay)")
+    tick_process: bool = Field(
+        True, description="plan in a child process, away from the hub's I/O (False: a thread)"
+    )
     watchdog: WatchdogConfig = Field(default_factory=WatchdogConfig)
     max_message_bytes: int = Field(4 << 20, gt=0, description="largest accepted frame, bytes")
     rate_limit: float = Field(1000.0, gt=0, description="messages per second per client")

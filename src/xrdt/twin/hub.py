@@ -12,7 +12,8 @@ WebSocket, keeps the twin state, plans at `tick_hz`, and holds the robot when it
   when the client asks for 0) and `throttle_rate`; one sender task per client drains its queues,
   so a slow subscriber loses its own oldest messages and never delays the tick or others.
 * Ticks: at tick start the state is snapshotted (recorded as an event), the `TickEngine` runs in
-  a worker thread, and its messages are published; a tick that overruns its deadline is counted,
+  its own process (`twin/worker.py`; `tick_process: false` runs it in a thread), and its
+  messages are published; a tick that overruns its deadline is counted,
   logged and its command replaced by zero; the next tick starts on the schedule, never queued.
 * Watchdog (`twin.watchdog`): checked at every tick and `check_hz` in between; a hold publishes
   zero velocity at once and on every tick until the data is fresh again.
@@ -54,6 +55,7 @@ from xrdt.twin.tick import (
     twist,
 )
 from xrdt.twin.watchdog import hold_reasons
+from xrdt.twin.worker import TickProcess
 
 log = logging.getLogger("xrdt.hub")
 HUB_TOPICS = {p for p, _, who in proto.TOPICS if who == "hub"}
@@ -132,7 +134,13 @@ class Hub:
     def __init__(self, cfg: HubConfig, record: str | Path | None = None) -> None:
         self.cfg = cfg
         self.state = TwinState(cfg.max_extrapolation, cfg.watchdog.forget_after)
-        self.engine = TickEngine(cfg)
+        from xrdt.robot import ROBOTS
+
+        self.dt = cfg.mppi_config().dt
+        self.radius = ROBOTS.get(cfg.robot).radius
+        self.engine: TickEngine | TickProcess = (
+            TickProcess(cfg) if cfg.tick_process else TickEngine(cfg)
+        )
         self._record = record
         self.recorder: HubRecorder | None = None  # opened once the port is bound
         self.clients: dict[str, Client] = {}
@@ -189,6 +197,8 @@ class Hub:
             self.server.close()
             await self.server.wait_closed()
         self._pool.shutdown(wait=True)
+        if isinstance(self.engine, TickProcess):
+            self.engine.close()
         if self.recorder is not None:
             self.recorder.close()
 
@@ -515,12 +525,12 @@ class Hub:
             self.held, self.reasons = False, []
             command = out.planned
         self.last_command = command
-        dt = self.engine.dt
+        dt = self.dt
         self.publish("/robot/cmd_vel", twist(command), now)
         self.publish("/xrdt/plan", plan_msg(out, dt), now)
         self.publish("/xrdt/predictions", predictions_msg(out, dt), now)
         held = bool(reasons)
-        radius = self.engine.robot.limits.radius
+        radius = self.radius
         self.publish("/xrdt/overlays", overlays_msg(out, snap, radius, held), now)
         self.publish(
             "/xrdt/state",

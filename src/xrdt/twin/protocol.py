@@ -113,7 +113,7 @@ class Subscribe(Op):
     type: str | None = None
     throttle_rate: int = Field(0, ge=0, description="ms between messages")
     queue_length: int = Field(0, ge=0, le=10_000)
-    fragment_size: int | None = Field(None, gt=0)
+    fragment_size: int | None = Field(None, ge=64, description="bytes (>= 64: no amplification)")
     compression: str = "none"
 
 

@@ -70,6 +70,76 @@ def wait_health(port: int, proc: subprocess.Popen, timeout: float = 120.0) -> No
     raise RuntimeError(f"the hub did not answer on port {port} within {timeout:.0f} s")
 
 
+class TwinProcesses:
+    """Hub, sim robot and sim headsets as child processes on loopback, logs in `out`:
+
+        with TwinProcesses(out, hub_config, robot_args, headset_args) as tw:
+            tw.url, tw.port, tw.procs["hub"]
+
+    `hub_config` is written to out/hub.yaml (its port set to a free one); `record`: the hub's
+    MCAP file. On exit the headsets and robot get SIGTERM and the hub SIGINT (it closes its
+    recording), each killed if it has not exited within 20 s."""
+
+    def __init__(
+        self,
+        out: Path,
+        hub_config: dict[str, Any],
+        robot: list[str] | None,
+        headsets: list[str] | None,
+        record: Path | None = None,
+    ) -> None:
+        self.out = out
+        self.port = int(hub_config.get("port") or free_port())
+        self.url = f"ws://127.0.0.1:{self.port}"
+        self.config = {**hub_config, "port": self.port}
+        self.robot, self.headsets, self.record = robot, headsets, record
+        self.procs: dict[str, subprocess.Popen] = {}
+        self._logs: dict[str, Any] = {}
+
+    def start(self, name: str, *args: str) -> None:
+        """Start `xrdt ARGS...` as process `name` (its output in out/NAME.log)."""
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        log = self._logs[name] = open(self.out / f"{name}.log", "w")  # noqa: SIM115
+        self.procs[name] = subprocess.Popen(
+            xrdt_command(*args), stdout=log, stderr=subprocess.STDOUT, env=env
+        )
+
+    def __enter__(self) -> TwinProcesses:
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "hub.yaml").write_text(yaml.safe_dump(self.config))
+        rec = ("--record", str(self.record)) if self.record else ()
+        try:
+            self.start("hub", "serve", "--config", str(self.out / "hub.yaml"), *rec)
+            wait_health(self.port, self.procs["hub"])
+            if self.robot is not None:
+                self.start("robot", "sim-robot", "--url", self.url, *self.robot)
+            if self.headsets is not None:
+                self.start("headsets", "sim-headset", "--url", self.url, *self.headsets)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def check(self) -> None:
+        """RuntimeError when a process has exited."""
+        for name, p in self.procs.items():
+            if p.poll() is not None:
+                raise RuntimeError(f"{name} exited with code {p.returncode}; see {name}.log")
+
+    def __exit__(self, *exc: object) -> None:
+        for name in ("headsets", "robot", "hub"):
+            proc = self.procs.get(name)
+            if proc is not None and proc.poll() is None:
+                proc.send_signal(signal.SIGINT if name == "hub" else signal.SIGTERM)
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        for f in self._logs.values():
+            f.close()
+
+
 def hub_status(port: int) -> dict[str, Any]:
     with urllib.request.urlopen(f"http://127.0.0.1:{port}/status", timeout=2) as r:
         return dict(json.loads(r.read()))
@@ -89,42 +159,22 @@ def live_episode(
     out.mkdir(parents=True, exist_ok=True)
     spec = load_scenario(scenario)
     trial = spec.sample(seed, peds, plan_aware=plan_aware)
-    port = port or free_port()
-    url = f"ws://127.0.0.1:{port}"
-    cfg = {"scenario": scenario, "seed": seed, "peds": peds, "method": "ha-mppi", "port": port}
-    (out / "hub.yaml").write_text(yaml.safe_dump(cfg))
-    logs = {k: open(out / f"{k}.log", "w") for k in ("hub", "robot", "headsets")}  # noqa: SIM115
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    procs: dict[str, subprocess.Popen] = {}
+    hub_cfg = {"scenario": scenario, "seed": seed, "peds": peds, "method": "ha-mppi", "port": port}
     t_wall = time.perf_counter()
-    try:
-        serve = ("serve", "--config", str(out / "hub.yaml"), "--record", str(out / "session.mcap"))
-        procs["hub"] = subprocess.Popen(
-            xrdt_command(*serve), stdout=logs["hub"], stderr=subprocess.STDOUT, env=env
-        )
-        wait_health(port, procs["hub"])
-        procs["robot"] = subprocess.Popen(
-            xrdt_command("sim-robot", "--url", url, "--scenario", scenario, "--seed", str(seed)),
-            stdout=logs["robot"], stderr=subprocess.STDOUT, env=env,
-        )  # fmt: skip
+    robot_args = ["--scenario", scenario, "--seed", str(seed)]
+    head_args = [*robot_args, "--people", str(peds), *(["--plan-aware"] if plan_aware else [])]
+    # The headsets start once the operator listens, so the people's walk is all tracked.
+    with TwinProcesses(out, hub_cfg, robot_args, None, out / "session.mcap") as tw:
         states: list[dict[str, Any]] = []
-        op = Connection(url)
+        op = Connection(tw.url)
         op.subscribe("/xrdt/state", states.append, queue_length=1000)
         op.advertise("/xrdt/goal", "geometry_msgs/msg/PoseStamped")
-        procs["headsets"] = subprocess.Popen(
-            xrdt_command(
-                "sim-headset", "--url", url, "--scenario", scenario, "--seed", str(seed),
-                "--people", str(peds), *(["--plan-aware"] if plan_aware else []),
-            ),
-            stdout=logs["headsets"], stderr=subprocess.STDOUT, env=env,
-        )  # fmt: skip
+        tw.start("headsets", "sim-headset", "--url", tw.url, *head_args)
         t_ready = time.monotonic()
         while not states or len(states[-1]["people"]) < peds or states[-1]["robot"] is None:
             if time.monotonic() - t_ready > 60:
                 raise RuntimeError("the robot and headsets did not reach the hub within 60 s")
-            for name, p in procs.items():
-                if p.poll() is not None:
-                    raise RuntimeError(f"{name} exited with code {p.returncode}; see {name}.log")
+            tw.check()
             time.sleep(0.05)
         time.sleep(history)  # the people walk while the twin tracks them, as in the bench
         goal = np.asarray(trial.goal, float)
@@ -154,20 +204,8 @@ def live_episode(
                     outcome = "goal"
             if outcome != "timeout":
                 break
-        status = hub_status(port)
+        status = hub_status(tw.port)
         op.close()
-    finally:
-        for name in ("headsets", "robot", "hub"):
-            proc = procs.get(name)
-            if proc is not None and proc.poll() is None:
-                proc.send_signal(signal.SIGINT if name == "hub" else signal.SIGTERM)
-        for p in procs.values():
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        for f in logs.values():
-            f.close()
     return _row(states, t0, trial, goal, outcome, r_robot, r_human, seed, scenario, peds,
                 plan_aware, status, time.perf_counter() - t_wall, out)  # fmt: skip
 

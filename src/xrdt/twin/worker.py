@@ -1,0 +1,69 @@
+"""The tick engine in its own process, so planning never waits for the hub's I/O.
+
+The hub's event loop parses, validates and relays every message; in one process its Python work
+and the planner's share the GIL, and under a message flood every planner op waited for it (tick
+p99 10x the quiet run in benchmarks/hub_fuzz.py). Here the engine lives in a spawned process: a
+snapshot goes down a pipe, the tick's output comes back. The engine's state (warm start, tracks)
+stays in that process, so the ticks are the same as in one process, and `xrdt replay` (which
+steps a `TickEngine` directly) reproduces them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+from multiprocessing.connection import Connection
+from typing import Any
+
+from xrdt.twin.config import HubConfig
+from xrdt.twin.state import Snapshot
+from xrdt.twin.tick import TickEngine, TickOutput
+
+
+def _serve(cfg_json: str, conn: Connection) -> None:
+    engine = TickEngine(HubConfig.model_validate_json(cfg_json))
+    conn.send("ready")
+    while True:
+        try:
+            snap = conn.recv()
+        except (EOFError, OSError):  # the hub is gone
+            return
+        if snap is None:
+            return
+        try:
+            conn.send(engine.step(snap))
+        except Exception as exc:  # reported to the hub, which holds the robot
+            conn.send(exc)
+
+
+class TickProcess:
+    """`step(snapshot)` in a child process (blocking: call it from a worker thread)."""
+
+    def __init__(self, cfg: HubConfig, timeout: float = 300.0) -> None:
+        ctx = mp.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self.proc = ctx.Process(
+            target=_serve, args=(cfg.model_dump_json(), child), daemon=True, name="xrdt-tick"
+        )
+        self.proc.start()
+        child.close()
+        if not self._conn.poll(timeout):
+            self.close()
+            raise RuntimeError(f"the tick process did not start within {timeout:.0f} s")
+        msg: Any = self._conn.recv()
+        if msg != "ready":
+            raise RuntimeError(f"the tick process failed to start: {msg}")
+
+    def step(self, snap: Snapshot) -> TickOutput:
+        self._conn.send(snap)
+        out: Any = self._conn.recv()
+        if isinstance(out, Exception):
+            raise out
+        return out
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError, ValueError):
+            self._conn.send(None)
+        self.proc.join(timeout=5)
+        if self.proc.is_alive():
+            self.proc.kill()
