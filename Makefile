@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 OUT     ?= out
 
-.PHONY: setup demo test bench bench-atlas lint format clean
+.PHONY: setup demo test bench bench-atlas bench-hub bench-fuzz lint format clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -33,6 +33,13 @@ bench: $(STAMP)
 # ATLAS inference at the paper's size (random weights unless RUN= and DATA= are given).
 bench-atlas: $(STAMP)
 	$(BIN)/python benchmarks/atlas.py --out $(OUT)/bench_atlas $(if $(RUN),--run $(RUN)) $(if $(DATA),--data $(DATA))
+
+# The twin hub under load (8 sim headsets, 60 s) and fuzzed (10^5 messages, 20 connections).
+bench-hub: $(STAMP)
+	$(BIN)/python benchmarks/hub.py --out $(OUT)/bench_hub $(if $(RUN),--atlas-run $(RUN))
+
+bench-fuzz: $(STAMP)
+	$(BIN)/python benchmarks/hub_fuzz.py --out $(OUT)/bench_fuzz
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples

@@ -8,7 +8,7 @@ Measured from two viewer clients (our blocking client) subscribed to /xrdt/overl
 * frame age: the newest headset pose a tick used (its sender stamp), at delivery of that tick's
   state, for the person whose frame is oldest, p50 / p99;
 * tick duration (the hub's compute time of a tick) p50 / p99, deadline misses, holds, and the
-  hub process's CPU (user + system time over wall time; 100% = one core).
+  hub's CPU, its tick process included (user + system time over wall time; 100% = one core).
 The robot drives between its start and goal for the whole run (a new goal when it arrives).
 
     python benchmarks/hub.py --out out/bench_hub [--duration 60] [--atlas-run RUN]
@@ -41,8 +41,17 @@ TARGETS = {"processing_p99_ms": 50.0, "frame_age_p99_ms": 150.0, "deadline_misse
 
 
 def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    """User + system CPU of a process and its live children (the hub's tick process), s."""
+    total = 0.0
+    kids = Path(f"/proc/{pid}/task/{pid}/children")
+    pids = [pid, *(int(c) for c in kids.read_text().split())] if kids.exists() else [pid]
+    for p in pids:
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
 
 
 def stamp(msg: dict[str, Any]) -> float:
@@ -144,13 +153,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("out/bench_hub"))
     ap.add_argument("--duration", type=float, default=60.0, help="measured seconds per run")
-    ap.add_argument("--headsets", type=int, default=8)
+    ap.add_argument("--headsets", type=int, nargs="+", default=[8], help="one run per count")
     ap.add_argument("--atlas-run", default=None, help="an ATLAS run (d = 64) for a second row")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
-    rows = [run("Kalman + Σ_h", "kf", None, a.headsets, a.duration, a.out / "kf")]
+    rows = [
+        run(f"Kalman + Σ_h, {n} headsets", "kf", None, n, a.duration, a.out / f"kf{n}")
+        for n in a.headsets
+    ]
     if a.atlas_run:
-        rows.append(run("ATLAS", "atlas", a.atlas_run, a.headsets, a.duration, a.out / "atlas"))
+        n = a.headsets[0]
+        rows.append(run(f"ATLAS, {n} headsets", "atlas", a.atlas_run, n, a.duration,
+                        a.out / f"atlas{n}"))  # fmt: skip
     else:
         console.print("ATLAS row skipped: give --atlas-run RUN (a trained d = 64 run)")
     cpu = cpu_name()
@@ -177,7 +191,7 @@ def main() -> None:
     console.print(table)
     kf = rows[0]
     verdict = {k: (kf[k] <= v) for k, v in TARGETS.items()}
-    console.print(f"targets (Kalman row): {TARGETS} → {verdict}")
+    console.print(f"targets ({kf['label']}): {TARGETS} → {verdict}")
     meta = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
             "targets": TARGETS, "met": verdict}  # fmt: skip
     (a.out / "hub.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
