@@ -758,12 +758,20 @@ def serve(
 def replay(
     file: Path = typer.Argument(..., help="A hub recording (xrdt serve --record)."),
     out: Path | None = typer.Option(None, help="Write the comparison as JSON here."),
+    export_sessions: Path | None = typer.Option(
+        None, help="Also write each headset as a session (data pipeline schema) in this folder."
+    ),
 ) -> None:
     """Run a recording's inputs through the same tick code; compare plans and commands."""
     import json
 
     from xrdt.twin.replay import replay_recording
 
+    if export_sessions is not None:
+        from xrdt.twin.record import export_sessions as export
+
+        for f in export(file, export_sessions):
+            console.print(f"session: {f}")
     rep = replay_recording(file)
     console.print(rep.summary(), highlight=False)
     if out is not None:

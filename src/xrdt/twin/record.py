@@ -134,3 +134,73 @@ def read_recording(path: str | Path) -> Recording:
         for r in sorted(s.raw, key=lambda r: r.sequence)
     ]
     return Recording(cfg, records, list(s.problems), s.truncated)
+
+
+def export_sessions(path: str | Path, out: str | Path) -> list[Path]:
+    """Each headset of a hub recording as a session in the data pipeline's schema
+    (`/headset/pose`, `/headset/gaze`, `/headset/keypoints`, `/headset/intrinsics`,
+    `/headset/segmentation`, as `xrdt synth` writes them), one MCAP file per headset in `out`:
+    what `data.sync.synchronise`, `xrdt train` and `xrdt eval` read. Returns the files."""
+    import numpy as np
+
+    from xrdt.data.recording import Frame
+    from xrdt.data.schema import CameraIntrinsics, EyeGaze, HeadsetPose, Keypoints2D
+    from xrdt.data.schema import PersonKeypoints as SessionKeypoints
+    from xrdt.twin import messages as m
+    from xrdt.twin.protocol import headset_id, validate_msg
+
+    rec = read_recording(path)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    by_headset: dict[str, list[Record]] = {}
+    for r in rec.records:
+        hid = headset_id(r.topic) if r.direction == "in" else None
+        if hid is not None:
+            by_headset.setdefault(hid, []).append(r)
+    files = []
+    stem = Path(path).stem
+    for hid, records in sorted(by_headset.items()):
+        meta = SessionMetadata(
+            session_id=f"{stem}-{hid}",
+            subject=f"headset {hid}",
+            description=f"headset {hid} of the hub recording {Path(path).name}",
+        )
+        file = out / f"{stem}_{hid}.mcap"
+        with SessionWriter(file, meta) as w:
+            for r in records:
+                msg: Any = validate_msg(r.type_name, r.data, r.topic)
+                kind = r.topic.rsplit("/", 1)[1]
+                sent = msg.header.stamp.to_sec() or r.t
+                t = {"stamp": sent, "receive_stamp": r.t}
+                if kind == "pose":
+                    p, q = msg.pose.position, msg.pose.orientation
+                    w.write("/headset/pose", HeadsetPose(
+                        **t, x=p.x, y=p.y, z=p.z, yaw=q.yaw(), pitch=q.pitch(), roll=0.0
+                    ))  # fmt: skip
+                elif kind == "gaze":
+                    ok = msg.valid and msg.u is not None and msg.v is not None
+                    w.write("/headset/gaze", EyeGaze(
+                        **t, u=msg.u if ok else 0.0, v=msg.v if ok else 0.0, valid=ok
+                    ))  # fmt: skip
+                elif kind == "keypoints":
+                    people = [
+                        SessionKeypoints(
+                            track_id=person.id,
+                            keypoints=[(k.x, k.y) for k in person.keypoints],
+                            scores=[k.score for k in person.keypoints],
+                        )
+                        for person in msg.people
+                    ]
+                    w.write("/headset/keypoints", Keypoints2D(**t, people=people))
+                elif kind == "camera_info":
+                    assert isinstance(msg, m.CameraInfo)
+                    k = msg.k
+                    w.write("/headset/intrinsics", CameraIntrinsics(
+                        **t, width=msg.width, height=msg.height, fx=k[0], fy=k[4], cx=k[2], cy=k[5]
+                    ))  # fmt: skip
+                elif kind == "segmentation":
+                    w.write_frame(
+                        "/headset/segmentation", Frame(sent, r.t, np.asarray(msg.pixels()))
+                    )
+        files.append(file)
+    return files

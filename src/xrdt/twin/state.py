@@ -4,7 +4,8 @@ Every input is kept with the hub's receive stamp and the sender's stamp. Each cl
 offset (sender clock + offset ≈ hub clock) is the median of receive − send over its last 64
 messages (`data.sync.estimate_clock_offset`); a message without a sender stamp (0) is placed at
 its receive time. At a tick (`snapshot(t)`) every stream is sampled at t: a person's position is
-interpolated between the samples around t, or extrapolated linearly from the last two for at
+interpolated between the samples around t (`data.sync.interpolate_pose`, which marks a gap over
+0.25 s invalid; the newest sample stands in then), or extrapolated linearly from the last two for at
 most `max_extrapolation` s (headsets stream at 10 Hz, so the newest sample is usually less than
 one period old); the robot's pose is carried forward from its newest odometry by the unicycle
 with the reported (v, ω), over its age. The same code runs live and in `xrdt replay`.
@@ -19,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from xrdt.data.sync import estimate_clock_offset
+from xrdt.data.sync import estimate_clock_offset, interpolate_pose
 from xrdt.twin import messages as m
 from xrdt.types import EgoObservation
 
@@ -70,7 +71,9 @@ class PersonStream:
         if len(ts) == 1:
             return p[-1].copy(), age
         if ts[0] <= t <= ts[-1]:
-            return np.array([np.interp(t, ts, p[:, 0]), np.interp(t, ts, p[:, 1])]), age
+            # The data pipeline's interpolation: nothing is invented across a dropout.
+            pos, _, ok = interpolate_pose(ts, p, np.zeros((len(ts), 1)), np.array([t]), 0.25)
+            return (pos[0] if ok[0] else p[-1].copy()), age
         span = ts[-1] - ts[-2]
         if span <= 0 or t < ts[0]:
             return p[-1].copy(), age
