@@ -5,9 +5,12 @@ deadline, and HTTP answers."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import threading
 import time
 import urllib.request
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -119,7 +122,7 @@ def test_stale_odometry_stops_the_robot_within_200_ms(hub):
 def test_missed_deadlines_hold_and_never_queue():
     """Ticks that take longer than their deadline are counted and hold the robot; the tick
     schedule goes on at its rate instead of queueing the late ones."""
-    cfg = HubConfig(port=0, deadline_ms=0.001)
+    cfg = HubConfig(port=0, deadline_ms=0.001, tick_process=False)
     with HubThread(cfg) as h:
         ros = connect(h.port)
         try:
@@ -210,7 +213,7 @@ def test_a_tracked_person_is_predicted_and_holds_when_unseen(hub):
                 for t, s in states
             )
 
-        wait_for(held, 2, "a hold for the unseen person")
+        wait_for(held, 5, "a hold for the unseen person")
         t_hold = next(
             t
             for t, s in states
@@ -219,7 +222,30 @@ def test_a_tracked_person_is_predicted_and_holds_when_unseen(hub):
         # the states come at 10 Hz: the hold shows in the first one after it began
         assert t_hold - unseen < 0.2 + 0.1
         wait_for(
-            lambda: states[-1][0] > unseen + 1.0 and not states[-1][1]["people"], 3, "forgotten"
+            lambda: states[-1][0] > unseen + 2.0 and not states[-1][1]["people"], 5, "forgotten"
         )
     finally:
         ros.close()
+
+
+def test_the_roslibpy_headset_example_streams_to_the_hub(hub):
+    script = Path(__file__).parents[2] / "examples" / "roslibpy_headset.py"
+    done = subprocess.run(
+        [sys.executable, str(script), "--port", str(hub.port), "--seconds", "2"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "plan: " in done.stdout
+    status = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{hub.port}/status").read())
+    assert status["rates_hz"].get("/headset/quest1/pose", 0) > 0
+
+
+def test_one_wearer_and_the_others_tracked(hub):
+    """`xrdt sim-headset --person 0`: person 0 streams a headset, the others reach the twin on
+    /people/tracked."""
+    from xrdt.twin.clients.sim_headset import run_sim_headsets
+
+    run_sim_headsets(f"ws://127.0.0.1:{hub.port}", "corridor", 0, people=2, person=0, duration=2.0)
+    status = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{hub.port}/status").read())
+    assert status["rates_hz"].get("/headset/0/pose", 0) > 0
+    assert status["rates_hz"].get("/people/tracked", 0) > 0

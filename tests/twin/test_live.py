@@ -4,8 +4,6 @@ episode that agrees with the in-process one, and its recording replays exactly."
 from __future__ import annotations
 
 import io
-import json
-import urllib.request
 from pathlib import Path
 
 from rich.console import Console
@@ -45,14 +43,3 @@ def test_live_episode_matches_in_process_and_replays(tmp_path):
     synced = synchronise(session)
     assert len(synced.t) > 50 and synced.pose_valid.mean() > 0.95
     assert (synced.frame_index >= 0).mean() > 0.95 and (synced.keypoint_index >= 0).mean() > 0.95
-
-
-def test_one_wearer_and_the_others_tracked(hub):
-    """`xrdt sim-headset --person 0`: person 0 streams a headset, the others reach the twin on
-    /people/tracked."""
-    from xrdt.twin.clients.sim_headset import run_sim_headsets
-
-    run_sim_headsets(f"ws://127.0.0.1:{hub.port}", "corridor", 0, people=2, person=0, duration=2.0)
-    status = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{hub.port}/status").read())
-    assert status["rates_hz"].get("/headset/0/pose", 0) > 0
-    assert status["rates_hz"].get("/people/tracked", 0) > 0

@@ -45,7 +45,7 @@ def _drive(port: int, seconds: float) -> None:
 
 def test_replay_reproduces_plans_and_commands_exactly(tmp_path):
     rec = tmp_path / "hub.mcap"
-    with HubThread(HubConfig(port=0), record=rec) as h:
+    with HubThread(HubConfig(port=0, tick_process=False), record=rec) as h:
         _drive(h.port, 3.0)
     report = replay_recording(rec)
     assert report.exact, report.summary()
@@ -60,7 +60,10 @@ def test_a_sigkilled_hub_leaves_every_complete_chunk(tmp_path):
     port = free_port()
     rec = tmp_path / "killed.mcap"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    cmd = [sys.executable, "-m", "xrdt", "serve", "--port", str(port), "--record", str(rec)]
+    cfg = tmp_path / "hub.yaml"
+    cfg.write_text("tick_process: false\n")  # the recording is under test, not the tick process
+    cmd = [sys.executable, "-m", "xrdt", "serve", "--port", str(port), "--record", str(rec),
+           "--config", str(cfg)]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     try:
 
@@ -73,7 +76,7 @@ def test_a_sigkilled_hub_leaves_every_complete_chunk(tmp_path):
         wait_for(up, 90, "the hub to listen")
         th = threading.Thread(target=_drive, args=(port, 4.0), daemon=True)
         th.start()
-        time.sleep(3.5)
+        time.sleep(3.0)
         t_kill = time.time()
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)

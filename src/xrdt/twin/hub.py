@@ -175,6 +175,7 @@ class Hub:
                 max_size=4 * self.cfg.max_message_bytes,  # beyond this the socket is closed
                 max_queue=64,
                 compression=None,
+                close_timeout=1.0,  # a client that never answers the close does not hold stop()
             )
         except OSError as exc:
             raise ValueError(
