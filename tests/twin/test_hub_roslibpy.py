@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from twin_helpers import OdomFeeder, connect, goal_msg, roslibpy, wait_for
+from twin_helpers import OdomFeeder, connect, drive, goal_msg, roslibpy, wait_for
 
 from xrdt.twin.config import HubConfig
 from xrdt.twin.hub import HubThread
@@ -59,16 +59,7 @@ def test_plan_turns_toward_a_new_goal(hub):
 def test_estop_holds_until_released(hub):
     ros = connect(hub.port)
     try:
-        feeder = OdomFeeder(ros, 5.0, 0.0).start()
-        cmds: list[tuple[float, float]] = []
-        roslibpy.Topic(ros, "/robot/cmd_vel", "geometry_msgs/msg/Twist").subscribe(
-            lambda m: cmds.append((time.monotonic(), m["linear"]["x"]))
-        )
-        goal = roslibpy.Topic(ros, "/xrdt/goal", "geometry_msgs/msg/PoseStamped")
-        goal.advertise()
-        time.sleep(0.3)
-        goal.publish(roslibpy.Message(goal_msg(12.0, 0.0)))
-        wait_for(lambda: cmds and cmds[-1][1] > 0.2, 5, "the robot to be driven")
+        feeder, cmds = drive(ros)
         estop = roslibpy.Service(ros, "/xrdt/estop", "std_srvs/srv/SetBool")
         t_call = time.monotonic()
         res = estop.call(roslibpy.ServiceRequest({"data": True}), timeout=5)
@@ -93,16 +84,7 @@ def test_stale_odometry_stops_the_robot_within_200_ms(hub):
     old; fresh odometry releases the hold."""
     ros = connect(hub.port)
     try:
-        feeder = OdomFeeder(ros, 5.0, 0.0).start()
-        cmds: list[tuple[float, float]] = []
-        roslibpy.Topic(ros, "/robot/cmd_vel", "geometry_msgs/msg/Twist").subscribe(
-            lambda m: cmds.append((time.monotonic(), m["linear"]["x"]))
-        )
-        goal = roslibpy.Topic(ros, "/xrdt/goal", "geometry_msgs/msg/PoseStamped")
-        goal.advertise()
-        time.sleep(0.3)
-        goal.publish(roslibpy.Message(goal_msg(12.0, 0.0)))
-        wait_for(lambda: cmds and cmds[-1][1] > 0.2, 5, "the robot to be driven")
+        feeder, cmds = drive(ros)
         last = feeder.stop()
         wait_for(lambda: cmds[-1][0] > last and cmds[-1][1] == 0.0, 2, "a zero command")
         zero = next(t for t, v in cmds if t > last and v == 0.0)

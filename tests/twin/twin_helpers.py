@@ -77,3 +77,19 @@ def wait_for(pred: Any, timeout: float = 5.0, what: str = "condition") -> None:
             return
         time.sleep(0.01)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def drive(ros: Any, goal: tuple[float, float] = (12.0, 0.0)) -> tuple[OdomFeeder, list]:
+    """A robot at (5, 0) publishing odometry, a goal sent, and the robot seen being driven:
+    the feeder and the list of (monotonic time, commanded v) the hub sends."""
+    feeder = OdomFeeder(ros, 5.0, 0.0).start()
+    cmds: list[tuple[float, float]] = []
+    roslibpy.Topic(ros, "/robot/cmd_vel", "geometry_msgs/msg/Twist").subscribe(
+        lambda m: cmds.append((time.monotonic(), m["linear"]["x"]))
+    )
+    topic = roslibpy.Topic(ros, "/xrdt/goal", "geometry_msgs/msg/PoseStamped")
+    topic.advertise()
+    time.sleep(0.3)
+    topic.publish(roslibpy.Message(goal_msg(*goal)))
+    wait_for(lambda: cmds and cmds[-1][1] > 0.2, 5, "the robot to be driven")
+    return feeder, cmds
