@@ -54,3 +54,12 @@ def trained(sessions, tmp_path_factory):
     run = tmp_path_factory.mktemp("atlas_run")
     result = train(cfg, data, run, progress=False)
     return run, data, result, cfg
+
+
+# Modules whose tests wait on wall-clock episodes of separate processes (tens of seconds each):
+# run first, so that on two workers they overlap the rest instead of forming the suite's tail.
+FIRST = ("tests/twin/test_live.py", "tests/twin/test_recording_replay.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=lambda item: not item.nodeid.startswith(FIRST))  # stable: modules stay whole
