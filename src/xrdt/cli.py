@@ -791,11 +791,12 @@ def sim_robot(
     noise: tuple[float, float] = typer.Option((0.02, 0.05), help="Actuation std (m/s, rad/s)."),
     rate: float = typer.Option(50.0, min=1.0, help="Odometry rate, Hz."),
     duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
+    wait: float = typer.Option(0.0, min=0.0, help="Retry connecting for this many seconds."),
 ) -> None:
     """A simulated robot (unicycle with actuation noise) connected to the hub."""
     from xrdt.twin.clients.sim_robot import run_sim_robot
 
-    run_sim_robot(url, scenario, seed, start, noise, rate, duration)
+    run_sim_robot(url, scenario, seed, start, noise, rate, duration, wait)
 
 
 @app.command("sim-headset")
@@ -809,13 +810,15 @@ def sim_headset(
     plan_aware: bool = typer.Option(False, help="People see the robot's plan (w/ XR-DT)."),
     human_model: str = typer.Option("social_force", help=f"One of {CROWDS.choices()}."),
     duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
+    wait: float = typer.Option(0.0, min=0.0, help="Retry connecting for this many seconds."),
 ) -> None:
     """Simulated headset wearers streaming pose, gaze, keypoints, segmentation, camera info."""
     from xrdt.twin.clients.sim_headset import run_sim_headsets
 
     run_sim_headsets(
-        url, scenario, seed, people, person, plan_aware, human_model, duration, console=console
-    )
+        url, scenario, seed, people, person, plan_aware, human_model, duration,
+        console=console, wait=wait,
+    )  # fmt: skip
 
 
 @app.command()

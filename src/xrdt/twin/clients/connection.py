@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import logging
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -25,15 +26,22 @@ class Connection:
 
     Callbacks run on the receiver thread. `status` ops from the hub are kept in `errors`."""
 
-    def __init__(self, url: str, open_timeout: float = 10.0) -> None:
+    def __init__(self, url: str, open_timeout: float = 10.0, wait: float = 0.0) -> None:
+        """wait: keep retrying a refused connection for this long, s (a client started
+        beside a hub that is still starting)."""
         if not url.startswith(("ws://", "wss://")):
             raise ValueError(f"--url must start with ws:// or wss://, got {url!r}")
-        try:
-            # Entered by hand: it lives as long as this object (closed in close()).
-            self._cm = connect(url, open_timeout=open_timeout, max_size=None)
-            self.ws: ClientConnection = self._cm.__enter__()
-        except (OSError, TimeoutError) as exc:
-            raise ValueError(f"cannot connect to the hub at {url}: {exc}") from exc
+        t_end = time.monotonic() + wait
+        while True:
+            try:
+                # Entered by hand: it lives as long as this object (closed in close()).
+                self._cm = connect(url, open_timeout=open_timeout, max_size=None)
+                self.ws: ClientConnection = self._cm.__enter__()
+                break
+            except (OSError, TimeoutError) as exc:
+                if time.monotonic() >= t_end:
+                    raise ValueError(f"cannot connect to the hub at {url}: {exc}") from exc
+                time.sleep(0.2)
         self.url = url
         self.callbacks: dict[str, Callback] = {}
         self.errors: list[str] = []

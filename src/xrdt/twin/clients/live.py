@@ -110,11 +110,14 @@ class TwinProcesses:
         rec = ("--record", str(self.record)) if self.record else ()
         try:
             self.start("hub", "serve", "--config", str(self.out / "hub.yaml"), *rec)
-            wait_health(self.port, self.procs["hub"])
+            # The clients start beside the hub (their imports overlap its start-up) and retry
+            # connecting until it listens.
+            wait = ("--wait", "120")
             if self.robot is not None:
-                self.start("robot", "sim-robot", "--url", self.url, *self.robot)
+                self.start("robot", "sim-robot", "--url", self.url, *wait, *self.robot)
             if self.headsets is not None:
-                self.start("headsets", "sim-headset", "--url", self.url, *self.headsets)
+                self.start("headsets", "sim-headset", "--url", self.url, *wait, *self.headsets)
+            wait_health(self.port, self.procs["hub"])
         except BaseException:
             self.__exit__(None, None, None)
             raise
@@ -163,13 +166,13 @@ def live_episode(
     t_wall = time.perf_counter()
     robot_args = ["--scenario", scenario, "--seed", str(seed)]
     head_args = [*robot_args, "--people", str(peds), *(["--plan-aware"] if plan_aware else [])]
-    # The headsets start once the operator listens, so the people's walk is all tracked.
-    with TwinProcesses(out, hub_cfg, robot_args, None, out / "session.mcap") as tw:
+    # The people start walking once their process has connected; the hub tracks them from their
+    # first message, and the goal goes out `history` s after every stream has arrived.
+    with TwinProcesses(out, hub_cfg, robot_args, head_args, out / "session.mcap") as tw:
         states: list[dict[str, Any]] = []
         op = Connection(tw.url)
         op.subscribe("/xrdt/state", states.append, queue_length=1000)
         op.advertise("/xrdt/goal", "geometry_msgs/msg/PoseStamped")
-        tw.start("headsets", "sim-headset", "--url", tw.url, *head_args)
         t_ready = time.monotonic()
         while not states or len(states[-1]["people"]) < peds or states[-1]["robot"] is None:
             if time.monotonic() - t_ready > 60:

@@ -112,9 +112,11 @@ def run_sim_headsets(
     duration: float | None = None,
     sim_hz: float = 50.0,
     console: Console | None = None,
+    wait: float = 0.0,
 ) -> None:
-    """Walk the trial's people in real time until `duration` s (None: until interrupted), all of
-    them have arrived, or the hub goes away."""
+    """Walk the trial's people in real time until `duration` s (None: until interrupted) or the
+    hub goes away; they start when connected (`wait`: s to keep retrying while the hub
+    starts)."""
     trial = load_scenario(scenario).sample(seed, people, plan_aware=plan_aware)
     n = len(trial.walkers)
     if person is not None and not 0 <= person < n:
@@ -146,7 +148,7 @@ def run_sim_headsets(
             robot["plan"] = xy
             robot["plan_t"] = stamp["sec"] + stamp["nanosec"] * 1e-9
 
-    conn = Connection(url)
+    conn = Connection(url, wait=wait)
     try:
         conn.subscribe("/robot/odom", on_odom, queue_length=1)
         if plan_aware:

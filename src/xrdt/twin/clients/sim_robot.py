@@ -44,8 +44,10 @@ def run_sim_robot(
     noise: tuple[float, float] = (0.02, 0.05),
     rate: float = 50.0,
     duration: float | None = None,
+    wait: float = 0.0,
 ) -> None:
-    """Run until `duration` s have passed (None: until interrupted) or the hub goes away."""
+    """Run until `duration` s have passed (None: until interrupted) or the hub goes away;
+    `wait`: s to keep retrying the connection while the hub starts."""
     state = (
         np.asarray(start, float)
         if start is not None
@@ -65,7 +67,7 @@ def run_sim_robot(
         with lock:
             applied = u + rng.normal(0.0, 1.0, 2) * np.asarray(noise) * scale
 
-    conn = Connection(url)
+    conn = Connection(url, wait=wait)
     try:
         conn.advertise("/robot/odom", "nav_msgs/msg/Odometry")
         conn.subscribe("/robot/cmd_vel", on_cmd, queue_length=1)
