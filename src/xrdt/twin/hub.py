@@ -58,7 +58,6 @@ from xrdt.twin.watchdog import hold_reasons
 from xrdt.twin.worker import TickProcess
 
 log = logging.getLogger("xrdt.hub")
-HUB_TOPICS = {p for p, _, who in proto.TOPICS if who == "hub"}
 
 
 @dataclass

@@ -92,7 +92,8 @@ def replay_recording(path: str | Path, override: dict[str, Any] | None = None) -
     replayed: list[TickOutput] = []
     plans: list[dict[str, Any]] = []
     states: list[dict[str, Any]] = []
-    commands: list[dict[str, Any]] = []
+    tick_cmds: list[dict[str, Any] | None] = []  # the cmd_vel published just before each plan
+    last_cmd: dict[str, Any] | None = None
     problems = list(rec.problems)
     for r in rec.records:
         if r.direction == "in":
@@ -112,15 +113,15 @@ def replay_recording(path: str | Path, override: dict[str, Any] | None = None) -
                     problems.append(f"tick numbering differs at tick {r.data['tick']}")
                 replayed.append(engine.step(snap))
         elif r.direction == "out":
-            if r.topic == "/xrdt/plan":
+            if r.topic == "/robot/cmd_vel":
+                last_cmd = r.data
+            elif r.topic == "/xrdt/plan":
                 plans.append(r.data)
+                tick_cmds.append(last_cmd)
             elif r.topic == "/xrdt/state":
                 states.append(r.data)
-                commands.append({})
-            elif r.topic == "/robot/cmd_vel" and commands:
-                pass
-    # The tick's own cmd_vel is the one in its /xrdt/state (`command`); holds between ticks
-    # publish extra zeros that replay does not need to reproduce.
+    # A tick publishes cmd_vel, then its plan; holds between ticks publish extra zeros, which
+    # replay does not need to reproduce.
     by_tick = {o.tick: o for o in replayed}
     n = min(len(plans), len(states))
     worst_plan = worst_planned = worst_cmd = 0.0
@@ -138,7 +139,9 @@ def replay_recording(path: str | Path, override: dict[str, Any] | None = None) -
         d_planned = _max_diff([float(x) for x in out.planned], st["planned"])
         held = st["watchdog"]["state"] == "hold"
         expect = [0.0, 0.0] if held else [float(x) for x in out.planned]
-        d_cmd = _max_diff(expect, st["command"])
+        sent = tick_cmds[k]
+        twist = [0.0, 0.0] if sent is None else [sent["linear"]["x"], sent["angular"]["z"]]
+        d_cmd = max(_max_diff(expect, st["command"]), _max_diff(expect, twist))
         worst_plan, worst_planned = max(worst_plan, d_plan), max(worst_planned, d_planned)
         worst_cmd = max(worst_cmd, d_cmd)
         if max(d_plan, d_planned, d_cmd) > 1e-12:
