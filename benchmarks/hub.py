@@ -30,7 +30,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from machine import cpu_name  # benchmarks/machine.py, next to this script
+from machine import cpu_name, cpu_seconds  # benchmarks/machine.py, next to this script
 from xrdt.twin import messages as m
 from xrdt.twin.clients.connection import Connection
 from xrdt.twin.clients.live import TwinProcesses, hub_status
@@ -38,25 +38,6 @@ from xrdt.twin.clients.live import TwinProcesses, hub_status
 console = Console()
 SCENARIO = str(Path(__file__).parent / "scenarios" / "hub_hall.yaml")
 TARGETS = {"processing_p99_ms": 50.0, "frame_age_p99_ms": 150.0, "deadline_misses": 0}
-
-
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU of a process and its live children (the hub's tick process), s."""
-    total = 0.0
-    kids = Path(f"/proc/{pid}/task/{pid}/children")
-    pids = [pid, *(int(c) for c in kids.read_text().split())] if kids.exists() else [pid]
-    for p in pids:
-        try:
-            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-    return total
-
-
-def stamp(msg: dict[str, Any]) -> float:
-    s = msg["header"]["stamp"]
-    return float(s["sec"] + s["nanosec"] * 1e-9)
 
 
 def run(
@@ -76,7 +57,7 @@ def run(
         def viewer(i: int) -> Any:
             def cb(msg: dict[str, Any]) -> None:
                 with lock:
-                    overlays[i].append((stamp(msg), time.time()))
+                    overlays[i].append((m.stamp_of(msg), time.time()))
 
             return cb
 
@@ -122,7 +103,7 @@ def run(
     ages = []
     tick_ms = []
     for recv, st in states:
-        if t0 <= stamp(st) <= t1:
+        if t0 <= m.stamp_of(st) <= t1:
             tick_ms.append(st["tick_ms"])
             heads = [p["stamp"] for p in st["people"] if p["source"].startswith("headset/")]
             if heads:

@@ -32,6 +32,7 @@ from machine import cpu_name  # benchmarks/machine.py, next to this script
 from xrdt.twin.clients.connection import Connection
 from xrdt.twin.clients.live import TwinProcesses, hub_status
 from xrdt.twin.fuzzing import binary_frames, fuzz_frames, sample
+from xrdt.twin.messages import stamp_of
 
 console = Console()
 
@@ -84,14 +85,9 @@ async def fuzz_connection(url: str, frames: list[str | bytes], rate: float) -> d
 
 
 def tick_stats(states: list[dict[str, Any]], t0: float, t1: float) -> dict[str, float]:
-    ms = np.array([s["tick_ms"] for s in states if t0 <= _stamp(s) <= t1])
+    ms = np.array([s["tick_ms"] for s in states if t0 <= stamp_of(s) <= t1])
     return {"ticks": int(ms.size), "tick_p50_ms": float(np.percentile(ms, 50)),
             "tick_p99_ms": float(np.percentile(ms, 99))}  # fmt: skip
-
-
-def _stamp(s: dict[str, Any]) -> float:
-    st = s["header"]["stamp"]
-    return float(st["sec"] + st["nanosec"] * 1e-9)
 
 
 def main() -> None:

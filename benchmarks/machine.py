@@ -14,3 +14,20 @@ def cpu_name() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown"
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process and its live children (e.g. the hub's tick
+    process), s (Linux /proc)."""
+    import os
+
+    total = 0.0
+    kids = Path(f"/proc/{pid}/task/{pid}/children")
+    pids = [pid, *(int(c) for c in kids.read_text().split())] if kids.exists() else [pid]
+    for p in pids:
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total

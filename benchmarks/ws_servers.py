@@ -19,7 +19,6 @@ import json
 import multiprocessing as mp
 import os
 import platform
-import socket
 import time
 import urllib.request
 from pathlib import Path
@@ -29,7 +28,8 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from machine import cpu_name  # benchmarks/machine.py, next to this script
+from machine import cpu_name, cpu_seconds  # benchmarks/machine.py, next to this script
+from xrdt.twin.clients.live import free_port
 
 console = Console()
 
@@ -87,17 +87,6 @@ def serve_starlette(port: int) -> None:
 
 
 SERVERS = {"websockets": serve_websockets, "starlette+uvicorn": serve_starlette}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def cpu_seconds(pid: int) -> float:
-    f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
 
 
 async def measure(port: int, n_rtt: int, seconds: float, conns: int) -> dict[str, float]:

@@ -376,6 +376,12 @@ SCHEMAS: dict[str, type[Msg]] = {
 }
 
 
+def stamp_of(msg: dict[str, Any]) -> float:
+    """The header stamp of a message in its JSON form, s."""
+    s = msg["header"]["stamp"]
+    return float(s["sec"] + s["nanosec"] * 1e-9)
+
+
 def normalise_type(name: str) -> str:
     """`nav_msgs/Odometry` (ROS 1 and roslibpy's short form) → `nav_msgs/msg/Odometry`."""
     parts = name.split("/")

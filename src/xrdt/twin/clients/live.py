@@ -192,25 +192,28 @@ def live_episode(
         )
         r_robot, r_human = 0.5, float(max(w.radius for w in trial.walkers)) if peds else 0.3
         outcome, k = "timeout", 0
-        while time.time() - t0 < spec.max_time:
+        while outcome == "timeout" and time.time() - t0 < spec.max_time:
             time.sleep(0.02)
             for st in states[k:]:
                 k += 1
-                if st["header"]["stamp"]["sec"] + st["header"]["stamp"]["nanosec"] * 1e-9 < t0:
-                    continue
-                r = st["robot"]
-                xy = np.array([r["x"], r["y"]])
-                d = [np.hypot(p["x"] - xy[0], p["y"] - xy[1]) for p in st["people"]]
-                if d and min(d) < r_robot + r_human:
-                    outcome = "collision"
-                elif np.linalg.norm(xy - goal[:2]) < 0.3:
-                    outcome = "goal"
-            if outcome != "timeout":
-                break
+                if m.stamp_of(st) >= t0 and st["robot"] is not None:
+                    outcome = _decided(st, goal, r_robot + r_human)
+                    if outcome != "timeout":
+                        break
         status = hub_status(tw.port)
         op.close()
     return _row(states, t0, trial, goal, outcome, r_robot, r_human, seed, scenario, peds,
                 plan_aware, status, time.perf_counter() - t_wall, out)  # fmt: skip
+
+
+def _decided(st: dict[str, Any], goal: np.ndarray, contact: float) -> str:
+    """What one twin state says of the episode: "collision" (a person's centre within
+    `contact` m of the robot's), "goal" (the robot within 0.3 m of it) or "timeout" (neither)."""
+    xy = np.array([st["robot"]["x"], st["robot"]["y"]])
+    d = [np.hypot(p["x"] - xy[0], p["y"] - xy[1]) for p in st["people"]]
+    if d and min(d) < contact:
+        return "collision"
+    return "goal" if np.linalg.norm(xy - goal[:2]) < 0.3 else "timeout"
 
 
 def _row(
@@ -229,21 +232,14 @@ def _row(
     wall: float,
     out: Path,
 ) -> dict[str, Any]:
-    def stamp(st: dict[str, Any]) -> float:
-        s = st["header"]["stamp"]
-        return float(s["sec"] + s["nanosec"] * 1e-9)
-
-    sel = [st for st in states if stamp(st) >= t0 and st["robot"] is not None]
+    sel = [st for st in states if m.stamp_of(st) >= t0 and st["robot"] is not None]
     # Until the episode's end (the first state that decided it).
-    end = len(sel)
-    for i, st in enumerate(sel):
-        xy = np.array([st["robot"]["x"], st["robot"]["y"]])
-        d = [np.hypot(p["x"] - xy[0], p["y"] - xy[1]) for p in st["people"]]
-        if (d and min(d) < r_robot + r_human) or np.linalg.norm(xy - goal[:2]) < 0.3:
-            end = i + 1
-            break
+    end = next(
+        (i + 1 for i, st in enumerate(sel) if _decided(st, goal, r_robot + r_human) != "timeout"),
+        len(sel),
+    )
     sel = sel[:end]
-    times = np.array([stamp(st) - t0 for st in sel])
+    times = np.array([m.stamp_of(st) - t0 for st in sel])
     robot = np.array([[st["robot"]["x"], st["robot"]["y"], st["robot"]["yaw"]] for st in sel])
     people = np.full((len(sel), peds, 2), np.nan)
     for i, st in enumerate(sel):
