@@ -14,7 +14,7 @@ from xrdt.twin.clients.live import run_live
 from xrdt.twin.record import export_sessions, read_recording
 from xrdt.twin.replay import replay_recording
 
-SHORT = str(Path(__file__).parents[1] / "fixtures" / "scenarios" / "short_corridor.yaml")
+SHORT = str(Path(__file__).parents[1] / "fixtures" / "scenarios" / "short_hall.yaml")
 
 
 def test_live_episode_matches_in_process_and_replays(tmp_path):
