@@ -284,10 +284,11 @@ def test_decisions_agree_with_reference_on_planner_rollouts():
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-def test_coarse_first_pass_changes_no_decision(dtype):
-    """The decision-only path (a 4-node pass, the full rule within 0.01 of σ) decides exactly as
-    the full rule everywhere, on 2·10⁵ rollout-step-person triples with covariances from
-    isotropic to near-singular (the full rule's decisions come from the probability path)."""
+def test_decision_path_changes_no_decision(dtype):
+    """The decision-only path (the tabulated critical region, the quadrature inside its band)
+    decides exactly as the quadrature everywhere, on 2·10⁵ rollout-step-person triples with
+    covariances from isotropic to near-singular (the quadrature's decisions come from the
+    probability path)."""
     rng = np.random.default_rng(5)
     K, N, H = 500, 20, 20
     pos = torch.as_tensor(rng.uniform(-3, 3, (K, N, 2)), dtype=dtype)

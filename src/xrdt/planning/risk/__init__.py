@@ -11,14 +11,18 @@ P_safety = 1 − P_coll ≥ 1 − σ is violated when P_coll > σ.
 * `AnalyticRisk` — no sampling noise. Isotropic Σ = s²I: P_coll = F_ncχ²(r²/s²; 2, d²/s²) exactly,
   tabulated once on a normalised grid, and the decision P_coll > σ is exactly d < d*(s, r, σ) from a
   table of critical distances. Anisotropic Σ: a one-dimensional Gauss–Legendre quadrature along the
-  minor axis with the major axis integrated in closed form (see `gaussian_disc_probability`).
+  minor axis with the major axis integrated in closed form (see `gaussian_disc_probability`); for
+  decisions alone (HA-MPPI), a table of where P_coll > σ (`critical_region.py`: the region is convex
+  and cut once along each ray, so one boundary per direction), with the quadrature inside the
+  table's measured error band, so the decisions are the quadrature's at a fraction of its cost.
 * `DensityMCRisk` — DRA-MPPI's estimator (Trevisan, Mustafa et al. 2025): N_mc points drawn
   uniformly once per step in the box around all rollouts, the predicted density integrated over the
   robot disc by Monte Carlo, and the joint probability 1 − Π_o(1 − P_o) over people.
 
-Each evaluator is one module (`monte_carlo`, `analytic`, `density`) implementing
-`base.RiskEvaluator`, registered by name in `registry.py` (a new evaluator: one module plus one
-line there); `reference.py` holds the slow references the tests and benchmarks compare with.
+Each evaluator is one module (`monte_carlo`, `analytic` with its `critical_region`, `density`)
+implementing `base.RiskEvaluator`, registered by name in `registry.py` (a new evaluator: one
+module plus one line there); `reference.py` holds the slow references the tests and benchmarks
+compare with.
 """
 
 from xrdt.planning.risk.analytic import (

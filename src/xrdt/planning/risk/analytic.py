@@ -1,5 +1,6 @@
 """Collision probability without sampling noise: exact noncentral χ² for isotropic Σ, a
-one-dimensional Gauss–Legendre quadrature for anisotropic Σ."""
+one-dimensional Gauss–Legendre quadrature for anisotropic Σ, and for decisions alone the
+tabulated critical region (critical_region.py) with that quadrature inside its error band."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from scipy import optimize, special, stats
 
 from xrdt.geometry import planar_norm
 from xrdt.planning.risk.base import RiskEvaluator, RiskResult, _is_isotropic, _relative
+from xrdt.planning.risk.critical_region import CriticalRegion
 
 # kappa = r / s from 1e-2 (s = 100 r: P_coll < 5e-5) to 300 (s = r / 300, where the disc edge is
 # flat on the scale of s and the table's edge value is within 1e-3 of the limit). The log-kappa
@@ -67,10 +69,6 @@ def _critical_table(sigma: float) -> tuple[np.ndarray, np.ndarray]:
             hi *= 2.0
         g[i] = optimize.brentq(f, 0.0, hi, xtol=1e-13, rtol=1e-13) / (k * k)
     return lk, g
-
-
-COARSE_NODES = 4  # Gauss-Legendre nodes per piece of the first, coarse pass (decisions only)
-COARSE_MARGIN = 0.01  # |P_coarse - σ| below this is decided by the full rule
 
 
 def gaussian_disc_probability(
@@ -150,10 +148,11 @@ class AnalyticRisk(RiskEvaluator):
 
     Isotropic Σ: probabilities by bilinear lookup in a table of the exact noncentral-χ² CDF over
     (log(r/s), (d − r)/s) (error < 1e-4; tests/planning/test_risk.py), decisions by the exact
-    critical distance d < r + s·δ*(r/s, σ). Anisotropic Σ: the quadrature
-    `gaussian_disc_probability`, run only where the bounds 1 − exp(−(r−d)²/2a²) ≤ P_coll ≤
-    exp(−(d−r)²/2a²) (a the major std) leave the answer open; elsewhere those bounds decide and
-    the probability is below 1e-7 or the decision is certain.
+    critical distance d < r + s·δ*(r/s, σ). Anisotropic Σ, decisions only (HA-MPPI's hard
+    constraint): the tabulated critical region (critical_region.py), with the quadrature
+    `gaussian_disc_probability` inside its error band; probabilities: the quadrature, run only
+    where the bounds 1 − exp(−(r−d)²/2a²) ≤ P_coll ≤ exp(−(d−r)²/2a²) (a the major std) and the
+    eigenframe strip bounds leave the answer open (elsewhere P_coll is within 1e-7 of 0 or 1).
     """
 
     name = "analytic"
@@ -162,6 +161,7 @@ class AnalyticRisk(RiskEvaluator):
         self.nodes = nodes
         self._tables: dict[tuple[torch.device, torch.dtype], torch.Tensor] = {}
         self._critical: dict[tuple[float, torch.device, torch.dtype], tuple] = {}
+        self._regions: dict[tuple[float, torch.device, torch.dtype], CriticalRegion] = {}
 
     def _table(self, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
         key = (device, dtype)
@@ -174,6 +174,13 @@ class AnalyticRisk(RiskEvaluator):
     def prepare(self, sigma: float, device: torch.device, dtype: torch.dtype) -> None:
         self._table(device, dtype)
         self.critical_distance(torch.ones(1, device=device, dtype=dtype), 1.0, sigma)
+        self._region(sigma, device, dtype)
+
+    def _region(self, sigma: float, device: torch.device, dtype: torch.dtype) -> CriticalRegion:
+        key = (float(sigma), device, dtype)
+        if key not in self._regions:
+            self._regions[key] = CriticalRegion.build(sigma, device, dtype)
+        return self._regions[key]
 
     def _iso_probability(self, d: torch.Tensor, s: torch.Tensor, r: float) -> torch.Tensor:
         """Lookup of P_coll for distances d (...) and stds s broadcastable to d."""
@@ -234,34 +241,79 @@ class AnalyticRisk(RiskEvaluator):
         if distance is None:
             distance = planar_norm(_relative(positions, mean))
         d = distance
+        violation: torch.Tensor | None
         if cov is None:
             violation = d < radius
             prob = violation.to(d.dtype) if need_probability else None
         else:
             iso = _is_isotropic(cov)  # (H, N)
+            any_iso, all_iso = bool(iso.any()), bool(iso.all())
             s_iso = (0.5 * (cov[..., 0, 0] + cov[..., 1, 1])).clamp_min(0).sqrt()  # (H, N)
             s_b = s_iso.transpose(0, 1)[None]  # (1, N, H)
-            dstar = self.critical_distance(s_b, radius, sigma)
-            violation = d < dstar
+            iso_violation = None
+            if any_iso or need_probability:
+                iso_violation = d < self.critical_distance(s_b, radius, sigma)
+            violation = iso_violation
             prob = self._iso_probability(d, s_b, radius) if need_probability else None
-            if not bool(iso.all()):
-                prob, violation = self._anisotropic(
-                    _relative(positions, mean),
-                    d,
-                    cov,
-                    iso,
-                    radius,
-                    sigma,
-                    prob,
-                    violation,
-                    need_probability,
+            if not all_iso and not need_probability:
+                violation = self._anisotropic_decisions(
+                    positions, mean, d, cov, iso, radius, sigma, iso_violation
+                )
+            elif not all_iso:
+                assert prob is not None and violation is not None
+                prob, violation = self._anisotropic_probability(
+                    _relative(positions, mean), d, cov, iso, radius, sigma, prob, violation
                 )
         joint = None
         if prob is not None:
             joint = 1.0 - torch.prod(1.0 - prob, dim=-1)
+        assert violation is not None
         return RiskResult(prob, violation, joint)
 
-    def _anisotropic(
+    def _quadrature(self, rel: torch.Tensor, cov: torch.Tensor, radius: float) -> torch.Tensor:
+        """`gaussian_disc_probability` of offsets rel (M, 2) and covariances cov (M, 2, 2), in
+        chunks that bound its (chunk, 7, nodes) buffers."""
+        chunk = 65536
+        return torch.cat(
+            [
+                gaussian_disc_probability(
+                    rel[s : s + chunk], cov[s : s + chunk], radius, self.nodes
+                )
+                for s in range(0, rel.shape[0], chunk)
+            ]
+        )
+
+    def _anisotropic_decisions(
+        self,
+        positions: torch.Tensor,
+        mean: torch.Tensor,
+        d: torch.Tensor,
+        cov: torch.Tensor,
+        iso: torch.Tensor,
+        radius: float,
+        sigma: float,
+        violation: torch.Tensor | None,
+    ) -> torch.Tensor:
+        """P_coll > σ for the anisotropic (person, step)s (violation: the isotropic decisions,
+        None when there are none): the tabulated critical region (critical_region.py) where it
+        is certain, the full quadrature inside its error band, so the decisions are the
+        quadrature's."""
+        region = self._region(sigma, positions.device, positions.dtype)
+        violated, flat = region.decide(positions, mean, cov, radius, d)
+        N, H = d.shape[1:]
+        if violation is not None:
+            aniso = (~iso).transpose(0, 1)[None]
+            violated = torch.where(aniso, violated, violation)
+            keep = (~iso).transpose(0, 1).reshape(-1)[flat % (N * H)]
+            flat = flat[keep]
+        if flat.numel() > 0:
+            k, n, h = flat // (N * H), (flat // H) % N, flat % H
+            rel = positions[k, n] - mean[h, n]
+            violated = violated.contiguous()
+            violated.view(-1)[flat] = self._quadrature(rel, cov[h, n], radius) > sigma
+        return violated
+
+    def _anisotropic_probability(
         self,
         rel: torch.Tensor,
         d: torch.Tensor,
@@ -269,10 +321,11 @@ class AnalyticRisk(RiskEvaluator):
         iso: torch.Tensor,
         radius: float,
         sigma: float,
-        prob: torch.Tensor | None,
+        prob: torch.Tensor,
         violation: torch.Tensor,
-        need_probability: bool,
-    ) -> tuple[torch.Tensor | None, torch.Tensor]:
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Probabilities and decisions of the anisotropic (person, step)s: rigorous bounds pin
+        P_coll within 1e-7 of 0 or 1 where they can, the quadrature gives the rest."""
         sxx, syy, sxy = cov[..., 0, 0], cov[..., 1, 1], cov[..., 0, 1]
         lam = (0.5 * (sxx + syy) + torch.sqrt((0.5 * (sxx - syy)) ** 2 + sxy**2)).clamp_min(0)
         lam_minor = torch.minimum((sxx * syy - sxy * sxy).clamp_min(0) / lam.clamp_min(1e-30), lam)
@@ -302,50 +355,17 @@ class AnalyticRisk(RiskEvaluator):
             upper, torch.minimum(mass(c_u, radius, inv_a), mass(c_w, radius, inv_b))
         )
         lower = torch.maximum(lower, mass(c_u, half, inv_a) * mass(c_w, half, inv_b))
-        if need_probability:
-            open_ = aniso & (upper > 1e-7) & (lower < 1.0 - 1e-7)
-        else:
-            open_ = aniso & (upper > sigma) & (lower <= sigma)
+        open_ = aniso & (upper > 1e-7) & (lower < 1.0 - 1e-7)
         violation = torch.where(aniso, lower > sigma, violation)
-        if prob is not None:
-            # Outside the open band the bounds pin P_coll to within 1e-7 of 0 or of 1.
-            pinned = torch.where(upper <= 1e-7, torch.zeros_like(d), torch.ones_like(d))
-            prob = torch.where(aniso, pinned, prob)
+        # Outside the open band the bounds pin P_coll to within 1e-7 of 0 or of 1.
+        pinned = torch.where(upper <= 1e-7, torch.zeros_like(d), torch.ones_like(d))
+        prob = torch.where(aniso, pinned, prob)
         idx = open_.nonzero(as_tuple=False)
         if idx.shape[0] > 0:
-            k, n, h = idx[:, 0], idx[:, 1], idx[:, 2]
-
-            def quad(sel: torch.Tensor, nodes: int) -> torch.Tensor:
-                return torch.cat(
-                    [
-                        gaussian_disc_probability(
-                            rel[
-                                k[sel[s : s + 65536]], n[sel[s : s + 65536]], h[sel[s : s + 65536]]
-                            ],
-                            cov[h[sel[s : s + 65536]], n[sel[s : s + 65536]]],
-                            radius,
-                            nodes,
-                        )
-                        for s in range(0, sel.shape[0], 65536)
-                    ]
-                )
-
-            every = torch.arange(idx.shape[0], device=rel.device)
-            if need_probability or self.nodes <= COARSE_NODES:
-                p = quad(every, self.nodes)
-            else:
-                # Only the side of σ counts here: a coarse rule first, the full one only where
-                # the coarse value is within COARSE_MARGIN of σ. The margin exceeds the coarse
-                # rule's largest error against the full one over the test set of
-                # tests/planning/test_risk.py (9.3e-3 anywhere, 1.9e-3 within 0.05 of σ),
-                # so the decisions are the full rule's; 2-3x faster with many people.
-                p = quad(every, COARSE_NODES)
-                near = ((p - sigma).abs() < COARSE_MARGIN).nonzero(as_tuple=True)[0]
-                if near.numel():
-                    p[near] = quad(near, self.nodes)
+            k, n, h = idx.unbind(1)
+            p = self._quadrature(rel[k, n, h], cov[h, n], radius)
             violation = violation.clone()
             violation[k, n, h] = p > sigma
-            if prob is not None:
-                prob = prob.clone()
-                prob[k, n, h] = p
+            prob = prob.clone()
+            prob[k, n, h] = p
         return prob, violation
