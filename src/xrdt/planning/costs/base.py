@@ -55,11 +55,19 @@ class RolloutBatch:
         return torch.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1])
 
     @cached_property
+    def heading(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(cos, sin) of the yaw at every state, each (K, T+1): several terms need them."""
+        yaw = self.states[..., 2]
+        return torch.cos(yaw), torch.sin(yaw)
+
+    @cached_property
     def ped_distance(self) -> torch.Tensor:
         """(K, T, H) centre distance to each person's predicted mean, m."""
         pos = self.positions
-        mx = self.ped_mean[..., 0].transpose(0, 1)[None]  # (1, T, H)
-        my = self.ped_mean[..., 1].transpose(0, 1)[None]
+        # Contiguous (1, T, H): a transposed view would make every (K, T, H) result, and each
+        # op that mixes them with (K, T, ...) tensors, strided.
+        mx = self.ped_mean[..., 0].transpose(0, 1).contiguous()[None]
+        my = self.ped_mean[..., 1].transpose(0, 1).contiguous()[None]
         dx = pos[..., 0:1] - mx
         dy = pos[..., 1:2] - my
         return torch.sqrt(dx * dx + dy * dy)

@@ -64,6 +64,7 @@ class ChanceConstraintCost(CostTerm):
         self.steps = steps  # enforce over the first `steps` steps only (None: all)
         self.rest_speed = rest_speed
         self.retreat = retreat and mode == "hard"
+        self._counted: tuple[RiskResult, torch.Tensor] | None = None
 
     @staticmethod
     def _leaving(
@@ -74,19 +75,23 @@ class ChanceConstraintCost(CostTerm):
         no control avoids it — a violation the robot inherits from where it stands, which
         holding keeps): it moves (speed > `rest_speed`) and its velocity has no component
         towards their predicted mean."""
-        heading = batch.states[:, 1 : M + 1, 2]
+        cos, sin = batch.heading
         v = batch.controls[:, :M, 0]
-        vel = torch.stack((v * torch.cos(heading), v * torch.sin(heading)), -1)  # (K, M, 2)
+        vel = torch.stack((v * cos[:, 1 : M + 1], v * sin[:, 1 : M + 1]), -1)  # (K, M, 2)
         offset = batch.ped_mean[:, :M].permute(1, 0, 2)[None] - batch.positions[:, :M, None]
         away = (offset * vel[:, :, None]).sum(-1) <= 0  # (K, M, H)
         return away & (v.abs() > rest_speed)[..., None] & close
 
     def violations(self, result: RiskResult) -> torch.Tensor:
-        """(K, T) count of violated constraints per step under this term's mode."""
+        """(K, T) count of violated constraints per step under this term's mode (int32)."""
+        if self._counted is not None and self._counted[0] is result:
+            return self._counted[1]  # the planner asks again for the result it just costed
         if self.mode == "hard":
-            return result.violation.sum(-1)
+            # An int32 count: the default int64 sum of a bool tensor first copies it to int64,
+            # 2x slower over (K, T, H).
+            return result.violation.sum(-1, dtype=torch.int32)
         assert result.joint is not None
-        return (result.joint > self.sigma).to(torch.int64)
+        return (result.joint > self.sigma).to(torch.int32)
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
         return self.evaluate(batch).stage
@@ -123,7 +128,10 @@ class ChanceConstraintCost(CostTerm):
                 None if res.joint is None else res.joint * moving.to(res.joint.dtype),
             )
         if self.mode == "hard":
-            stage = self.penalty * res.violation.sum(-1).to(batch.states.dtype)
+            self._counted = None
+            count = self.violations(res)
+            self._counted = (res, count)
+            stage = self.penalty * count.to(batch.states.dtype)
         else:
             assert res.joint is not None
             joint = res.joint

@@ -132,8 +132,8 @@ class KeepRightCost(CostTerm):
         gated = self.world is not None and self.world.polygons and self.p.along < 90.0
         if gated and not self.in_corridor(batch):
             return None
-        yaw = batch.states[:, 1:, 2]
-        right = torch.stack((torch.sin(yaw), -torch.cos(yaw)), dim=-1)  # (K, T, 2)
+        cos, sin = batch.heading
+        right = torch.stack((sin[:, 1:], -cos[:, 1:]), dim=-1)  # (K, T, 2)
         free = self.sdf(batch.positions + self.offset * right)
         fade = (batch.goal_distance / self.p.fade).clamp(max=1.0)
         return self.p.weight * fade * free.clamp(0.0, self.p.reach)

@@ -94,18 +94,17 @@ class PreferenceCost(CostTerm):
         if self.p.speed > 0:
             short = (self.p.preferred_speed * fade - batch.controls[..., 0]).clamp_min(0)
             cost = cost + self.p.speed * short**2
-        yaw = batch.states[:, 1:, 2]
+        cos, sin = batch.heading
         turns = self.p.spin > 0 or self.p.waiting_spin > 0
         v = self._bearing(batch) if self.p.heading > 0 or turns else batch.to_goal
         if self.p.heading > 0:
             # (1 − cos(yaw − bearing)) · fade with the fade min(1, dist), with no atan2.
-            dot = torch.cos(yaw) * v[..., 0] + torch.sin(yaw) * v[..., 1]
+            dot = cos[:, 1:] * v[..., 0] + sin[:, 1:] * v[..., 1]
             cost = cost + self.p.heading * fade * (1.0 - dot)
         if turns:
             # sin(bearing − yaw) > 0: the goal is to the left, so ω < 0 turns away from it. The
             # heading before the step decides (yaw at step t is after control t).
-            before = batch.states[:, :-1, 2]
-            left = torch.cos(before) * v[..., 1] - torch.sin(before) * v[..., 0]
+            left = cos[:, :-1] * v[..., 1] - sin[:, :-1] * v[..., 0]
             omega = batch.controls[..., 1]
             away = (omega * left < 0).to(cost.dtype)
             slow = (1.0 - batch.controls[..., 0].abs() / self.p.spin_speed).clamp_min(0)
