@@ -495,16 +495,19 @@ class Hub:
             snap = self.state.snapshot(t)
             self._event(HubEvent(kind="tick", t=t, tick=snap.tick))
             try:
-                out = await loop.run_in_executor(self._pool, self.engine.step, snap)
+                if isinstance(self.engine, TickProcess):
+                    out = await self.engine.step_async(snap)
+                else:
+                    out = await loop.run_in_executor(self._pool, self.engine.step, snap)
             except Exception:
                 self.internal_errors += 1
                 log.exception("tick %d failed; holding", snap.tick)
                 self._hold([f"tick {snap.tick} failed"], time.time())
                 continue
             self._last_out = out
-            self._publish_tick(out, snap)
+            await self._publish_tick(out, snap)
 
-    def _publish_tick(self, out: TickOutput, snap: Any) -> None:
+    async def _publish_tick(self, out: TickOutput, snap: Any) -> None:
         self.ticks += 1
         self.tick_ms.append(out.compute_ms)
         missed = out.compute_ms > 1e3 * self.cfg.deadline
@@ -526,17 +529,19 @@ class Hub:
             command = out.planned
         self.last_command = command
         dt = self.dt
+        # The command first, then what the headsets draw (the latency people see) and the
+        # twin's state; their senders run before the plan and predictions that viewers and
+        # plan-aware clients read are built (2-3 ms with eight people).
         self.publish("/robot/cmd_vel", twist(command), now)
-        self.publish("/xrdt/plan", plan_msg(out, dt), now)
-        self.publish("/xrdt/predictions", predictions_msg(out, dt), now)
-        held = bool(reasons)
-        radius = self.radius
-        self.publish("/xrdt/overlays", overlays_msg(out, snap, radius, held), now)
+        self.publish("/xrdt/overlays", overlays_msg(out, snap, self.radius, bool(reasons)), now)
         self.publish(
             "/xrdt/state",
             state_msg(out, snap, command, reasons, out.compute_ms, self.misses),
             now,
         )
+        await asyncio.sleep(0)
+        self.publish("/xrdt/plan", plan_msg(out, dt), now)
+        self.publish("/xrdt/predictions", predictions_msg(out, dt), now)
 
 
 async def run_hub(

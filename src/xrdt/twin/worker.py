@@ -10,6 +10,7 @@ steps a `TickEngine` directly) reproduces them.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import multiprocessing as mp
 from multiprocessing.connection import Connection
@@ -37,7 +38,8 @@ def _serve(cfg_json: str, conn: Connection) -> None:
 
 
 class TickProcess:
-    """`step(snapshot)` in a child process (blocking: call it from a worker thread)."""
+    """`step(snapshot)` in a child process: `await step_async(snapshot)` on the hub's event
+    loop, or the blocking `step` from any thread."""
 
     def __init__(self, cfg: HubConfig, timeout: float = 300.0) -> None:
         ctx = mp.get_context("spawn")
@@ -56,7 +58,34 @@ class TickProcess:
 
     def step(self, snap: Snapshot) -> TickOutput:
         self._conn.send(snap)
-        out: Any = self._conn.recv()
+        return self._result(self._conn.recv())
+
+    async def step_async(self, snap: Snapshot) -> TickOutput:
+        """The tick, its result read by the event loop when the pipe is readable. A worker
+        thread blocked in `recv` instead had to win the GIL from the loop thread to return
+        (up to the 5 ms switch interval, several times per tick under a message flood)."""
+        loop = asyncio.get_running_loop()
+        done: asyncio.Future[Any] = loop.create_future()
+        fd = self._conn.fileno()
+
+        def readable() -> None:
+            loop.remove_reader(fd)
+            if done.done():
+                return
+            try:
+                done.set_result(self._conn.recv())
+            except (EOFError, OSError) as exc:
+                done.set_exception(RuntimeError(f"the tick process is gone: {exc!r}"))
+
+        self._conn.send(snap)
+        loop.add_reader(fd, readable)
+        try:
+            return self._result(await done)
+        finally:
+            loop.remove_reader(fd)
+
+    @staticmethod
+    def _result(out: Any) -> TickOutput:
         if isinstance(out, Exception):
             raise out
         return out

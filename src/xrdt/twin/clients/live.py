@@ -77,8 +77,9 @@ class TwinProcesses:
             tw.url, tw.port, tw.procs["hub"]
 
     `hub_config` is written to out/hub.yaml (its port set to a free one); `record`: the hub's
-    MCAP file. On exit the headsets and robot get SIGTERM and the hub SIGINT (it closes its
-    recording), each killed if it has not exited within 20 s."""
+    MCAP file; `client_nice`: the robot's and headsets' niceness (benchmarks: clients that stand
+    for other machines). On exit the headsets and robot get SIGTERM and the hub SIGINT (it
+    closes its recording), each killed if it has not exited within 20 s."""
 
     def __init__(
         self,
@@ -87,8 +88,10 @@ class TwinProcesses:
         robot: list[str] | None,
         headsets: list[str] | None,
         record: Path | None = None,
+        client_nice: int = 0,
     ) -> None:
         self.out = out
+        self.client_nice = client_nice
         self.port = int(hub_config.get("port") or free_port())
         self.url = f"ws://127.0.0.1:{self.port}"
         self.config = {**hub_config, "port": self.port}
@@ -100,8 +103,13 @@ class TwinProcesses:
         """Start `xrdt ARGS...` as process `name` (its output in out/NAME.log)."""
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         log = self._logs[name] = open(self.out / f"{name}.log", "w")  # noqa: SIM115
+        nice = self.client_nice if name != "hub" else 0
         self.procs[name] = subprocess.Popen(
-            xrdt_command(*args), stdout=log, stderr=subprocess.STDOUT, env=env
+            xrdt_command(*args),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=env,
+            preexec_fn=(lambda: os.nice(nice)) if nice else None,
         )
 
     def __enter__(self) -> TwinProcesses:
