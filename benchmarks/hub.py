@@ -7,8 +7,9 @@ Measured from two viewer clients (our blocking client) subscribed to /xrdt/overl
   of the two viewers, p50 / p99;
 * frame age: the newest headset pose a tick used (its sender stamp), at delivery of that tick's
   state, for the person whose frame is oldest, p50 / p99;
-* tick duration (the hub's compute time of a tick) p50 / p99, deadline misses, holds, and the
-  hub's CPU, its tick process included (user + system time over wall time; 100% = one core).
+* tick duration (the hub's compute time of a tick) p50 / p99, deadline misses, holds, the
+  hub's CPU, its tick process included (user + system time over wall time; 100% = one core),
+  and the CPU of the sim robot and headset processes, which share the machine's cores.
 The robot drives between its start and goal for the whole run (a new goal when it arrives).
 
     python benchmarks/hub.py --out out/bench_hub [--duration 60] [--atlas-run RUN]
@@ -41,14 +42,20 @@ TARGETS = {"processing_p99_ms": 50.0, "frame_age_p99_ms": 150.0, "deadline_misse
 
 
 def run(
-    label: str, predictor: str, atlas_run: str | None, headsets: int, duration: float, out: Path
+    label: str,
+    predictor: str,
+    atlas_run: str | None,
+    headsets: int,
+    duration: float,
+    out: Path,
+    client_nice: int = 0,
 ) -> dict[str, Any]:
     cfg: dict[str, Any] = {"scenario": SCENARIO, "seed": 0, "peds": headsets,
                            "predictor": predictor, "samples": 1024}  # fmt: skip
     if atlas_run:
         cfg["atlas_run"] = atlas_run
     heads = ["--scenario", SCENARIO, "--people", str(headsets), "--plan-aware"]
-    with TwinProcesses(out, cfg, ["--scenario", SCENARIO], heads) as tw:
+    with TwinProcesses(out, cfg, ["--scenario", SCENARIO], heads, client_nice=client_nice) as tw:
         url, port = tw.url, tw.port
         lock = threading.Lock()
         overlays: list[list[tuple[float, float]]] = [[], []]  # per viewer: (stamp, received)
@@ -84,7 +91,9 @@ def run(
         send_goal()
         time.sleep(1.0)  # the first planning ticks (a new goal) are inside the window too
         hub_pid = tw.procs["hub"].pid
+        clients = [p.pid for name, p in tw.procs.items() if name != "hub"]
         c0, t0 = cpu_seconds(hub_pid), time.time()
+        k0 = sum(cpu_seconds(p) for p in clients)
         s0 = hub_status(port)
         while time.time() - t0 < duration:
             time.sleep(0.1)
@@ -93,6 +102,7 @@ def run(
                 g = 1 - g
                 send_goal()
         c1, t1 = cpu_seconds(hub_pid), time.time()
+        k1 = sum(cpu_seconds(p) for p in clients)
         s1 = hub_status(port)
         for v in views:
             v.close()
@@ -100,17 +110,20 @@ def run(
     got = [dict(o) for o in overlays]
     ticks = [t for t in got[0] if t0 <= t <= t1 and t in got[1]]
     processing = np.array([max(got[0][t], got[1][t]) - t for t in ticks]) * 1e3
-    ages = []
+    ages, at_tick, newest = [], [], []
     tick_ms = []
     for recv, st in states:
         if t0 <= m.stamp_of(st) <= t1:
             tick_ms.append(st["tick_ms"])
-            heads = [p["stamp"] for p in st["people"] if p["source"].startswith("headset/")]
+            heads = [p for p in st["people"] if p["source"].startswith("headset/")]
             if heads:
-                ages.append(1e3 * (recv - min(heads)))
+                ages.append(1e3 * (recv - min(p["stamp"] for p in heads)))
+                newest.append(1e3 * (recv - max(p["stamp"] for p in heads)))
+                at_tick.append(1e3 * max(p["age"] for p in heads))
     ages_a, tick_a = np.array(ages), np.array(tick_ms)
     return {
         "label": label,
+        "client_nice": client_nice,
         "predictor": predictor,
         "atlas_run": atlas_run,
         "headsets": headsets,
@@ -121,11 +134,18 @@ def run(
         "processing_p99_ms": float(np.percentile(processing, 99)),
         "frame_age_p50_ms": float(np.percentile(ages_a, 50)),
         "frame_age_p99_ms": float(np.percentile(ages_a, 99)),
+        # Its parts: the oldest person's newest frame at the tick's start (the streams' phase
+        # against the tick, up to a frame period, plus transit), and the newest frame of all.
+        "frame_age_at_tick_p50_ms": float(np.percentile(at_tick, 50)),
+        "frame_age_at_tick_p99_ms": float(np.percentile(at_tick, 99)),
+        "newest_frame_age_p50_ms": float(np.percentile(newest, 50)),
+        "newest_frame_age_p99_ms": float(np.percentile(newest, 99)),
         "tick_p50_ms": float(np.percentile(tick_a, 50)),
         "tick_p99_ms": float(np.percentile(tick_a, 99)),
         "deadline_misses": s1["deadline_misses"] - s0["deadline_misses"],
         "holds": s1["holds"] - s0["holds"],
         "hub_cpu_percent": 100.0 * (c1 - c0) / (t1 - t0),
+        "clients_cpu_percent": 100.0 * (k1 - k0) / (t1 - t0),
         "internal_errors": s1["internal_errors"],
     }
 
@@ -136,10 +156,27 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0, help="measured seconds per run")
     ap.add_argument("--headsets", type=int, nargs="+", default=[8], help="one run per count")
     ap.add_argument("--atlas-run", default=None, help="an ATLAS run (d = 64) for a second row")
+    ap.add_argument(
+        "--clients-nice",
+        type=int,
+        nargs="+",
+        default=[0],
+        help="the sim clients' niceness, one Kalman run each (10: clients that stand for "
+        "headsets and a robot on other machines)",
+    )
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     rows = [
-        run(f"Kalman + Σ_h, {n} headsets", "kf", None, n, a.duration, a.out / f"kf{n}")
+        run(
+            f"Kalman + Σ_h, {n} headsets" + (f", clients at nice {k}" if k else ""),
+            "kf",
+            None,
+            n,
+            a.duration,
+            a.out / f"kf{n}_nice{k}",
+            k,
+        )
+        for k in a.clients_nice
         for n in a.headsets
     ]
     if a.atlas_run:
@@ -158,6 +195,7 @@ def main() -> None:
         ("frame age p50/p99 (ms)", ("frame_age_p50_ms", "frame_age_p99_ms"), "{:.1f}"),
         ("tick p50/p99 (ms)", ("tick_p50_ms", "tick_p99_ms"), "{:.1f}"),
         ("deadline misses", "deadline_misses", "{}"), ("hub CPU (%)", "hub_cpu_percent", "{:.0f}"),
+        ("clients CPU (%)", "clients_cpu_percent", "{:.0f}"),
     ]  # fmt: skip
     for head, _, _ in cols:
         table.add_column(head, justify="right")

@@ -8,6 +8,11 @@ fixed pace and reads every reply. Reported: hub crashes (the process must be ali
 afterwards), internal errors, replies vs the hub's per-client count of refused messages (every
 bad message answered), and the tick duration p99 of a clean run beside the fuzzed one.
 
+The connections run in a child process at `--generator-nice` (default 10): they stand for
+clients on other machines, and on a two-core host a generator at the hub's priority takes the
+core the tick process needs, which measures the generator's cost rather than the hub's (both
+are reported in the README).
+
     python benchmarks/hub_fuzz.py --out out/bench_fuzz [--messages 100000] [--connections 20]
 """
 
@@ -16,6 +21,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import multiprocessing as mp
 import os
 import platform
 import random
@@ -84,6 +90,15 @@ async def fuzz_connection(url: str, frames: list[str | bytes], rate: float) -> d
     return {"sent": len(frames), "replies": replies, "complete": finished.is_set()}
 
 
+def generate(url: str, share: list[list[str | bytes]], rate: float) -> list[dict[str, Any]]:
+    """Every connection's frames at once (in the generator process)."""
+
+    async def all_conns() -> list[dict[str, Any]]:
+        return await asyncio.gather(*[fuzz_connection(url, f, rate) for f in share])
+
+    return asyncio.run(all_conns())
+
+
 def tick_stats(states: list[dict[str, Any]], t0: float, t1: float) -> dict[str, float]:
     ms = np.array([s["tick_ms"] for s in states if t0 <= stamp_of(s) <= t1])
     return {"ticks": int(ms.size), "tick_p50_ms": float(np.percentile(ms, 50)),
@@ -98,6 +113,9 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=250.0, help="messages/s per connection")
     ap.add_argument("--clean", type=float, default=20.0, help="seconds of the clean run")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--generator-nice", type=int, default=10, help="niceness of the fuzzing clients"
+    )
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     console.print(f"drawing {a.messages} messages from the hypothesis strategies …")
@@ -119,11 +137,10 @@ def main() -> None:
         s0 = hub_status(tw.port)
         share = [frames[i :: a.connections] for i in range(a.connections)]
 
-        async def all_conns() -> list[dict[str, Any]]:
-            return await asyncio.gather(*[fuzz_connection(tw.url, f, a.rate) for f in share])
-
         t2 = time.time()
-        results = asyncio.run(all_conns())
+        ctx = mp.get_context("spawn")
+        with ctx.Pool(1, initializer=os.nice, initargs=(a.generator_nice,)) as gen:
+            results = gen.apply(generate, (tw.url, share, a.rate))
         t3 = time.time()
         fuzzed = tick_stats(states, t2, t3)
         s1 = hub_status(tw.port)
@@ -136,7 +153,8 @@ def main() -> None:
     refused = s1["bad_messages"] - s0["bad_messages"] - len(results)  # less the end markers
     row = {
         "messages": sent, "connections": a.connections, "rate_per_connection": a.rate,
-        "fuzz_s": t3 - t2, "hub_alive": alive, "hub_ticking_after": ticking,
+        "fuzz_s": t3 - t2, "generator_nice": a.generator_nice,
+        "hub_alive": alive, "hub_ticking_after": ticking,
         "hub_crashes": int(not alive), "connections_complete": sum(r["complete"] for r in results),
         "internal_errors": s1["internal_errors"], "refused_by_hub": refused,
         "status_replies": replies, "unanswered": refused - replies,
