@@ -1,8 +1,8 @@
 """The twin hub under load: hub + sim robot + 8 sim headsets at 10 Hz on loopback, each its own
 process, HA-MPPI K = 1024 with the Kalman predictor (and with an ATLAS run when given).
 
-Measured from two viewer clients (our blocking client) subscribed to /xrdt/overlays and
-/xrdt/state, on the same host clock as the hub:
+Measured from two viewer clients (asyncio websockets clients on one thread, each frame stamped
+on arrival) subscribed to /xrdt/overlays and /xrdt/state, on the same host clock as the hub:
 * processing latency: tick start (the overlays' header stamp) → overlays received, the later
   of the two viewers, p50 / p99;
 * frame age: the newest headset pose a tick used (its sender stamp), at delivery of that tick's
@@ -18,6 +18,7 @@ The robot drives between its start and goal for the whole run (a new goal when i
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import os
 import platform
@@ -33,12 +34,66 @@ from rich.table import Table
 
 from machine import cpu_name, cpu_seconds  # benchmarks/machine.py, next to this script
 from xrdt.twin import messages as m
-from xrdt.twin.clients.connection import Connection
 from xrdt.twin.clients.live import TwinProcesses, hub_status
 
 console = Console()
 SCENARIO = str(Path(__file__).parent / "scenarios" / "hub_hall.yaml")
 TARGETS = {"processing_p99_ms": 50.0, "frame_age_p99_ms": 150.0, "deadline_misses": 0}
+
+
+class Viewers:
+    """Two viewers on one asyncio loop in a thread, each frame stamped as it arrives (before
+    it is parsed): viewer 0 subscribes /xrdt/overlays and /xrdt/state, viewer 1 /xrdt/overlays
+    and publishes goals. (Threaded clients, one receiver thread each, added their GIL hand-offs,
+    up to the 5 ms switch interval, to what they measured.)"""
+
+    def __init__(self, url: str) -> None:
+        self.overlays: list[list[tuple[str, float]]] = [[], []]  # per viewer: (frame, received)
+        self.states: list[tuple[float, dict[str, Any]]] = []
+        self.loop = asyncio.new_event_loop()
+        self.thread = threading.Thread(target=self.loop.run_forever, daemon=True)
+        self.thread.start()
+        self.ws: dict[int, Any] = {}
+        self.tasks = [asyncio.run_coroutine_threadsafe(self._view(i, url), self.loop)
+                      for i in range(2)]  # fmt: skip
+        t_end = time.monotonic() + 30
+        while len(self.ws) < 2:
+            if time.monotonic() > t_end:
+                raise RuntimeError("the viewers did not connect within 30 s")
+            time.sleep(0.05)
+
+    async def _view(self, i: int, url: str) -> None:
+        from websockets.asyncio.client import connect
+
+        async with connect(url, max_size=None) as ws:
+            sub = {"op": "subscribe", "type": "xrdt_msgs/msg/OverlayArray", "queue_length": 100}
+            await ws.send(json.dumps({**sub, "topic": "/xrdt/overlays"}))
+            if i == 0:
+                await ws.send(json.dumps({"op": "subscribe", "topic": "/xrdt/state",
+                                          "queue_length": 100}))  # fmt: skip
+            else:
+                await ws.send(json.dumps({"op": "advertise", "topic": "/xrdt/goal",
+                                          "type": "geometry_msgs/msg/PoseStamped"}))  # fmt: skip
+            self.ws[i] = ws
+            async for raw in ws:
+                t = time.time()
+                if '"/xrdt/overlays"' in raw[:200]:
+                    self.overlays[i].append((raw, t))
+                elif '"/xrdt/state"' in raw[:200]:
+                    self.states.append((t, json.loads(raw)["msg"]))
+
+    def publish(self, topic: str, msg: dict[str, Any]) -> None:
+        ws = self.ws[1]  # the viewer that advertised /xrdt/goal
+        frame = json.dumps({"op": "publish", "topic": topic, "msg": msg})
+        asyncio.run_coroutine_threadsafe(ws.send(frame), self.loop).result(5)
+
+    def close(self) -> None:
+        for ws in self.ws.values():
+            asyncio.run_coroutine_threadsafe(ws.close(), self.loop).result(5)
+        for t in self.tasks:
+            t.result(10)
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self.thread.join(5)
 
 
 def run(
@@ -49,32 +104,17 @@ def run(
     duration: float,
     out: Path,
     client_nice: int = 0,
+    threads: int = 1,
 ) -> dict[str, Any]:
     cfg: dict[str, Any] = {"scenario": SCENARIO, "seed": 0, "peds": headsets,
-                           "predictor": predictor, "samples": 1024}  # fmt: skip
+                           "predictor": predictor, "samples": 1024, "threads": threads}  # fmt: skip
     if atlas_run:
         cfg["atlas_run"] = atlas_run
     heads = ["--scenario", SCENARIO, "--people", str(headsets), "--plan-aware"]
     with TwinProcesses(out, cfg, ["--scenario", SCENARIO], heads, client_nice=client_nice) as tw:
         url, port = tw.url, tw.port
-        lock = threading.Lock()
-        overlays: list[list[tuple[float, float]]] = [[], []]  # per viewer: (stamp, received)
-        states: list[tuple[float, dict[str, Any]]] = []
-
-        def viewer(i: int) -> Any:
-            def cb(msg: dict[str, Any]) -> None:
-                with lock:
-                    overlays[i].append((m.stamp_of(msg), time.time()))
-
-            return cb
-
-        views = [Connection(url), Connection(url)]
-        for i, v in enumerate(views):
-            v.subscribe("/xrdt/overlays", viewer(i), queue_length=100)
-        views[0].subscribe(
-            "/xrdt/state", lambda s: states.append((time.time(), s)), queue_length=100
-        )
-        views[1].advertise("/xrdt/goal", "geometry_msgs/msg/PoseStamped")
+        views = Viewers(url)
+        overlays, states = views.overlays, views.states
         t_wait = time.monotonic()
         while not states or len(states[-1][1]["people"]) < headsets:
             if time.monotonic() - t_wait > 90:
@@ -84,7 +124,7 @@ def run(
         g = 0
 
         def send_goal() -> None:
-            views[1].publish("/xrdt/goal", m.PoseStamped(
+            views.publish("/xrdt/goal", m.PoseStamped(
                 pose=m.Pose(position=m.Vector3(x=float(goals[g][0]), y=float(goals[g][1])))
             ).model_dump(exclude_none=True))  # fmt: skip
 
@@ -104,10 +144,9 @@ def run(
         c1, t1 = cpu_seconds(hub_pid), time.time()
         k1 = sum(cpu_seconds(p) for p in clients)
         s1 = hub_status(port)
-        for v in views:
-            v.close()
+        views.close()
     # Per tick: the later of the two viewers.
-    got = [dict(o) for o in overlays]
+    got = [{m.stamp_of(json.loads(raw)["msg"]): t for raw, t in o} for o in overlays]
     ticks = [t for t in got[0] if t0 <= t <= t1 and t in got[1]]
     processing = np.array([max(got[0][t], got[1][t]) - t for t in ticks]) * 1e3
     ages, at_tick, newest = [], [], []
@@ -124,6 +163,7 @@ def run(
     return {
         "label": label,
         "client_nice": client_nice,
+        "threads": threads,
         "predictor": predictor,
         "atlas_run": atlas_run,
         "headsets": headsets,
@@ -164,6 +204,7 @@ def main() -> None:
         help="the sim clients' niceness, one Kalman run each (10: clients that stand for "
         "headsets and a robot on other machines)",
     )
+    ap.add_argument("--threads", type=int, default=1, help="torch threads of the hub's ticks")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     rows = [
@@ -175,6 +216,7 @@ def main() -> None:
             a.duration,
             a.out / f"kf{n}_nice{k}",
             k,
+            a.threads,
         )
         for k in a.clients_nice
         for n in a.headsets

@@ -157,3 +157,41 @@ def test_operator_loss_and_estop_hold():
     st.ingest("/xrdt/goal", "op2", goal, receive=1.06)
     st.set_estop(True)
     assert hold_reasons(st.snapshot(1.1), cfg) == ["estop"]
+
+
+@pytest.mark.parametrize("held", [False, True])
+def test_tick_messages_have_their_models_layouts(held):
+    """The hand-built overlays (and every other tick message) are exactly what their pydantic
+    models validate and dump: the headsets' layout is the schema's."""
+    from xrdt.twin.state import Snapshot
+    from xrdt.twin.tick import TickOutput, overlays_msg, plan_msg, predictions_msg, state_msg
+
+    rng = np.random.default_rng(0)
+    H, N = 3, 40
+    a = rng.normal(size=(H, N, 2, 2)) * 0.2
+    out = TickOutput(
+        tick=7, t=1.7e9, planned=np.array([0.4, -0.1]), plan=rng.normal(size=(N + 1, 3)),
+        track_ids=[0, 2, 5], mean=rng.normal(size=(H, N, 2)), cov=a @ np.swapaxes(a, -1, -2),
+        risk=[0.0, 0.01, 0.2], status="planning", compute_ms=12.0,
+    )  # fmt: skip
+    snap = Snapshot(
+        tick=7, t=1.7e9, robot=np.array([1.0, 2.0, 0.3, 0.5, 0.1]), robot_age=0.02,
+        people={i: rng.normal(size=2) for i in (0, 2, 5)}, ages={i: 0.05 for i in (0, 2, 5)},
+        sources={i: f"headset/h{i}" for i in (0, 2, 5)}, sent={i: 1.7e9 for i in (0, 2, 5)},
+        ego={}, goal=np.array([16.0, 0.0]), estop=False, operator_lost=False,
+    )  # fmt: skip
+    ov = overlays_msg(out, snap, 0.5, held)
+    assert m.OverlayArray.model_validate(ov).model_dump() == ov
+    kinds = [o["kind"] for o in ov["overlays"]]
+    assert kinds == ["path", "box"] + ["path", "ellipse"] * H + ["label"]
+    assert ov["overlays"][-1]["text"] == ("HOLD" if held else "planning")
+    ell = ov["overlays"][3]
+    lam = np.linalg.eigvalsh(out.cov[0, -1])
+    assert ell["size"]["x"] == pytest.approx(2 * math.sqrt(lam[1]))
+    assert json.loads(json.dumps(ov)) == ov
+    for msg, model in (
+        (plan_msg(out, 0.1), m.Path),
+        (predictions_msg(out, 0.1), m.PredictionArray),
+        (state_msg(out, snap, out.planned, [], 12.0, 0), m.TwinState),
+    ):
+        assert model.model_validate(msg).model_dump() == msg

@@ -152,60 +152,78 @@ def predictions_msg(out: TickOutput, dt: float) -> dict[str, Any]:
     return m.PredictionArray(header=_header(out.t), predictions=preds).model_dump()
 
 
-ROBOT_BLUE = m.Color(r=0.12, g=0.47, b=0.71, a=1.0)
-PERSON_ORANGE = m.Color(r=1.0, g=0.5, b=0.05, a=1.0)
+ROBOT_BLUE = {"r": 0.12, "g": 0.47, "b": 0.71, "a": 1.0}
+HELD_RED = {"r": 0.8, "g": 0.1, "b": 0.1, "a": 1.0}
+PERSON_ORANGE = {"r": 1.0, "g": 0.5, "b": 0.05, "a": 1.0}
+ELLIPSE_ORANGE = {"r": 1.0, "g": 0.5, "b": 0.05, "a": 0.35}
+
+
+def _xyz(x: float, y: float, z: float = 0.0) -> dict[str, float]:
+    return {"x": float(x), "y": float(y), "z": float(z)}
+
+
+def _overlay(
+    id: str,
+    kind: str,
+    points: list[dict[str, float]] | None = None,
+    size: dict[str, float] | None = None,
+    angle: float = 0.0,
+    color: dict[str, float] | None = None,
+    text: str = "",
+) -> dict[str, Any]:
+    """One `m.Overlay` as its JSON layout, every field present as `model_dump` gives it."""
+    return {
+        "id": id,
+        "kind": kind,
+        "points": points or [],
+        "size": size or _xyz(0, 0),
+        "angle": float(angle),
+        "color": dict(color or {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0}),
+        "text": text,
+    }
 
 
 def overlays_msg(out: TickOutput, snap: Snapshot, radius: float, held: bool) -> dict[str, Any]:
     """The AR layer: the robot's plan and footprint, each person's predicted path with its 2σ
-    ellipse at the end of the horizon, and a status label."""
-    ov: list[m.Overlay] = []
+    ellipse at the end of the horizon, and a status label (`m.OverlayArray`'s layout).
+
+    Built as plain dicts: it is on the path from a tick's start to what the headsets draw, and
+    validating ~400 points through pydantic models took 1.2 ms of it (tests/twin check the
+    layout against `m.OverlayArray`)."""
+    ov: list[dict[str, Any]] = []
     if len(out.plan):
-        ov.append(
-            m.Overlay(
-                id="robot/plan",
-                kind="path",
-                points=[m.Vector3(x=float(s[0]), y=float(s[1])) for s in out.plan],
-                color=ROBOT_BLUE,
-            )
-        )
+        pts = [_xyz(x, y) for x, y in out.plan[:, :2].tolist()]
+        ov.append(_overlay("robot/plan", "path", pts, color=ROBOT_BLUE))
     if snap.robot is not None:
+        r = snap.robot
         ov.append(
-            m.Overlay(
-                id="robot/footprint",
-                kind="box",
-                points=[m.Vector3(x=float(snap.robot[0]), y=float(snap.robot[1]))],
-                size=m.Vector3(x=2 * radius, y=2 * radius, z=0.4),
-                angle=float(snap.robot[2]),
-                color=m.Color(r=0.8, g=0.1, b=0.1) if held else ROBOT_BLUE,
+            _overlay(
+                "robot/footprint",
+                "box",
+                [_xyz(r[0], r[1])],
+                size=_xyz(2 * radius, 2 * radius, 0.4),
+                angle=float(r[2]),
+                color=HELD_RED if held else ROBOT_BLUE,
             )
         )
     for h, tid in enumerate(out.track_ids):
         path = out.mean[h]
-        ov.append(
-            m.Overlay(
-                id=f"person/{tid}/path",
-                kind="path",
-                points=[m.Vector3(x=float(p[0]), y=float(p[1])) for p in path],
-                color=PERSON_ORANGE,
-            )
-        )
+        pts = [_xyz(x, y) for x, y in path[:, :2].tolist()]
+        ov.append(_overlay(f"person/{tid}/path", "path", pts, color=PERSON_ORANGE))
         if out.cov is not None and len(path):
             vals, vecs = np.linalg.eigh(out.cov[h, -1])
             ov.append(
-                m.Overlay(
-                    id=f"person/{tid}/2sigma",
-                    kind="ellipse",
-                    points=[m.Vector3(x=float(path[-1, 0]), y=float(path[-1, 1]))],
-                    size=m.Vector3(
-                        x=2 * math.sqrt(max(vals[1], 0.0)), y=2 * math.sqrt(max(vals[0], 0.0))
-                    ),
+                _overlay(
+                    f"person/{tid}/2sigma",
+                    "ellipse",
+                    [_xyz(path[-1, 0], path[-1, 1])],
+                    size=_xyz(2 * math.sqrt(max(vals[1], 0.0)), 2 * math.sqrt(max(vals[0], 0.0))),
                     angle=float(math.atan2(vecs[1, 1], vecs[0, 1])),
-                    color=m.Color(r=1.0, g=0.5, b=0.05, a=0.35),
+                    color=ELLIPSE_ORANGE,
                 )
             )
-    ov.append(m.Overlay(id="status", kind="label", text="HOLD" if held else out.status))
-    return m.OverlayArray(header=_header(out.t), overlays=ov).model_dump()
+    ov.append(_overlay("status", "label", text="HOLD" if held else out.status))
+    return {"header": _header(out.t).model_dump(), "overlays": ov}
 
 
 def state_msg(
