@@ -55,6 +55,14 @@ class HubConfig(SetupConfig):
         100, ge=1, description="per-subscription queue when the client asks for 0"
     )
     max_extrapolation: float = Field(0.2, ge=0, description="stream extrapolation to a tick, s")
+    align_ticks: bool = Field(
+        True,
+        description="tick just after the headsets' frames arrive (twin/phase.py) rather than "
+        "at the phase the hub started with",
+    )
+    align_margin: float = Field(
+        0.015, ge=0, description="how long after the headsets' frames arrive a tick starts, s"
+    )
 
     @property
     def period(self) -> float:

@@ -43,6 +43,7 @@ from websockets.http11 import Request, Response
 from xrdt.twin import messages as msgs
 from xrdt.twin import protocol as proto
 from xrdt.twin.config import HubConfig
+from xrdt.twin.phase import shift_to, tick_phase
 from xrdt.twin.record import HubEvent, HubRecorder
 from xrdt.twin.state import TwinState
 from xrdt.twin.tick import (
@@ -480,12 +481,27 @@ class Hub:
         missed = last is not None and last.compute_ms > 1e3 * self.cfg.deadline
         return hold_reasons(snap, self.cfg.watchdog, missed)
 
+    def _phase_shift(self, next_t: float) -> float:
+        """How far to move the tick due at monotonic time next_t so that it starts just after
+        the connected headsets' pose frames arrive (0: leave it; twin/phase.py)."""
+        now = time.time()
+        fresh = [list(a) for a in self.state.arrivals.values() if a and now - a[-1] < 1.0]
+        target = tick_phase(fresh, self.cfg.period, self.cfg.align_margin)
+        if target is None:
+            return 0.0
+        wall = now + (next_t - time.monotonic())
+        return shift_to(wall, target, self.cfg.period, tolerance=0.005)
+
     async def _tick_loop(self) -> None:
         loop = asyncio.get_running_loop()
         period = self.cfg.period
         next_t = time.monotonic()
+        realign = next_t
         while True:
             next_t += period
+            if self.cfg.align_ticks and next_t >= realign:
+                realign = next_t + 2.0  # re-estimated every 2 s
+                next_t += self._phase_shift(next_t)
             delay = next_t - time.monotonic()
             if delay < 0:  # overran: skip the missed slots, never queue them
                 next_t += math.ceil(-delay / period) * period

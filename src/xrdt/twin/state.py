@@ -25,6 +25,7 @@ from xrdt.twin import messages as m
 from xrdt.types import EgoObservation
 
 BUFFER = 64  # samples kept per stream (6.4 s at 10 Hz)
+ARRIVALS = 20  # headset pose receive times kept for the tick phase (twin/phase.py)
 
 
 @dataclass
@@ -120,6 +121,7 @@ class TwinState:
         self.people: dict[str, PersonStream] = {}  # key "headset/<id>" or "tracked/<id>"
         self.ids: dict[str, int] = {}  # stream key -> track id (first come, first numbered)
         self.headsets: dict[str, HeadsetFrame] = {}
+        self.arrivals: dict[str, deque[float]] = {}  # headset id -> pose receive times (hub s)
         self.goal: np.ndarray | None = None
         self.goal_client: str | None = None
         self.estop = False
@@ -167,6 +169,7 @@ class TwinState:
                 self._person(f"headset/{hid}", f"headset/{hid}").add(
                     t, p.x, p.y, msg.pose.orientation.yaw(), sent=msg.header.stamp.to_sec()
                 )
+                self.arrivals.setdefault(hid, deque(maxlen=ARRIVALS)).append(receive)
             elif kind == "gaze":
                 ok = msg.valid and msg.u is not None and msg.v is not None
                 frame.gaze = (float(msg.u), float(msg.v)) if ok else None
