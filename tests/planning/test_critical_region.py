@@ -140,3 +140,24 @@ def test_off_grid_spreads():
     res = AnalyticRisk().evaluate(pos, mean, cov, R, SIGMA, need_probability=False)
     assert res.violation[:, 0, 1].tolist() == [True, True, False]
     assert not bool(res.violation[:, 0, 0].any())
+
+
+def test_sigma_outside_the_table_takes_the_quadrature_and_build_says_why():
+    """σ ≥ 0.5 (allowed by RiskConfig) is outside the table: decisions then come from the
+    probability path, and building a table for it is a clear error."""
+    rng = np.random.default_rng(2)
+    K, N, H = 64, 8, 3
+    pos = torch.as_tensor(rng.uniform(-1.5, 1.5, (K, N, 2)))
+    mean = torch.as_tensor(rng.uniform(-0.5, 0.5, (H, N, 2)))
+    cov = torch.as_tensor(_cov(rng.uniform(0.1, 1, (H, N)), rng.uniform(0.02, 0.1, (H, N)),
+                               rng.uniform(0, np.pi, (H, N))))  # fmt: skip
+    ev = AnalyticRisk()
+    ev.prepare(0.6, torch.device("cpu"), torch.float64)
+    fast = ev.evaluate(pos, mean, cov, R, 0.6, need_probability=False)
+    full = ev.evaluate(pos, mean, cov, R, 0.6, need_probability=True)
+    assert fast.probability is None
+    assert torch.equal(fast.violation, full.violation)
+    assert bool(fast.violation.any()) and not bool(fast.violation.all())
+    for bad in (0.0, 0.5, 0.7):
+        with pytest.raises(ValueError, match=r"needs 0 < σ < 0\.5"):
+            CriticalRegion.build(bad, torch.device("cpu"), torch.float64)

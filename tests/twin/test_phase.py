@@ -47,3 +47,16 @@ def test_shift_is_the_short_way_round_and_zero_when_close():
     assert shift_to(5.08, 0.01, P, 0.005) == pytest.approx(0.03)
     assert shift_to(5.05, 0.02, P, 0.005) == pytest.approx(-0.03)
     assert shift_to(5.052, 0.05, P, 0.005) == 0.0
+
+
+def test_alignment_settings_are_validated(tmp_path):
+    from xrdt.twin.config import HubConfig, load_hub_config
+
+    assert HubConfig().align_ticks and HubConfig().align_margin == 0.015
+    f = tmp_path / "hub.yaml"
+    f.write_text("align_margin: -0.01\n")
+    with pytest.raises(ValueError, match="align_margin"):
+        load_hub_config(f)
+    f.write_text("align_ticks: sometimes\n")
+    with pytest.raises(ValueError, match="align_ticks"):
+        load_hub_config(f)

@@ -14,7 +14,7 @@ from scipy import optimize, special, stats
 
 from xrdt.geometry import planar_norm
 from xrdt.planning.risk.base import RiskEvaluator, RiskResult, _is_isotropic, _relative
-from xrdt.planning.risk.critical_region import CriticalRegion
+from xrdt.planning.risk.critical_region import CriticalRegion, supports
 
 # kappa = r / s from 1e-2 (s = 100 r: P_coll < 5e-5) to 300 (s = r / 300, where the disc edge is
 # flat on the scale of s and the table's edge value is within 1e-3 of the limit). The log-kappa
@@ -174,7 +174,8 @@ class AnalyticRisk(RiskEvaluator):
     def prepare(self, sigma: float, device: torch.device, dtype: torch.dtype) -> None:
         self._table(device, dtype)
         self.critical_distance(torch.ones(1, device=device, dtype=dtype), 1.0, sigma)
-        self._region(sigma, device, dtype)
+        if supports(sigma):
+            self._region(sigma, device, dtype)
 
     def _region(self, sigma: float, device: torch.device, dtype: torch.dtype) -> CriticalRegion:
         key = (float(sigma), device, dtype)
@@ -250,20 +251,25 @@ class AnalyticRisk(RiskEvaluator):
             any_iso, all_iso = bool(iso.any()), bool(iso.all())
             s_iso = (0.5 * (cov[..., 0, 0] + cov[..., 1, 1])).clamp_min(0).sqrt()  # (H, N)
             s_b = s_iso.transpose(0, 1)[None]  # (1, N, H)
+            # Decisions alone come from the critical-region table where it covers σ; otherwise
+            # (σ >= 0.5) the anisotropic entries take the probability path.
+            table = not need_probability and supports(sigma)
             iso_violation = None
-            if any_iso or need_probability:
+            if any_iso or not table:
                 iso_violation = d < self.critical_distance(s_b, radius, sigma)
             violation = iso_violation
             prob = self._iso_probability(d, s_b, radius) if need_probability else None
-            if not all_iso and not need_probability:
+            if not all_iso and table:
                 violation = self._anisotropic_decisions(
                     positions, mean, d, cov, iso, radius, sigma, iso_violation
                 )
             elif not all_iso:
-                assert prob is not None and violation is not None
-                prob, violation = self._anisotropic_probability(
-                    _relative(positions, mean), d, cov, iso, radius, sigma, prob, violation
+                assert violation is not None
+                p_iso = prob if prob is not None else torch.zeros_like(d)
+                p_all, violation = self._anisotropic_probability(
+                    _relative(positions, mean), d, cov, iso, radius, sigma, p_iso, violation
                 )
+                prob = p_all if need_probability else None
         joint = None
         if prob is not None:
             joint = 1.0 - torch.prod(1.0 - prob, dim=-1)

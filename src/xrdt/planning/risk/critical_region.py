@@ -54,6 +54,12 @@ CHECKS = TS - 1 + 4  # points per (log α, √β) cell at which its band is meas
 Q_FLOOR = -0.5  # q below this is stored as this: far from any ρ² >= 0 either way
 
 
+def supports(sigma: float) -> bool:
+    """Whether the table covers σ: 0 < σ < 0.5 (z = Φ⁻¹(1 − σ) > 0 scales the coordinates; at
+    σ ≥ 0.5 the region lies inside the disc and the box bound no longer brackets it)."""
+    return 0.0 < float(sigma) < 0.5
+
+
 def _alpha_max(sigma: float) -> float:
     return 1.0 / sigma
 
@@ -201,6 +207,8 @@ class CriticalRegion:
 
     @classmethod
     def build(cls, sigma: float, device: torch.device, dtype: torch.dtype) -> CriticalRegion:
+        if not supports(sigma):
+            raise ValueError(f"the critical-region table needs 0 < σ < 0.5, got σ = {sigma!r}")
         q, band = _tables(float(sigma))
         return cls(
             float(sigma),
