@@ -13,7 +13,13 @@ import torch.nn.functional as F
 from scipy import optimize, special, stats
 
 from xrdt.geometry import planar_norm
-from xrdt.planning.risk.base import RiskEvaluator, RiskResult, _is_isotropic, _relative
+from xrdt.planning.risk.base import (
+    RiskEvaluator,
+    RiskResult,
+    _is_isotropic,
+    _principal_stds,
+    _relative,
+)
 from xrdt.planning.risk.critical_region import CriticalRegion, supports
 
 # kappa = r / s from 1e-2 (s = 100 r: P_coll < 5e-5) to 300 (s = r / 300, where the disc edge is
@@ -333,10 +339,9 @@ class AnalyticRisk(RiskEvaluator):
         """Probabilities and decisions of the anisotropic (person, step)s: rigorous bounds pin
         P_coll within 1e-7 of 0 or 1 where they can, the quadrature gives the rest."""
         sxx, syy, sxy = cov[..., 0, 0], cov[..., 1, 1], cov[..., 0, 1]
-        lam = (0.5 * (sxx + syy) + torch.sqrt((0.5 * (sxx - syy)) ** 2 + sxy**2)).clamp_min(0)
-        lam_minor = torch.minimum((sxx * syy - sxy * sxy).clamp_min(0) / lam.clamp_min(1e-30), lam)
-        a = lam.sqrt().transpose(0, 1)[None]  # (1, N, H) major std
-        b = lam_minor.sqrt().transpose(0, 1)[None]  # minor std
+        major, minor = _principal_stds(cov)
+        a = major.transpose(0, 1)[None]  # (1, N, H) major std
+        b = minor.transpose(0, 1)[None]  # minor std
         aniso = (~iso).transpose(0, 1)[None].expand_as(d)
         # Bounds from ‖e‖ <= a ‖z‖ with z standard normal in 2D (P(‖z‖ >= q) = exp(-q²/2)).
         a_c = a.clamp_min(1e-12)

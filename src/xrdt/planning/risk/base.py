@@ -36,6 +36,15 @@ def _is_isotropic(cov: torch.Tensor, rtol: float = 1e-6) -> torch.Tensor:
     return ((sxx - syy).abs() <= rtol * scale) & (sxy.abs() <= rtol * scale)
 
 
+def _principal_stds(cov: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Major and minor standard deviations (...,) of 2×2 covariances (..., 2, 2); the minor
+    variance is det Σ / λ_major (no cancellation), never above the major one."""
+    sxx, syy, sxy = cov[..., 0, 0], cov[..., 1, 1], cov[..., 0, 1]
+    lam = (0.5 * (sxx + syy) + torch.sqrt((0.5 * (sxx - syy)) ** 2 + sxy**2)).clamp_min(0)
+    lam_minor = torch.minimum((sxx * syy - sxy * sxy).clamp_min(0) / lam.clamp_min(1e-30), lam)
+    return lam.sqrt(), lam_minor.sqrt()
+
+
 class RiskEvaluator(ABC):
     """Interface of a chance-constraint evaluator."""
 

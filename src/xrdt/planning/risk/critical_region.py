@@ -42,6 +42,7 @@ from scipy import special
 from scipy.optimize.elementwise import find_root
 
 from xrdt.diskcache import cached_array
+from xrdt.planning.risk.base import _principal_stds
 
 LOG_ALPHA_MIN = math.log(1e-3)
 LOG_ALPHA_STEP = 0.12  # grid spacing in log α
@@ -236,11 +237,9 @@ class CriticalRegion:
         only the annulus between is looked up, as a flat list of entries."""
         K, N, H = distance.shape
         sxx, syy, sxy = cov[..., 0, 0], cov[..., 1, 1], cov[..., 0, 1]
-        half_tr, rad = 0.5 * (sxx + syy), torch.sqrt((0.5 * (sxx - syy)) ** 2 + sxy**2)
-        lam = (half_tr + rad).clamp_min(0)
-        lam_minor = torch.minimum((sxx * syy - sxy * sxy).clamp_min(0) / lam.clamp_min(1e-30), lam)
-        a = lam.sqrt().transpose(0, 1).reshape(-1)  # (N H,), step-major like (K, N, H)
-        b = lam_minor.sqrt().transpose(0, 1).reshape(-1)
+        major, minor = _principal_stds(cov)
+        a = major.transpose(0, 1).reshape(-1)  # (N H,), step-major like (K, N, H)
+        b = minor.transpose(0, 1).reshape(-1)
         r = float(radius)
         log_alpha = torch.log((a / r).clamp_min(1e-30))
         la = self.grid[0]
