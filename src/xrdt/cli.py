@@ -705,7 +705,61 @@ if __name__ == "__main__":
 
 # ---- the digital twin (src/xrdt/twin) -----------------------------------------------------
 
-URL_HELP = "Hub address (ws://HOST:PORT)."
+URL_HELP = "Hub address (ws://HOST:PORT or wss://)."
+TOKEN_HELP = "Token to authenticate with (xrdt token new) [env XRDT_TOKEN]."
+CAFILE_HELP = "Certificate to trust for wss:// (the hub's self-signed hub.crt)."
+
+token_app = typer.Typer(help="Tokens for the hub's roles (xrdt serve --tokens FILE).")
+app.add_typer(token_app, name="token")
+
+
+@token_app.command("new")
+@clean_errors
+def token_new(
+    role: str = typer.Option(..., help="viewer, headset, operator, robot or tracker."),
+    tokens: Path = typer.Option(..., help="Token file; only the token's hash is stored."),
+    name: str | None = typer.Option(None, help="A name for it (default: ROLE-N)."),
+    headset_id: str | None = typer.Option(None, help="Headset tokens: the only id it may use."),
+    expires_in: str | None = typer.Option(None, help="Expire after 90s, 30m, 12h, 7d, ..."),
+) -> None:
+    """Make a token for a role: printed on stdout once, its hash stored in the file."""
+    from xrdt.twin.auth import new_token, parse_duration
+
+    exp = parse_duration(expires_in) if expires_in else None
+    print(new_token(tokens, role, name, headset_id, exp))
+
+
+@token_app.command("list")
+@clean_errors
+def token_list(tokens: Path = typer.Option(..., help="Token file.")) -> None:
+    """The tokens of a file: name, role, headset id, expiry (never the tokens themselves)."""
+    import time as _time
+
+    from xrdt.twin.auth import read_tokens
+
+    now = _time.time()
+    for t in read_tokens(tokens).tokens:
+        exp = (
+            "never"
+            if t.expires is None
+            else _time.strftime("%Y-%m-%d %H:%M", _time.gmtime(t.expires))
+        )
+        state = " (expired)" if t.expires is not None and t.expires <= now else ""
+        console.print(
+            f"{t.name}\t{t.role}\t{t.headset_id or '-'}\texpires {exp}{state}", highlight=False
+        )
+
+
+@token_app.command("revoke")
+@clean_errors
+def token_revoke(
+    name: str = typer.Argument(..., help="The token's name."),
+    tokens: Path = typer.Option(..., help="Token file."),
+) -> None:
+    """Remove a token; the hub refuses it from the next connection on."""
+    from xrdt.twin.auth import revoke_token
+
+    revoke_token(tokens, name)
 
 
 @app.command()
@@ -720,6 +774,24 @@ def serve(
     duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
     scenario: str | None = typer.Option(None, help="World the planner plans in (config's)."),
     seed: int | None = typer.Option(None, help="Planner seed and the scenario trial's."),
+    tokens: Path | None = typer.Option(
+        None, help="Token file (xrdt token new): every client authenticates with a role."
+    ),
+    insecure_local: bool = typer.Option(
+        False, help="Development: let unauthenticated clients in (loopback only)."
+    ),
+    tls_cert: Path | None = typer.Option(None, help="PEM certificate: serve wss:// and https://."),
+    tls_key: Path | None = typer.Option(None, help="PEM key of --tls-cert."),
+    tls: str | None = typer.Option(
+        None, help="'self-signed': make (or reuse) a certificate in --tls-dir for this host."
+    ),
+    tls_dir: Path = typer.Option(
+        Path("~/.config/xrdt/tls"), help="Where --tls self-signed keeps it."
+    ),
+    foxglove: bool = typer.Option(
+        False, help="Also serve the Foxglove live view (foxglove-sdk) on --foxglove-port."
+    ),
+    foxglove_port: int = typer.Option(8765, min=0, max=65535, help="Port of the Foxglove view."),
 ) -> None:
     """The digital-twin hub: rosbridge v2 over WebSocket, HA-MPPI at 10 Hz, watchdog, recording."""
     import asyncio
@@ -738,13 +810,32 @@ def serve(
         over["scenario"] = scenario
     if seed is not None:
         over["seed"] = seed
+    if tokens is not None:
+        over["tokens"] = str(tokens)
+    if insecure_local:
+        over["insecure_local"] = True
+    if tls is not None:
+        if tls != "self-signed":
+            raise ValueError(f"--tls {tls!r}: the only value is 'self-signed' (else --tls-cert)")
+        if tls_cert or tls_key:
+            raise ValueError("give --tls self-signed or --tls-cert/--tls-key, not both")
+        from xrdt.twin.tls import self_signed
+
+        tls_cert, tls_key = self_signed(tls_dir.expanduser())
+        console.print(f"TLS: self-signed certificate {tls_cert} (trust it on the headset)")
+    if tls_cert is not None or tls_key is not None:
+        over["tls_cert"], over["tls_key"] = str(tls_cert or ""), str(tls_key or "")
+    if foxglove:
+        over["foxglove_port"] = foxglove_port
     cfg = HubConfig.model_validate({**cfg.model_dump(), **over})
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     logging.getLogger("websockets").setLevel(logging.WARNING)
 
     def ready(hub: Any) -> None:
+        scheme = "wss" if cfg.tls_cert else "ws"
+        fox = f", Foxglove ws://{cfg.host}:{hub.foxglove.port}" if hub.foxglove else ""
         console.print(
-            f"xrdt hub: ws://{cfg.host}:{hub.port} (HTTP /health /status /schemas), "
+            f"xrdt hub: {scheme}://{cfg.host}:{hub.port} (HTTP /health /status /schemas){fox}, "
             f"{cfg.method} K={cfg.samples} at {cfg.tick_hz:g} Hz, predictor {cfg.predictor}, "
             f"world {cfg.scenario}" + (f", recording {record}" if record else ""),
             highlight=False,
@@ -792,11 +883,16 @@ def sim_robot(
     rate: float = typer.Option(50.0, min=1.0, help="Odometry rate, Hz."),
     duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
     wait: float = typer.Option(0.0, min=0.0, help="Retry connecting for this many seconds."),
+    token: str | None = typer.Option(None, envvar="XRDT_TOKEN", help=TOKEN_HELP),
+    cafile: Path | None = typer.Option(None, help=CAFILE_HELP),
 ) -> None:
     """A simulated robot (unicycle with actuation noise) connected to the hub."""
     from xrdt.twin.clients.sim_robot import run_sim_robot
 
-    run_sim_robot(url, scenario, seed, start, noise, rate, duration, wait)
+    run_sim_robot(
+        url, scenario, seed, start, noise, rate, duration, wait, token,
+        str(cafile) if cafile else None,
+    )  # fmt: skip
 
 
 @app.command("sim-headset")
@@ -811,13 +907,15 @@ def sim_headset(
     human_model: str = typer.Option("social_force", help=f"One of {CROWDS.choices()}."),
     duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
     wait: float = typer.Option(0.0, min=0.0, help="Retry connecting for this many seconds."),
+    token: str | None = typer.Option(None, envvar="XRDT_TOKEN", help=TOKEN_HELP),
+    cafile: Path | None = typer.Option(None, help=CAFILE_HELP),
 ) -> None:
     """Simulated headset wearers streaming pose, gaze, keypoints, segmentation, camera info."""
     from xrdt.twin.clients.sim_headset import run_sim_headsets
 
     run_sim_headsets(
         url, scenario, seed, people, person, plan_aware, human_model, duration,
-        console=console, wait=wait,
+        console=console, wait=wait, token=token, cafile=str(cafile) if cafile else None,
     )  # fmt: skip
 
 

@@ -17,7 +17,12 @@ def hub() -> Iterator[HubThread]:
     # The engine in a thread (quicker to start); `xrdt serve`, the default, plans in a child
     # process (test_live.py, test_recording_replay.py's SIGKILL test).
     cfg = HubConfig(
-        port=0, scenario="corridor", seed=0, watchdog={"forget_after": 2.0}, tick_process=False
+        port=0,
+        scenario="corridor",
+        seed=0,
+        watchdog={"forget_after": 2.0},
+        tick_process=False,
+        insecure_local=True,
     )
     with HubThread(cfg) as h:
         yield h

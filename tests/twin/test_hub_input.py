@@ -49,7 +49,12 @@ BAD = [
 @pytest.fixture(scope="module")
 def small_hub():
     cfg = HubConfig(
-        port=0, max_message_bytes=4096, rate_limit=50, rate_burst=50, tick_process=False
+        port=0,
+        max_message_bytes=4096,
+        rate_limit=50,
+        rate_burst=50,
+        tick_process=False,
+        insecure_local=True,
     )
     with HubThread(cfg) as h:
         yield h

@@ -104,7 +104,7 @@ def test_stale_odometry_stops_the_robot_within_200_ms(hub):
 def test_missed_deadlines_hold_and_never_queue():
     """Ticks that take longer than their deadline are counted and hold the robot; the tick
     schedule goes on at its rate instead of queueing the late ones."""
-    cfg = HubConfig(port=0, deadline_ms=0.001, tick_process=False)
+    cfg = HubConfig(port=0, deadline_ms=0.001, tick_process=False, insecure_local=True)
     with HubThread(cfg) as h:
         ros = connect(h.port)
         try:

@@ -45,7 +45,7 @@ def _drive(port: int, seconds: float) -> None:
 
 def test_replay_reproduces_plans_and_commands_exactly(tmp_path):
     rec = tmp_path / "hub.mcap"
-    with HubThread(HubConfig(port=0, tick_process=False), record=rec) as h:
+    with HubThread(HubConfig(port=0, tick_process=False, insecure_local=True), record=rec) as h:
         _drive(h.port, 3.0)
     report = replay_recording(rec)
     assert report.exact, report.summary()
@@ -61,7 +61,8 @@ def test_a_sigkilled_hub_leaves_every_complete_chunk(tmp_path):
     rec = tmp_path / "killed.mcap"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     cfg = tmp_path / "hub.yaml"
-    cfg.write_text("tick_process: false\n")  # the recording is under test, not the tick process
+    # the recording is under test, not the tick process
+    cfg.write_text("tick_process: false\ninsecure_local: true\n")
     cmd = [sys.executable, "-m", "xrdt", "serve", "--port", str(port), "--record", str(rec),
            "--config", str(cfg)]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)

@@ -153,6 +153,7 @@ class SessionWriter:
         encoding: str,
         schema: Any,
         metadata: dict[str, str] | None = None,
+        schema_encoding: str | None = None,
     ) -> int:
         """Channel id of a topic (and channel metadata: one topic may have several channels,
         e.g. one per sender); `schema` (bytes or a callable giving them) is only built when the
@@ -165,7 +166,7 @@ class SessionWriter:
             return cid
         with self._lock:
             if schema_name not in self._schemas:
-                enc = "jsonschema" if encoding == "json" else ""
+                enc = schema_encoding or ("jsonschema" if encoding == "json" else "")
                 data = schema() if callable(schema) else schema
                 self._schemas[schema_name] = self._writer.register_schema(schema_name, enc, data)
             cid = self._writer.register_channel(
@@ -190,6 +191,21 @@ class SessionWriter:
         Read back with `read_session(path, keep_raw=True)`."""
         cid = self._channel(topic, schema_name, "json", schema, metadata)
         self._add(cid, log_time, publish_time, data)
+
+    def write_encoded(
+        self,
+        topic: str,
+        schema_name: str,
+        schema_encoding: str,
+        schema: bytes,
+        message_encoding: str,
+        data: bytes,
+        log_time: float,
+        metadata: dict[str, str] | None = None,
+    ) -> None:
+        """A message in any MCAP encoding (e.g. Foxglove's protobuf schemas), as given."""
+        cid = self._channel(topic, schema_name, message_encoding, schema, metadata, schema_encoding)
+        self._add(cid, log_time, log_time, data)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A named metadata record (string values)."""
@@ -541,6 +557,8 @@ def _decode(
     if ch is None:
         s.problems.append(f"message at {t:.3f} s on unknown channel {rec.channel_id}")
         return
+    if ch.metadata.get("direction") == "view":
+        return  # drawn for viewers (the hub's Foxglove channels), derived from the data
     schema = schemas.get(ch.schema_id)
     name = schema.name if schema is not None else ""
     if name == FRAME_SCHEMA:

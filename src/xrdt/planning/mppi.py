@@ -442,6 +442,8 @@ class MPPIPlanner:
         control = controls[0].clone()
         tf = time.perf_counter()
         info = self._diagnostics(costs, weights, trajectory, controls, g, mean, cov)
+        # 32 of the last iteration's sampled rollouts (a view, no copy) for the live view.
+        info["rollouts"] = batch.states[:: max(1, batch.states.shape[0] // 32), :, :2]
         # Per-term costs, importance-weighted over the samples and of the best sample, for
         # tuning weights (the last iteration's batch).
         best = int(torch.argmin(costs))

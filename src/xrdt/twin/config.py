@@ -48,6 +48,23 @@ class HubConfig(SetupConfig):
         True, description="plan in a child process, away from the hub's I/O (False: a thread)"
     )
     watchdog: WatchdogConfig = Field(default_factory=WatchdogConfig)
+    tokens: str | None = Field(
+        None, description="token file (`xrdt token new`): every client authenticates"
+    )
+    insecure_local: bool = Field(
+        False,
+        description="development: unauthenticated clients get every right; the hub then "
+        "listens on loopback only",
+    )
+    headset_goals: bool = Field(False, description="headset tokens may publish /xrdt/goal")
+    auth_timeout: float = Field(
+        10.0, gt=0, description="a client that has not authenticated by then is closed, s"
+    )
+    foxglove_port: int | None = Field(
+        None, ge=0, le=65535, description="also serve the Foxglove live view on this port"
+    )
+    tls_cert: str | None = Field(None, description="PEM certificate: serve wss:// and https://")
+    tls_key: str | None = Field(None, description="PEM private key of tls_cert")
     max_message_bytes: int = Field(4 << 20, gt=0, description="largest accepted frame, bytes")
     rate_limit: float = Field(1000.0, gt=0, description="messages per second per client")
     rate_burst: float = Field(2000.0, gt=0, description="messages a client may send at once")

@@ -15,6 +15,10 @@ WebSocket, keeps the twin state, plans at `tick_hz`, and holds the robot when it
   its own process (`twin/worker.py`; `tick_process: false` runs it in a thread), and its
   messages are published; a tick that overruns its deadline is counted,
   logged and its command replaced by zero; the next tick starts on the schedule, never queued.
+* Access (`twin.auth`): every client authenticates (an `auth` op first, or `?token=` in the
+  URL) with a token bound to a role; an op outside the role gets a `status` error, is not
+  applied and is counted in `/status`. `insecure_local` lets unauthenticated loopback clients
+  in with every right, for development. `tls_cert`/`tls_key` serve wss:// and https://.
 * Watchdog (`twin.watchdog`): checked at every tick and `check_hz` in between; a hold publishes
   zero velocity at once and on every tick until the data is fresh again.
 """
@@ -40,6 +44,7 @@ from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
+from xrdt.twin import auth
 from xrdt.twin import messages as msgs
 from xrdt.twin import protocol as proto
 from xrdt.twin.config import HubConfig
@@ -104,6 +109,9 @@ class Client:
         self.received = self.sent = self.errors = 0
         self.connected = time.time()
         self.sender: asyncio.Task[None] | None = None
+        self.ident: auth.Identity | None = None
+        self.claimed: str | None = None  # the headset id this connection publishes as
+        self.refused = 0
 
     def allow(self, rate: float, burst: float) -> bool:
         now = time.monotonic()
@@ -163,9 +171,30 @@ class Hub:
         self.bad_messages = 0
         self.internal_errors = 0
         self._last_out: TickOutput | None = None
+        self.tokens = auth.TokenStore(cfg.tokens) if cfg.tokens else None
+        self.refused: dict[str, int] = {}  # role → ops refused for being outside it
+        self.auth_failures = 0
+        self.claims: dict[str, str] = {}  # headset id → client id publishing as it
+        self.foxglove: Any = None  # twin.foxglove_view.FoxgloveServer when serving one
+        self._scene: Any = None
 
     # ---- lifecycle ----------------------------------------------------------------------
     async def start(self) -> None:
+        loopback = self.cfg.host in ("127.0.0.1", "localhost", "::1")
+        if self.tokens is None and not self.cfg.insecure_local:
+            raise ValueError(
+                "the hub authenticates every client: give a token file (--tokens FILE, made "
+                "with `xrdt token new`) or, for development on this machine, --insecure-local"
+            )
+        if self.cfg.insecure_local and not loopback:
+            raise ValueError(
+                f"--insecure-local serves loopback only, not {self.cfg.host}: give --tokens"
+            )
+        ssl_ctx = None
+        if self.cfg.tls_cert or self.cfg.tls_key:
+            from xrdt.twin.tls import server_context
+
+            ssl_ctx = server_context(self.cfg.tls_cert, self.cfg.tls_key)
         try:
             self.server = await serve(
                 self._connection,
@@ -176,6 +205,7 @@ class Hub:
                 max_queue=64,
                 compression=None,
                 close_timeout=1.0,  # a client that never answers the close does not hold stop()
+                ssl=ssl_ctx,
             )
         except OSError as exc:
             raise ValueError(
@@ -184,9 +214,23 @@ class Hub:
         if self._record:
             self.recorder = HubRecorder(self._record, self.cfg)
         self.port = self.server.sockets[0].getsockname()[1] if self.server.sockets else 0
+        if self.cfg.foxglove_port is not None or self.recorder is not None:
+            from xrdt.sim.scenario import load_scenario
+            from xrdt.twin.foxglove_view import FoxgloveServer, SceneBuilder
+
+            world = load_scenario(self.cfg.scenario).sample(self.cfg.seed, self.cfg.peds).world
+            self._scene = SceneBuilder(world, self.radius)
+            if self.cfg.foxglove_port is not None:
+                try:
+                    self.foxglove = FoxgloveServer(self.cfg.host, self.cfg.foxglove_port)
+                except Exception as exc:  # the sdk raises its own error types
+                    await self.stop()
+                    raise ValueError(
+                        f"cannot serve Foxglove on {self.cfg.host}:{self.cfg.foxglove_port}: {exc}"
+                    ) from exc
         loop = asyncio.get_running_loop()
         self._tasks = [loop.create_task(self._tick_loop()), loop.create_task(self._watch_loop())]
-        log.info("xrdt hub on ws://%s:%d", self.cfg.host, self.port)
+        log.info("xrdt hub on %s://%s:%d", "wss" if ssl_ctx else "ws", self.cfg.host, self.port)
 
     async def stop(self) -> None:
         for t in self._tasks:
@@ -200,6 +244,8 @@ class Hub:
         self._pool.shutdown(wait=True)
         if isinstance(self.engine, TickProcess):
             self.engine.close()
+        if self.foxglove is not None:
+            self.foxglove.close()
         if self.recorder is not None:
             self.recorder.close()
 
@@ -242,6 +288,12 @@ class Hub:
             "estop": self.state.estop,
             "command": [float(x) for x in self.last_command],
             "bad_messages": self.bad_messages,
+            "auth": {
+                "mode": "tokens" if self.tokens is not None else "insecure-local",
+                "insecure_local": self.cfg.insecure_local,
+                "failures": self.auth_failures,
+                "refused": dict(sorted(self.refused.items())),
+            },
             "internal_errors": self.internal_errors,
             "rates_hz": {k: v / up for k, v in sorted(self.topic_counts.items())},
             "recording": None if self.recorder is None else str(self.recorder.path),
@@ -253,6 +305,9 @@ class Hub:
                     "received": c.received,
                     "sent": c.sent,
                     "errors": c.errors,
+                    "role": c.ident.role if c.ident else None,
+                    "token": c.ident.name if c.ident else None,
+                    "refused": c.refused,
                     "advertised": sorted(c.advertised),
                     "subscriptions": {
                         t: {"queued": len(s.queue), "dropped": s.dropped}
@@ -271,10 +326,28 @@ class Hub:
         self.clients[cid] = c
         self._event(HubEvent(kind="connect", t=time.time(), client=cid))
         c.sender = asyncio.get_running_loop().create_task(self._sender(c))
+        gate: asyncio.TimerHandle | None = None
         try:
+            self._authenticate_url(c, ws)
+            if c.ident is None:
+                gate = asyncio.get_running_loop().call_later(
+                    self.cfg.auth_timeout, self._auth_timeout, c
+                )
             async for raw in ws:
                 try:
                     self._incoming(c, raw)
+                except auth.AuthError as exc:
+                    self.auth_failures += 1
+                    c.errors += 1
+                    c.reply(proto.status(str(exc), op_id=None))
+                    if c.ident is None:  # a client with a role keeps it after a failed auth
+                        await self._close(c, 1008, str(exc))
+                except Refused as exc:
+                    role = c.ident.role if c.ident else "unauthenticated"
+                    self.refused[role] = self.refused.get(role, 0) + 1
+                    c.refused += 1
+                    c.errors += 1
+                    c.reply(proto.status(str(exc), op_id=exc.op_id))
                 except proto.ProtocolError as exc:
                     self.bad_messages += 1
                     c.errors += 1
@@ -286,11 +359,77 @@ class Hub:
         except ConnectionClosed:
             pass
         finally:
+            if gate is not None:
+                gate.cancel()
             del self.clients[cid]
+            if c.claimed is not None and self.claims.get(c.claimed) == cid:
+                del self.claims[c.claimed]
             if c.sender is not None:
                 c.sender.cancel()
             self.state.client_left(cid)
             self._event(HubEvent(kind="disconnect", t=time.time(), client=cid))
+
+    # ---- access -------------------------------------------------------------------------
+    def _authenticate_url(self, c: Client, ws: ServerConnection) -> None:
+        """`?token=` in the URL, else the insecure-local grant, else wait for an auth op."""
+        from urllib.parse import parse_qs, urlsplit
+
+        request = ws.request
+        query = parse_qs(urlsplit(request.path).query) if request is not None else {}
+        if "token" in query:
+            self._auth(c, query["token"][0])
+        elif self.cfg.insecure_local and _is_loopback(ws.remote_address):
+            c.ident = auth.Identity(auth.LOCAL, "insecure-local")
+
+    def _auth(self, c: Client, token: object) -> None:
+        if self.tokens is None:
+            raise auth.AuthError("auth: this hub has no token file (--insecure-local only)")
+        c.ident = self.tokens.identify(token, time.time())
+        if c.claimed is not None and c.ident.headset_id not in (None, c.claimed):
+            c.claimed = None
+
+    def _auth_timeout(self, c: Client) -> None:
+        if c.ident is None and c.id in self.clients:
+            self.auth_failures += 1
+            msg = f"auth: no auth op within {self.cfg.auth_timeout:g} s"
+            c.reply(proto.status(msg))
+            asyncio.get_running_loop().create_task(self._close(c, 1008, msg))
+
+    async def _close(self, c: Client, code: int, reason: str) -> None:
+        await asyncio.sleep(0.05)  # let the sender deliver the status first
+        with contextlib.suppress(Exception):
+            await c.ws.close(code, reason[:120])
+
+    def _check_rights(self, c: Client, op: proto.Op) -> None:
+        """Refused if the op lies outside the client's role (nothing of it is applied)."""
+        ident = c.ident
+        if ident is None:
+            raise Refused(
+                f"{op.op} refused: authenticate first with "
+                '{"op": "auth", "token": "..."} or ?token= in the URL',
+                op.id,
+            )
+        if ident.expired(time.time()):
+            c.ident = None
+            raise auth.AuthError(f"auth: token {ident.name!r} expired")
+        why: str | None = None
+        if isinstance(op, proto.Advertise | proto.Publish):
+            why = auth.may_publish(ident, op.topic, c.claimed, self.cfg.headset_goals)
+            hid = proto.headset_id(op.topic)
+            if why is None and hid is not None and ident.role == "headset":
+                owner = self.claims.get(hid)
+                if owner is not None and owner != c.id:
+                    why = f"headset {hid} is already published by client {owner}"
+                else:
+                    self.claims[hid] = c.id
+                    c.claimed = hid
+        elif isinstance(op, proto.CallService):
+            why = auth.may_call(ident, op.service)
+            if why is not None:  # a caller waiting on its response gets one, as a failure
+                body = {"op": "service_response", "service": op.service, "values": why}
+                c.reply(proto.dumps({**body, "result": False, **({"id": op.id} if op.id else {})}))
+        if why is not None:
+            raise Refused(f"{op.op} refused: {why}", op.id)
 
     async def _sender(self, c: Client) -> None:
         """Drain the client's control replies and subscription queues, honouring throttles."""
@@ -341,6 +480,13 @@ class Hub:
         self._handle(c, proto.parse(raw), time.time())
 
     def _handle(self, c: Client, op: proto.Op, now: float) -> None:
+        if isinstance(op, proto.Auth):
+            self._auth(c, op.token)
+            return
+        if not isinstance(op, proto.Fragment | proto.Png | proto.SetLevel):
+            self._check_rights(c, op)  # fragments and png are checked as the ops they carry
+        elif c.ident is None:
+            self._check_rights(c, op)
         if isinstance(op, proto.Publish):
             self._publish_in(c, op, now)
         elif isinstance(op, proto.Subscribe):
@@ -365,7 +511,7 @@ class Hub:
             if isinstance(inner, proto.Png | proto.Fragment):
                 raise proto.ProtocolError("a png op may not carry png or fragment ops", op.id)
             self._handle(c, inner, now)
-        # auth (issue 14 adds tokens) and set_level need no answer
+        # set_level needs no answer
 
     def _advertise(self, c: Client, op: proto.Advertise) -> None:
         tname = msgs.normalise_type(op.type)
@@ -558,6 +704,26 @@ class Hub:
         await asyncio.sleep(0)
         self.publish("/xrdt/plan", plan_msg(out, dt), now)
         self.publish("/xrdt/predictions", predictions_msg(out, dt), now)
+        if self._scene is not None:
+            view = self._scene.messages(out, snap, command, bool(reasons))
+            if self.foxglove is not None:
+                self.foxglove.log(view, now)
+            if self.recorder is not None:
+                self.recorder.view(view, now)
+
+
+class Refused(proto.ProtocolError):
+    """An op outside the client's role (or before it authenticated)."""
+
+
+def _is_loopback(addr: Any) -> bool:
+    import ipaddress
+
+    try:
+        host = addr[0] if isinstance(addr, tuple) else str(addr)
+        return ipaddress.ip_address(host).is_loopback
+    except (ValueError, TypeError, IndexError):
+        return False
 
 
 async def run_hub(
@@ -593,7 +759,7 @@ async def run_hub(
 class HubThread:
     """A hub on its own event loop in a background thread, for tests and notebooks:
 
-    with HubThread(HubConfig(port=0)) as h:
+    with HubThread(HubConfig(port=0, insecure_local=True)) as h:
         url = f"ws://127.0.0.1:{h.port}"   # h.hub is the Hub; h.call(fn) runs fn on its loop
     """
 

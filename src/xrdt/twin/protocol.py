@@ -134,7 +134,10 @@ class Fragment(Op):
 
 
 class Auth(Op):
-    pass
+    """`{"op": "auth", "token": "..."}`; rosauth's MAC fields (mac, client, rand, ...) are not
+    accepted: the hub stores only hashes of tokens, so it has no secret to check a MAC with."""
+
+    token: str | None = None
 
 
 class SetLevel(Op):

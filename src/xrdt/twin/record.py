@@ -77,6 +77,15 @@ class HubRecorder:
         )
         self.messages += 1
 
+    def view(self, msgs: list[Any], t: float) -> None:
+        """The tick's Foxglove view (`twin.foxglove_view.ViewMessage`s), on `direction=view`
+        channels that `read_recording` and `xrdt replay` skip."""
+        for m in msgs:
+            self.writer.write_encoded(
+                m.topic, m.schema_name, m.schema_encoding, m.schema, m.encoding, m.data, t,
+                {"direction": "view"},
+            )  # fmt: skip
+
     def event(self, ev: HubEvent) -> None:
         self.writer.write_json(
             EVENTS,

@@ -35,6 +35,7 @@ class TickOutput:
     risk: list[float]
     status: str  # "planning", "no goal", "no odometry", "goal reached"
     compute_ms: float
+    rollouts: np.ndarray | None = None  # (32, N+1, 2) float32: sampled rollouts, thinned
 
 
 def clamp(u: np.ndarray, limits: Any) -> np.ndarray:
@@ -79,6 +80,7 @@ class TickEngine:
         mean = np.asarray(pred.mean, dtype=np.float64)[..., :2]
         cov = None if pred.cov is None else np.asarray(pred.cov, dtype=np.float64)
         planned, plan, risk = np.zeros(2), np.zeros((0, 3)), [0.0] * len(ids)
+        rollouts = None
         if snap.robot is None:
             status = "no odometry"
         elif snap.goal is None:
@@ -94,6 +96,8 @@ class TickEngine:
             planned = clamp(out.control.detach().cpu().double().numpy(), self.robot.limits)
             plan = out.trajectory.detach().cpu().double().numpy()
             risk = [float(r) for r in out.info.get("risk", risk)]
+            if "rollouts" in out.info:
+                rollouts = out.info["rollouts"].detach().cpu().float().numpy()
         return TickOutput(
             tick=snap.tick,
             t=snap.t,
@@ -105,6 +109,7 @@ class TickEngine:
             risk=risk,
             status=status,
             compute_ms=1e3 * (time.perf_counter() - t0),
+            rollouts=rollouts,
         )
 
 

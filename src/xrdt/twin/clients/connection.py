@@ -26,16 +26,29 @@ class Connection:
 
     Callbacks run on the receiver thread. `status` ops from the hub are kept in `errors`."""
 
-    def __init__(self, url: str, open_timeout: float = 10.0, wait: float = 0.0) -> None:
+    def __init__(
+        self,
+        url: str,
+        open_timeout: float = 10.0,
+        wait: float = 0.0,
+        token: str | None = None,
+        cafile: str | None = None,
+    ) -> None:
         """wait: keep retrying a refused connection for this long, s (a client started
-        beside a hub that is still starting)."""
+        beside a hub that is still starting); token: sent in an `auth` op first; cafile: the
+        certificate to trust for wss:// (the hub's self-signed one), else the system's roots."""
         if not url.startswith(("ws://", "wss://")):
             raise ValueError(f"--url must start with ws:// or wss://, got {url!r}")
         t_end = time.monotonic() + wait
         while True:
             try:
                 # Entered by hand: it lives as long as this object (closed in close()).
-                self._cm = connect(url, open_timeout=open_timeout, max_size=None)
+                ssl = None
+                if url.startswith("wss://"):
+                    from xrdt.twin.tls import client_context
+
+                    ssl = client_context(cafile)
+                self._cm = connect(url, open_timeout=open_timeout, max_size=None, ssl=ssl)
                 self.ws: ClientConnection = self._cm.__enter__()
                 break
             except (OSError, TimeoutError) as exc:
@@ -49,6 +62,8 @@ class Connection:
         self._lock = threading.Lock()
         self._rx = threading.Thread(target=self._receive, daemon=True, name="xrdt-rx")
         self._rx.start()
+        if token:
+            self.send({"op": "auth", "token": token})
 
     def _receive(self) -> None:
         try:

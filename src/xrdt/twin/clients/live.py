@@ -94,7 +94,12 @@ class TwinProcesses:
         self.client_nice = client_nice
         self.port = int(hub_config.get("port") or free_port())
         self.url = f"ws://127.0.0.1:{self.port}"
-        self.config = {**hub_config, "port": self.port}
+        # Every process on loopback: unauthenticated clients, unless the config has tokens.
+        self.config = {
+            "insecure_local": "tokens" not in hub_config,
+            **hub_config,
+            "port": self.port,
+        }
         self.robot, self.headsets, self.record = robot, headsets, record
         self.procs: dict[str, subprocess.Popen] = {}
         self._logs: dict[str, Any] = {}

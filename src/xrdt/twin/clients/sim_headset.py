@@ -113,6 +113,8 @@ def run_sim_headsets(
     sim_hz: float = 50.0,
     console: Console | None = None,
     wait: float = 0.0,
+    token: str | None = None,
+    cafile: str | None = None,
 ) -> None:
     """Walk the trial's people in real time until `duration` s (None: until interrupted) or the
     hub goes away; they start when connected (`wait`: s to keep retrying while the hub
@@ -148,7 +150,7 @@ def run_sim_headsets(
             robot["plan"] = xy
             robot["plan_t"] = stamp["sec"] + stamp["nanosec"] * 1e-9
 
-    conn = Connection(url, wait=wait)
+    conn = Connection(url, wait=wait, token=token, cafile=cafile)
     try:
         conn.subscribe("/robot/odom", on_odom, queue_length=1)
         if plan_aware:

@@ -45,6 +45,8 @@ def run_sim_robot(
     rate: float = 50.0,
     duration: float | None = None,
     wait: float = 0.0,
+    token: str | None = None,
+    cafile: str | None = None,
 ) -> None:
     """Run until `duration` s have passed (None: until interrupted) or the hub goes away;
     `wait`: s to keep retrying the connection while the hub starts."""
@@ -67,7 +69,7 @@ def run_sim_robot(
         with lock:
             applied = u + rng.normal(0.0, 1.0, 2) * np.asarray(noise) * scale
 
-    conn = Connection(url, wait=wait)
+    conn = Connection(url, wait=wait, token=token, cafile=cafile)
     try:
         conn.advertise("/robot/odom", "nav_msgs/msg/Odometry")
         conn.subscribe("/robot/cmd_vel", on_cmd, queue_length=1)

@@ -1,0 +1,288 @@
+"""The twin in Foxglove: the same tick drawn in Foxglove's schemas, served live through
+`foxglove-sdk` (`xrdt serve --foxglove [PORT]`) and written into the hub's recording, so that the
+live view and a recorded file open with one layout (`docs/foxglove_layout.json`).
+
+Topics (all in the `map` frame):
+* `/xrdt/scene` (`foxglove.SceneUpdate`): walls and obstacles, the robot's footprint (red when
+  held), people, each person's predicted mean path with 2σ ellipses along it, the plan, and 32 of
+  the planner's sampled rollouts.
+* `/tf` (`foxglove.FrameTransforms`): map → base_link, the robot's pose.
+* `/xrdt/metrics` (JSON): per tick the largest collision risk, commanded v and ω, distance to the
+  nearest person, the tick's compute time and the watchdog state, for the Plot panels.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from xrdt.twin.state import Snapshot
+from xrdt.twin.tick import TickOutput
+
+SCENE, TF, METRICS = "/xrdt/scene", "/tf", "/xrdt/metrics"
+ELLIPSE_EVERY = 5  # a 2σ ellipse every this many predicted steps (and at the last)
+
+METRICS_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "title": "xrdt.Metrics",
+    "properties": {
+        "t": {"type": "number", "description": "hub time, s"},
+        "tick": {"type": "integer"},
+        "risk_max": {"type": "number", "description": "largest collision probability"},
+        "v": {"type": "number", "description": "commanded speed, m/s"},
+        "omega": {"type": "number", "description": "commanded turn rate, rad/s"},
+        "min_distance": {"type": "number", "description": "robot to nearest person, m"},
+        "tick_ms": {"type": "number"},
+        "held": {"type": "boolean"},
+    },
+}
+
+
+@dataclass
+class ViewMessage:
+    """One message of the view: topic, schema (name, encoding, bytes), encoding and payload."""
+
+    topic: str
+    schema_name: str
+    schema_encoding: str
+    schema: bytes
+    encoding: str
+    data: bytes
+
+
+def _color(r: float, g: float, b: float, a: float = 1.0) -> Any:
+    from foxglove.messages import Color
+
+    return Color(r=r, g=g, b=b, a=a)
+
+
+def _line(points: Any, z: float, color: Any, width: float, kind: str) -> Any:
+    from foxglove.messages import LinePrimitive, LinePrimitiveLineType, Point3
+
+    return LinePrimitive(
+        type=getattr(LinePrimitiveLineType, kind),
+        thickness=width,
+        points=[Point3(x=float(p[0]), y=float(p[1]), z=z) for p in points],
+        color=color,
+    )
+
+
+def _pose(x: float, y: float, z: float, yaw: float = 0.0) -> Any:
+    from foxglove.messages import Pose, Quaternion, Vector3
+
+    return Pose(
+        position=Vector3(x=x, y=y, z=z),
+        orientation=Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)),
+    )
+
+
+def ellipse_points(centre: np.ndarray, cov: np.ndarray, k: float = 2.0, n: int = 24) -> np.ndarray:
+    """(n, 2) points on the k-σ ellipse of a 2x2 covariance around `centre`."""
+    vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    radii = k * np.sqrt(np.clip(vals, 0.0, None))
+    a = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
+    circle = np.stack([np.cos(a), np.sin(a)], -1) * radii
+    return centre + circle @ vecs.T
+
+
+class SceneBuilder:
+    """Builds a tick's view messages; the world's entity is built once."""
+
+    def __init__(self, world: Any, radius: float) -> None:
+        self.radius = radius
+        self._walls = self._world_lines(world)
+
+    @staticmethod
+    def _world_lines(world: Any) -> list[Any]:
+        grey = _color(0.55, 0.55, 0.6)
+        lines = []
+        for poly in world.polygons:
+            p = np.asarray(poly, float)
+            lines.append(_line(p, 0.0, grey, 0.04, "LineLoop"))
+            lines.append(_line(p, 1.0, grey, 0.02, "LineLoop"))
+            posts = [
+                q
+                for v in p
+                for q in ((v[0], v[1], 0.0), (v[0], v[1], 1.0))  # vertical edges
+            ]
+            from foxglove.messages import LinePrimitive, LinePrimitiveLineType, Point3
+
+            lines.append(
+                LinePrimitive(
+                    type=LinePrimitiveLineType.LineList,
+                    thickness=0.02,
+                    points=[Point3(x=float(a), y=float(b), z=float(c)) for a, b, c in posts],
+                    color=grey,
+                )
+            )
+        return lines
+
+    def messages(
+        self, out: TickOutput, snap: Snapshot, command: np.ndarray, held: bool
+    ) -> list[ViewMessage]:
+        from foxglove.messages import (
+            CylinderPrimitive,
+            FrameTransform,
+            FrameTransforms,
+            Quaternion,
+            SceneEntity,
+            SceneUpdate,
+            TextPrimitive,
+            Timestamp,
+            Vector3,
+        )
+
+        ts = Timestamp.from_epoch_secs(out.t)
+        ents = [SceneEntity(timestamp=ts, frame_id="map", id="world", lines=self._walls)]
+        blue, red = _color(0.12, 0.47, 0.71), _color(0.8, 0.1, 0.1)
+        if snap.robot is not None:
+            r = snap.robot
+            ents.append(
+                SceneEntity(
+                    timestamp=ts,
+                    frame_id="map",
+                    id="robot",
+                    cylinders=[
+                        CylinderPrimitive(
+                            pose=_pose(float(r[0]), float(r[1]), 0.2, float(r[2])),
+                            size=Vector3(x=2 * self.radius, y=2 * self.radius, z=0.4),
+                            bottom_scale=1.0,
+                            top_scale=1.0,
+                            color=red if held else _color(0.12, 0.47, 0.71, 0.8),
+                        )
+                    ],
+                    lines=[
+                        _line(
+                            [
+                                (r[0], r[1]),
+                                (
+                                    r[0] + self.radius * math.cos(r[2]),
+                                    r[1] + self.radius * math.sin(r[2]),
+                                ),
+                            ],
+                            0.42,
+                            _color(1, 1, 1),
+                            0.04,
+                            "LineStrip",
+                        )
+                    ],
+                    texts=[
+                        TextPrimitive(
+                            pose=_pose(float(r[0]), float(r[1]), 0.9),
+                            billboard=True,
+                            font_size=14.0,
+                            scale_invariant=True,
+                            color=_color(1, 1, 1),
+                            text="HOLD" if held else out.status,
+                        )
+                    ],
+                )
+            )
+        people = [
+            CylinderPrimitive(
+                pose=_pose(float(p[0]), float(p[1]), 0.85),
+                size=Vector3(x=0.5, y=0.5, z=1.7),
+                bottom_scale=1.0,
+                top_scale=1.0,
+                color=_color(1.0, 0.5, 0.05, 0.9),
+            )
+            for _, p in sorted(snap.people.items())
+        ]
+        ents.append(SceneEntity(timestamp=ts, frame_id="map", id="people", cylinders=people))
+        pred_lines = []
+        orange, faint = _color(1.0, 0.5, 0.05), _color(1.0, 0.5, 0.05, 0.45)
+        for h in range(len(out.track_ids)):
+            path = out.mean[h]
+            if not len(path):
+                continue
+            pred_lines.append(_line(path, 0.05, orange, 0.05, "LineStrip"))
+            if out.cov is not None:
+                steps = sorted({*range(ELLIPSE_EVERY - 1, len(path), ELLIPSE_EVERY), len(path) - 1})
+                for k in steps:
+                    pts = ellipse_points(path[k], out.cov[h, k])
+                    pred_lines.append(_line(pts, 0.05, faint, 0.025, "LineLoop"))
+        ents.append(SceneEntity(timestamp=ts, frame_id="map", id="predictions", lines=pred_lines))
+        plan_lines = []
+        if out.rollouts is not None:
+            grey = _color(0.6, 0.7, 0.8, 0.35)
+            plan_lines += [_line(r, 0.02, grey, 0.012, "LineStrip") for r in out.rollouts]
+        if len(out.plan):
+            plan_lines.append(_line(out.plan[:, :2], 0.06, blue, 0.07, "LineStrip"))
+        ents.append(SceneEntity(timestamp=ts, frame_id="map", id="plan", lines=plan_lines))
+        msgs = [_proto(SCENE, SceneUpdate(entities=ents))]
+        if snap.robot is not None:
+            r = snap.robot
+            yaw = float(r[2])
+            tf = FrameTransform(
+                timestamp=ts,
+                parent_frame_id="map",
+                child_frame_id="base_link",
+                translation=Vector3(x=float(r[0]), y=float(r[1]), z=0.0),
+                rotation=Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)),
+            )
+            msgs.append(_proto(TF, FrameTransforms(transforms=[tf])))
+        msgs.append(
+            ViewMessage(
+                METRICS,
+                "xrdt.Metrics",
+                "jsonschema",
+                json.dumps(METRICS_SCHEMA).encode(),
+                "json",
+                json.dumps(metrics(out, snap, command, held)).encode(),
+            )
+        )
+        return msgs
+
+
+def metrics(out: TickOutput, snap: Snapshot, command: np.ndarray, held: bool) -> dict[str, Any]:
+    dmin = math.inf
+    if snap.robot is not None and snap.people:
+        pos = np.array(list(snap.people.values()))[:, :2]
+        dmin = float(np.min(np.linalg.norm(pos - snap.robot[:2], axis=1)))
+    return {
+        "t": out.t,
+        "tick": out.tick,
+        "risk_max": max(out.risk, default=0.0),
+        "v": float(command[0]),
+        "omega": float(command[1]),
+        "min_distance": dmin if math.isfinite(dmin) else -1.0,
+        "tick_ms": out.compute_ms,
+        "held": held,
+    }
+
+
+def _proto(topic: str, msg: Any) -> ViewMessage:
+    s = type(msg).get_schema()
+    return ViewMessage(topic, s.name, s.encoding, bytes(s.data), "protobuf", bytes(msg.encode()))
+
+
+class FoxgloveServer:
+    """A foxglove-sdk WebSocket server with the view's channels (loopback unless told)."""
+
+    def __init__(self, host: str, port: int, name: str = "xrdt twin") -> None:
+        import foxglove
+
+        self._fg = foxglove
+        self.context = foxglove.Context()
+        self.server = foxglove.start_server(name=name, host=host, port=port, context=self.context)
+        self.port = self.server.port
+        self._channels: dict[str, Any] = {}
+
+    def log(self, msgs: list[ViewMessage], t: float) -> None:
+        for m in msgs:
+            ch = self._channels.get(m.topic)
+            if ch is None:
+                schema = self._fg.Schema(
+                    name=m.schema_name, encoding=m.schema_encoding, data=m.schema
+                )
+                ch = self._channels[m.topic] = self._fg.Channel(
+                    m.topic, schema=schema, message_encoding=m.encoding, context=self.context
+                )
+            ch.log(m.data, log_time=int(t * 1e9))
+
+    def close(self) -> None:
+        self.server.stop()
