@@ -919,6 +919,53 @@ def sim_headset(
     )  # fmt: skip
 
 
+@app.command("robot-bridge")
+@clean_errors
+def robot_bridge(
+    rosbridge: str = typer.Option(..., help="The robot's rosbridge server, ws://HOST:9090."),
+    hub: str = typer.Option("ws://127.0.0.1:9090", help="The twin hub (ws:// or wss://)."),
+    token: str | None = typer.Option(None, envvar="XRDT_TOKEN", help=TOKEN_HELP),
+    cafile: Path | None = typer.Option(None, help=CAFILE_HELP),
+    config: Path | None = typer.Option(None, help="Bridge config file (twin.bridges.ros2)."),
+    odom_topic: str | None = typer.Option(None, help="[default: /odometry/filtered]"),
+    odom_type: str | None = typer.Option(None, help="[default: nav_msgs/msg/Odometry]"),
+    cmd_topic: str | None = typer.Option(None, help="[default: /cmd_vel]"),
+    cmd_type: str | None = typer.Option(
+        None, help="geometry_msgs/msg/Twist [default] or geometry_msgs/msg/TwistStamped."
+    ),
+    frames: str | None = typer.Option(None, help="map←odom: 'static' [default] or 'tf' (/tf)."),
+    map_from_odom: tuple[float, float, float] | None = typer.Option(
+        None, help="Static map←odom: x y yaw (m, m, rad) [default: 0 0 0]."
+    ),
+    cmd_timeout: float | None = typer.Option(None, help="Stop after this long without a command."),
+    duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
+) -> None:
+    """Join a ROS 2 robot (through its rosbridge server) to the hub: odometry in, commands out."""
+    import logging
+
+    from xrdt.config_files import read_mapping
+    from xrdt.twin.bridges.ros2 import BridgeConfig, run_bridge
+
+    base: dict[str, Any] = {"rosbridge": rosbridge}
+    if config is not None:
+        base = {**read_mapping(config, "bridge config"), **base}
+    given = {
+        "hub": hub, "token": token, "cafile": str(cafile) if cafile else None,
+        "odom_topic": odom_topic, "odom_type": odom_type, "cmd_topic": cmd_topic,
+        "cmd_type": cmd_type, "frames": frames, "map_from_odom": map_from_odom,
+        "cmd_timeout": cmd_timeout,
+    }  # fmt: skip
+    cfg = BridgeConfig.model_validate({**base, **{k: v for k, v in given.items() if v is not None}})
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    console.print(
+        f"robot bridge: {cfg.rosbridge} {cfg.odom_topic} ({cfg.odom_type}) -> hub {cfg.hub} "
+        f"/robot/odom; /robot/cmd_vel -> {cfg.cmd_topic} ({cfg.cmd_type}); map<-odom {cfg.frames}",
+        highlight=False,
+    )
+    stats = run_bridge(cfg, duration)
+    console.print("bridge: " + ", ".join(f"{k} {v}" for k, v in stats.items()), highlight=False)
+
+
 @app.command()
 @clean_errors
 def live(

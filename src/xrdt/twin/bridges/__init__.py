@@ -1,0 +1,1 @@
+"""Bridges from robots and their middleware to the twin hub."""
