@@ -844,6 +844,34 @@ def serve(
     asyncio.run(run_hub(cfg, record, duration, ready))
 
 
+@app.command("foxglove-layout")
+@clean_errors
+def foxglove_layout(
+    out: Path = typer.Option(Path("docs/foxglove_layout.json"), help="Where to write it."),
+) -> None:
+    """Write the Foxglove layout of the twin's view (import it in Foxglove: Layouts → Import)."""
+    import json
+
+    from xrdt.twin.foxglove_view import layout
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(json.loads(layout().to_json()), indent=2) + "\n")
+    console.print(f"layout: {out}")
+
+
+@app.command("foxglove-render")
+@clean_errors
+def foxglove_render(
+    file: Path = typer.Argument(..., help="A hub recording (xrdt serve --record)."),
+    out: Path = typer.Option(Path("out/foxglove_scene.png"), help="PNG to write."),
+    at: float | None = typer.Option(None, help="Seconds after the first scene [default: middle]."),
+) -> None:
+    """A static render of a recording's Foxglove view (scene from above, metric plots)."""
+    from xrdt.twin.foxglove_render import render
+
+    console.print(f"render: {render(file, out, at)}")
+
+
 @app.command()
 @clean_errors
 def replay(

@@ -286,3 +286,66 @@ class FoxgloveServer:
 
     def close(self) -> None:
         self.server.stop()
+
+
+def layout() -> Any:
+    """The Foxglove layout of the view (`docs/foxglove_layout.json`, `xrdt foxglove-layout`):
+    the 3D scene from above, fixed in `map`, beside plots of risk, speed and distance, and the
+    watchdog state."""
+    import foxglove.layouts as L
+
+    def series(field: str, label: str, color: str) -> Any:
+        return L.PlotSeries(
+            value=f"{METRICS}.{field}", label=label, color=color, enabled=True,
+            timestamp_method="receiveTime",
+        )  # fmt: skip
+
+    scene = L.ThreeDeePanel(
+        title="Twin (map)",
+        config=L.ThreeDeeConfig(
+            follow_tf="map",
+            follow_mode="follow-none",
+            topics={SCENE: L.BaseRendererSceneUpdateTopicSettings(visible=True)},
+            camera_state=L.ThreeDeeCameraState(
+                distance=22.0,
+                perspective=True,
+                phi=25.0,
+                target=(8.0, 0.0, 0.0),
+                theta_offset=90.0,
+                fovy=45.0,
+            ),
+        ),
+    )
+
+    def plot(title: str, *s: Any, y_min: float | None = None, y_max: float | None = None) -> Any:
+        return L.PlotPanel(
+            title=title,
+            config=L.PlotConfig(
+                paths=list(s),
+                show_legend=True,
+                legend_display="floating",
+                min_y_value=y_min,
+                max_y_value=y_max,
+                is_synced=True,
+            ),
+        )
+
+    plots = L.SplitContainer(
+        direction="column",
+        items=[
+            L.SplitItem(content=plot("Risk", series("risk_max", "max P(collision)", "#d62728"),
+                                     y_min=0.0, y_max=1.0)),
+            L.SplitItem(content=plot("Command", series("v", "v (m/s)", "#1f77b4"),
+                                     series("omega", "ω (rad/s)", "#2ca02c"))),
+            L.SplitItem(content=plot("Distance", series("min_distance", "nearest person (m)",
+                                                        "#ff7f0e"), y_min=0.0)),
+            L.SplitItem(content=plot("Tick", series("tick_ms", "compute (ms)", "#7f7f7f"),
+                                     y_min=0.0)),
+        ],
+    )  # fmt: skip
+    return L.Layout(
+        content=L.SplitContainer(
+            direction="row",
+            items=[L.SplitItem(proportion=2.0, content=scene), L.SplitItem(content=plots)],
+        )
+    )

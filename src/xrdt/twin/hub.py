@@ -705,11 +705,15 @@ class Hub:
         self.publish("/xrdt/plan", plan_msg(out, dt), now)
         self.publish("/xrdt/predictions", predictions_msg(out, dt), now)
         if self._scene is not None:
-            view = self._scene.messages(out, snap, command, bool(reasons))
-            if self.foxglove is not None:
-                self.foxglove.log(view, now)
-            if self.recorder is not None:
-                self.recorder.view(view, now)
+            try:
+                view = self._scene.messages(out, snap, command, bool(reasons))
+                if self.foxglove is not None:
+                    self.foxglove.log(view, now)
+                if self.recorder is not None:
+                    self.recorder.view(view, now)
+            except Exception:  # the view is for people looking; it must never stop the tick
+                self.internal_errors += 1
+                log.exception("tick %d: the Foxglove view failed", out.tick)
 
 
 class Refused(proto.ProtocolError):
