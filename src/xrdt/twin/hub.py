@@ -308,6 +308,9 @@ class Hub:
                     "role": c.ident.role if c.ident else None,
                     "token": c.ident.name if c.ident else None,
                     "refused": c.refused,
+                    "clock_offset_s": (
+                        self.state.clocks[c.id].offset if c.id in self.state.clocks else None
+                    ),
                     "advertised": sorted(c.advertised),
                     "subscriptions": {
                         t: {"queued": len(s.queue), "dropped": s.dropped}
