@@ -32,7 +32,29 @@ This file is generated from the code: `python -m xrdt.twin.protocol_doc > docs/p
 | `call_service` | `/xrdt/estop` only; answered with `service_response` |
 | `fragment` | reassembled (bounded by the message size limit) and handled as one message |
 | `png` | decoded and handled as the message it carries |
-| `auth`, `set_level` | accepted (tokens and roles come with the robot bridge work) |
+| `auth` | `{"op": "auth", "token": "..."}`, the first message (or `?token=` in the URL): binds the connection to the token's role |
+| `set_level` | accepted |
+
+## Access: tokens and roles
+
+Every client authenticates with a token bound to a role (`xrdt token new --role ROLE --tokens
+FILE` prints a token and stores only its SHA-256; `xrdt serve --tokens FILE`). Everyone may
+subscribe; beyond that:
+
+| role | may publish / call |
+|---|---|
+| `viewer` | nothing |
+| `headset` | its own `/headset/<id>/*` (the token's `--headset-id`, else the first id it publishes as); `/xrdt/goal` if the config sets `headset_goals` |
+| `operator` | `/xrdt/goal`, `/xrdt/strategy`, `/xrdt/estop`, topics outside this contract |
+| `robot` | `/robot/odom` |
+| `tracker` | `/people/tracked` |
+
+An op outside the role gets a `status` error naming why, is not applied, and is counted in
+`/status` (`auth.refused` by role, `clients[].refused`); a refused service call also gets a
+failed `service_response`. An unknown or expired token, or no auth within 10 s, closes the
+connection (code 1008). `--insecure-local` lets unauthenticated loopback clients in with every
+right, for development only. `--tls-cert/--tls-key` or `--tls self-signed` serve `wss://` and
+`https://`.
 
 A message the hub refuses gets `{"op": "status", "level": "error", "msg": "...", "id": ...}` on
 that connection only, naming the problem (`publish /robot/odom: nav_msgs/msg/Odometry field
