@@ -146,35 +146,30 @@ def test_a_client_that_does_not_trust_the_certificate_cannot_connect(secured):
         connect(f"wss://localhost:{h.port}/?token={tok['viewer']}", open_timeout=5)
 
 
+def _pose(ws, hid: str, op_id: str) -> None:
+    ws.send(
+        json.dumps({"op": "publish", "topic": f"/headset/{hid}/pose", "msg": POSE, "id": op_id})
+    )
+
+
 def test_a_headset_cannot_publish_as_another_headset(secured, tls):
     h, _, tok = secured
     url = f"wss://localhost:{h.port}"
     with connect(url, ssl=_ctx(tls)) as bound, connect(url, ssl=_ctx(tls)) as free:
         bound.send(json.dumps({"op": "auth", "token": tok["headset_h1"]}))
-        bound.send(
-            json.dumps({"op": "publish", "topic": "/headset/h1/pose", "msg": POSE, "id": "ok"})
-        )
-        bound.send(
-            json.dumps({"op": "publish", "topic": "/headset/h2/pose", "msg": POSE, "id": "x"})
-        )
+        _pose(bound, "h1", "ok")
+        _pose(bound, "h2", "x")
         (r,) = _replies(bound, 1)
         assert r["id"] == "x" and "headset h1 may not publish as headset h2" in r["msg"]
-        # A headset token without a bound id claims the first id it publishes as ...
+        # A headset token without a bound id claims the first free id it publishes as.
         free.send(json.dumps({"op": "auth", "token": tok["headset"]}))
-        free.send(
-            json.dumps({"op": "publish", "topic": "/headset/h1/pose", "msg": POSE, "id": "a"})
-        )
+        _pose(free, "h1", "a")
         (r,) = _replies(free, 1)
         assert "already published by client" in r["msg"]
-        free.send(
-            json.dumps({"op": "publish", "topic": "/headset/h3/pose", "msg": POSE, "id": "b"})
-        )
-        free.send(
-            json.dumps({"op": "publish", "topic": "/headset/h4/pose", "msg": POSE, "id": "c"})
-        )
+        _pose(free, "h3", "b")
+        _pose(free, "h4", "c")
         (r,) = _replies(free, 1)
         assert r["id"] == "c" and "headset h3 may not publish as headset h4" in r["msg"]
-        # ... and no other role publishes headset streams.
     wait_for(lambda: "h1" in h.call(lambda: dict(h.hub.state.arrivals)), 5, "h1's pose")
     arrivals = h.call(lambda: set(h.hub.state.arrivals))
     assert "h2" not in arrivals and "h4" not in arrivals

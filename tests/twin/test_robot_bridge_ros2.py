@@ -132,14 +132,15 @@ def test_the_hub_drives_a_real_ros2_robot_through_the_bridge(tmp_path, ros_env, 
             goal.publish(roslibpy.Message(goal_msg(12.0, 0.0)))
             wait_for(lambda: odoms and _speed(odoms[-1]) > 0.3, 20, "the robot to drive again")
             op.close()
-        t_stop = time.monotonic()
+            t_stop = time.monotonic()  # the hub stops as the block ends
         wait_for(lambda: odoms and _speed(odoms[-1]) < 1e-9, 5, "the robot to stop")
         stopped_in = time.monotonic() - t_stop
         time.sleep(1.5)
         after = [s for t, s in cmds if t > t_stop]
-        print(f"[{cmd_type}] hub gone: robot stopped within {stopped_in:.2f} s; commands after: "
+        print(f"[{cmd_type}] hub stopped: robot still within {stopped_in:.2f} s; commands after: "
               f"{[round(s, 3) for s in after]}")  # fmt: skip
-        assert after == [0.0], after  # one zero, then nothing
+        # One zero, then nothing (a tick that fired while the hub stopped may precede it).
+        assert after and after[-1] == 0.0 and 0.0 not in after[:-1] and len(after) <= 2, after
         # The hub comes back on its port: the bridge reconnects and forwards odometry again.
         with HubThread(cfg) as h:
             wait_for(lambda: h.call(lambda: h.hub.state.snapshot(time.time(), commit=False).robot)
