@@ -105,3 +105,15 @@ def test_stale_or_lost_commands_stop_the_robot_once_then_nothing(monkeypatch):
     b.hub = _Hub()  # type: ignore[assignment]
     b._on_cmd({"linear": {"x": float("nan")}, "angular": {"z": 0.0}})
     assert sent[-1] == (0.0, 0.0) and not b.moving
+
+
+def test_commands_while_the_robot_is_unreachable_are_dropped_not_queued():
+    b = RobotBridge(BridgeConfig(rosbridge="ws://127.0.0.1:1"))
+    published: list = []
+    b.cmd_pub = type("Pub", (), {"publish": lambda self, m: published.append(m)})()
+    b.ros = type("Ros", (), {"is_connected": False})()
+    b._send(0.5, 0.0)
+    assert published == [] and b.stats["cmd_dropped"] == 1
+    b.ros.is_connected = True
+    b._send(0.5, 0.0)
+    assert len(published) == 1 and b.stats["cmd_out"] == 1

@@ -86,8 +86,9 @@ def test_the_hub_drives_a_real_ros2_robot_through_the_bridge(tmp_path, ros_env, 
     cfg = HubConfig(port=hub_port, tick_process=False, tokens=str(tokens), scenario="corridor",
                     peds=0)  # fmt: skip
     try:
-        procs.start("rosbridge", str(ROS2), "rosbridge", "--bind", f"127.0.0.1:{rb_port}",
-                    "--no-rosapi", "--log-ansi", "false")  # fmt: skip
+        rosbridge = [str(ROS2), "rosbridge", "--bind", f"127.0.0.1:{rb_port}", "--no-rosapi",
+                     "--log-ansi", "false"]  # fmt: skip
+        procs.start("rosbridge", *rosbridge)
         husky = [str(ROS2), sys.executable, "examples/ros2_fake_husky.py"]
         procs.start("husky", *husky, *(["--stamped"] if stamped else []))
         # A stock roslibpy client on the robot's own rosbridge: what the robot is told.
@@ -151,6 +152,16 @@ def test_the_hub_drives_a_real_ros2_robot_through_the_bridge(tmp_path, ros_env, 
             assert abs(r[0] - want[0]) < 1e-6 and abs(r[1] - want[1]) < 1e-6, (r, want)
             assert r[0] > 3.0  # where the robot stopped, in map
             print(f"[{cmd_type}] hub restarted: bridge reconnected, robot at x={r[0]:.2f} m")
+            if not stamped:
+                # The robot's rosbridge restarts: roslibpy reconnects and re-subscribes, and the
+                # odometry reaches the hub again.
+                procs.stop("rosbridge")
+                time.sleep(1.0)
+                n = h.call(lambda: h.hub.topic_counts.get("/robot/odom", 0))
+                procs.start("rosbridge", *rosbridge)
+                wait_for(lambda: h.call(lambda: h.hub.topic_counts.get("/robot/odom", 0)) > n + 50,
+                         30, "odometry after the robot's rosbridge restarted")  # fmt: skip
+                print(f"[{cmd_type}] robot's rosbridge restarted: odometry at the hub again")
         watch.close()
     finally:
         procs.close()

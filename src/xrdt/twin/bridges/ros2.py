@@ -14,7 +14,8 @@ expects). Hub side: a `robot` client of the hub (`/robot/odom` out, `/robot/cmd_
 * Safety: a command older than `cmd_timeout`, or the hub's connection lost, makes the bridge
   publish one zero command to the robot, then nothing until a new command arrives (the robot's
   own controller timeout is the next layer). A lost hub connection is retried every
-  `reconnect` s; roslibpy reconnects to the robot's rosbridge by itself and re-subscribes.
+  `reconnect` s; roslibpy reconnects to the robot's rosbridge by itself and re-subscribes, and
+  commands while the robot is unreachable are dropped, not queued for later.
 """
 
 from __future__ import annotations
@@ -147,7 +148,7 @@ class RobotBridge:
         self.last_cmd_t = -math.inf
         self.moving = False  # the last command sent to the robot was nonzero
         self.stats = {"odom_in": 0, "odom_out": 0, "cmd_in": 0, "cmd_out": 0, "stops": 0,
-                      "hub_connects": 0, "bad": 0}  # fmt: skip
+                      "cmd_dropped": 0, "hub_connects": 0, "bad": 0}  # fmt: skip
         self._stop = threading.Event()
         self._next_try = 0.0
 
@@ -196,6 +197,11 @@ class RobotBridge:
     def _send(self, v: float, w: float) -> None:
         import roslibpy
 
+        if not self.ros.is_connected:
+            # roslibpy would queue it and send it on reconnection, late: drop it instead (the
+            # robot's own command timeout holds it meanwhile).
+            self.stats["cmd_dropped"] += 1
+            return
         self.cmd_pub.publish(roslibpy.Message(command(self.cfg, v, w, time.time())))
         self.stats["cmd_out"] += 1
 
