@@ -1,6 +1,6 @@
 """A headset in 20 lines: stock roslibpy streams a head pose to the xrdt hub and prints the plan.
 
-xrdt serve &                      # the hub on ws://127.0.0.1:9090
+xrdt serve --insecure-local &     # the hub on ws://127.0.0.1:9090, no tokens
 python examples/roslibpy_headset.py [--port 9090] [--seconds 5]
 """
 
