@@ -9,6 +9,7 @@ import os
 import ssl
 import stat
 import time
+import urllib.error
 import urllib.request
 from pathlib import Path
 
@@ -54,6 +55,7 @@ def secured(tmp_path_factory, tls):
         auth_timeout=1.0,
     )
     with HubThread(cfg) as h:
+        h.viewer_token = made["viewer"]  # type: ignore[attr-defined]
         yield h, tokens, made
 
 
@@ -61,10 +63,27 @@ def _ctx(tls) -> ssl.SSLContext:
     return ssl.create_default_context(cafile=str(tls[0]))
 
 
-def _status(h, tls) -> dict:
+def _status(h, tls, token: str | None = None) -> dict:
     url = f"https://localhost:{h.port}/status"
-    with urllib.request.urlopen(url, context=_ctx(tls), timeout=5) as r:
+    token = token or h.viewer_token
+    req = urllib.request.Request(url, headers={"Authorization": f"Bearer {token}"})
+    with urllib.request.urlopen(req, context=_ctx(tls), timeout=5) as r:
         return json.loads(r.read())
+
+
+def test_status_needs_a_token_when_the_hub_has_tokens(secured, tls):
+    h, _, tok = secured
+    url = f"https://localhost:{h.port}"
+    with pytest.raises(urllib.error.HTTPError) as e:
+        urllib.request.urlopen(url + "/status", context=_ctx(tls), timeout=5)
+    assert e.value.code == 401
+    with pytest.raises(urllib.error.HTTPError) as e:
+        urllib.request.urlopen(url + "/status?token=nope", context=_ctx(tls), timeout=5)
+    assert e.value.code == 401 and b"unknown token" in e.value.read()
+    with urllib.request.urlopen(url + f"/status?token={tok['robot']}", context=_ctx(tls)) as r:
+        assert json.loads(r.read())["auth"]["mode"] == "tokens"
+    with urllib.request.urlopen(url + "/health", context=_ctx(tls), timeout=5) as r:
+        assert json.loads(r.read())["ok"]
 
 
 def _replies(ws, n: int, timeout: float = 5.0) -> list[dict]:

@@ -38,8 +38,8 @@ def recording(tmp_path_factory) -> Path:
     return rec
 
 
-def _status(port: int) -> dict:
-    with urllib.request.urlopen(f"http://127.0.0.1:{port}/status", timeout=5) as r:
+def _status(port: int, token: str) -> dict:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/status?token={token}", timeout=5) as r:
         return json.loads(r.read())
 
 
@@ -61,7 +61,7 @@ def test_a_replayed_headset_reaches_the_twin_and_cannot_impersonate(recording, t
         kinds = ("pose", "gaze", "keypoints", "segmentation", "camera_info")
         assert set(rates) == {f"/headset/quest1/{k}" for k in kinds}
         assert 8.0 < rates["/headset/quest1/pose"] < 12.0  # the sim headsets' 10 Hz
-        st = _status(h.port)
+        st = _status(h.port, tok)
         assert st["rates_hz"]["/headset/quest1/pose"] > 0
         assert st["auth"]["refused"] == {}
         wait_for(lambda: "quest1" in h.call(lambda: set(h.hub.state.arrivals)), 5, "quest1")
@@ -69,7 +69,7 @@ def test_a_replayed_headset_reaches_the_twin_and_cannot_impersonate(recording, t
         cmd[cmd.index("quest1")] = "quest2"
         cmd[-1] = "1"
         res = subprocess.run(cmd, capture_output=True, text=True, timeout=90, cwd=ROOT)
-        st = _status(h.port)
+        st = _status(h.port, tok)
         assert st["auth"]["refused"].get("headset", 0) >= 5, st["auth"]
         assert "quest2" not in h.call(lambda: set(h.hub.state.arrivals))
         assert not any(k.startswith("/headset/quest2/") for k in st["rates_hz"])

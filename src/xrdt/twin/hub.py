@@ -257,6 +257,13 @@ class Hub:
         if path == "/health":
             body: Any = {"ok": True, "uptime_s": time.time() - self.started}
         elif path == "/status":
+            why = self._http_refusal(conn, request)
+            if why is not None:
+                return Response(
+                    HTTPStatus.UNAUTHORIZED, "Unauthorized",
+                    Headers({"Content-Type": "text/plain", "WWW-Authenticate": "Bearer"}),
+                    f"xrdt hub: /status {why}\n".encode(),
+                )  # fmt: skip
             body = self.status()
         elif path == "/schemas":
             body = msgs.json_schemas()
@@ -268,6 +275,28 @@ class Hub:
         data = json.dumps(body, allow_nan=False, default=str).encode()
         headers = Headers({"Content-Type": "application/json", "Content-Length": str(len(data))})
         return Response(HTTPStatus.OK, "OK", headers, data)
+
+    def _http_refusal(self, conn: ServerConnection, request: Request) -> str | None:
+        """None if this HTTP request may read /status (any valid token, as `?token=` or
+        `Authorization: Bearer`; or an insecure-local loopback client), else why not."""
+        from urllib.parse import parse_qs, urlsplit
+
+        if self.cfg.insecure_local and _is_loopback(conn.remote_address):
+            return None
+        token = parse_qs(urlsplit(request.path).query).get("token", [None])[0]
+        bearer = request.headers.get("Authorization", "")
+        if token is None and bearer.lower().startswith("bearer "):
+            token = bearer[7:].strip()
+        if token is None:
+            return "needs a token: ?token=... or Authorization: Bearer ..."
+        if self.tokens is None:
+            return "needs a loopback client (this hub has no token file)"
+        try:
+            self.tokens.identify(token, time.time())
+        except auth.AuthError as exc:
+            self.auth_failures += 1
+            return str(exc)
+        return None
 
     def status(self) -> dict[str, Any]:
         ms = np.array(self.tick_ms) if self.tick_ms else np.zeros(1)

@@ -53,7 +53,8 @@ An op outside the role gets a `status` error naming why, is not applied, and is 
 `/status` (`auth.refused` by role, `clients[].refused`); a refused service call also gets a
 failed `service_response`. An unknown or expired token, or no auth within 10 s, closes the
 connection (code 1008). `--insecure-local` lets unauthenticated loopback clients in with every
-right, for development only. `--tls-cert/--tls-key` or `--tls self-signed` serve `wss://` and
+right, for development only. With tokens, HTTP `/status` needs one as well (`?token=` or
+`Authorization: Bearer`). `--tls-cert/--tls-key` or `--tls self-signed` serve `wss://` and
 `https://`.
 
 A message the hub refuses gets `{"op": "status", "level": "error", "msg": "...", "id": ...}` on
