@@ -268,10 +268,14 @@ def test_ten_thousand_commands_without_the_operator_role_apply_nothing(secured, 
                     json.dumps({"op": "publish", "topic": "/robot/odom", "msg": odom_msg(0, 0)})
                 )
             cmds = _commands(str(role))
-            for i in range(per_role):
-                ws.send(json.dumps(cmds[i % len(cmds)]))
-                sent += 1
-            got = _replies(ws, per_role, timeout=20)
+            got: list[dict] = []
+            # In batches read back as they go: a client that never reads loses its oldest
+            # replies (the hub keeps 1000 per client), which is not what is tested here.
+            for start in range(0, per_role, 200):
+                for i in range(start, start + 200):
+                    ws.send(json.dumps(cmds[i % len(cmds)]))
+                    sent += 1
+                got += _replies(ws, 200, timeout=20)
             assert len(got) == per_role, (role, len(got))
             assert all("refused" in r["msg"] for r in got), [r["msg"] for r in got[:3]]
     assert sent == 10_000
