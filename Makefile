@@ -6,8 +6,10 @@ STAMP   := $(VENV)/.installed
 OUT     ?= out
 
 ROS2    := $(VENV)/.ros2
+WEB     := src/xrdt/twin/web/index.html
+WEB_SRC := $(wildcard web/src/*.js) web/index.html web/vite.config.js web/package-lock.json
 
-.PHONY: setup ros2 demo test bench bench-atlas bench-hub bench-fuzz lint format clean
+.PHONY: setup ros2 web demo test bench bench-atlas bench-hub bench-fuzz lint format clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -17,7 +19,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev,ray]'
 	touch $(STAMP)
 
-setup: $(STAMP)
+setup: $(STAMP) $(WEB)
 
 # The ROS 2 Jazzy stack from PyPI and $(VENV)/bin/xrdt-ros2 (the robot bridge's real-ROS tests).
 $(ROS2): $(STAMP) scripts/ros2-setup
@@ -26,10 +28,18 @@ $(ROS2): $(STAMP) scripts/ros2-setup
 
 ros2: $(ROS2)
 
+# The web client (three.js, roslibjs, IWER from npm; web/package-lock.json) built with vite into
+# the package, where the hub serves it; and Debian's Chromium for its browser tests.
+$(WEB): $(WEB_SRC) scripts/browser-setup
+	scripts/browser-setup
+	cd web && npm ci --no-audit --no-fund --loglevel=error && npx vite build --logLevel warn
+
+web: $(WEB)
+
 demo: $(STAMP)
 	$(BIN)/xrdt demo --out $(OUT)
 
-test: $(STAMP) $(ROS2)
+test: $(STAMP) $(ROS2) $(WEB)
 	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/ruff format --check src tests benchmarks examples
 	$(BIN)/mypy src
@@ -60,4 +70,4 @@ format: $(STAMP)
 	$(BIN)/ruff format src tests benchmarks examples
 
 clean:
-	rm -rf $(VENV) $(OUT) build *.egg-info src/*.egg-info .pytest_cache
+	rm -rf $(VENV) $(OUT) build *.egg-info src/*.egg-info .pytest_cache web/node_modules src/xrdt/twin/web

@@ -176,6 +176,7 @@ class Hub:
         self.auth_failures = 0
         self.claims: dict[str, str] = {}  # headset id → client id publishing as it
         self.foxglove: Any = None  # twin.foxglove_view.FoxgloveServer when serving one
+        self.world: Any = None  # the scenario's world (geometry.World), loaded in start()
         self._scene: Any = None
 
     # ---- lifecycle ----------------------------------------------------------------------
@@ -214,12 +215,13 @@ class Hub:
         if self._record:
             self.recorder = HubRecorder(self._record, self.cfg)
         self.port = self.server.sockets[0].getsockname()[1] if self.server.sockets else 0
+        from xrdt.sim.scenario import load_scenario
+
+        self.world = load_scenario(self.cfg.scenario).sample(self.cfg.seed, self.cfg.peds).world
         if self.cfg.foxglove_port is not None or self.recorder is not None:
-            from xrdt.sim.scenario import load_scenario
             from xrdt.twin.foxglove_view import FoxgloveServer, SceneBuilder
 
-            world = load_scenario(self.cfg.scenario).sample(self.cfg.seed, self.cfg.peds).world
-            self._scene = SceneBuilder(world, self.radius)
+            self._scene = SceneBuilder(self.world, self.radius)
             if self.cfg.foxglove_port is not None:
                 try:
                     self.foxglove = FoxgloveServer(self.cfg.host, self.cfg.foxglove_port)
@@ -267,14 +269,23 @@ class Hub:
             body = self.status()
         elif path == "/schemas":
             body = msgs.json_schemas()
+        elif path == "/world":
+            body = self.world_json()
         else:
-            return Response(
-                HTTPStatus.NOT_FOUND, "Not Found", Headers({"Content-Type": "text/plain"}),
-                b"xrdt hub: WebSocket on /, HTTP on /health, /status, /schemas\n",
-            )  # fmt: skip
+            return web_file(path)
         data = json.dumps(body, allow_nan=False, default=str).encode()
         headers = Headers({"Content-Type": "application/json", "Content-Length": str(len(data))})
         return Response(HTTPStatus.OK, "OK", headers, data)
+
+    def world_json(self) -> dict[str, Any]:
+        """The planner's world for viewers: obstacle polygons (m, map) and their bounds."""
+        polys = [] if self.world is None else [p.tolist() for p in self.world.polygons]
+        pts = np.array([v for p in polys for v in p]) if polys else np.zeros((1, 2))
+        return {
+            "scenario": self.cfg.scenario,
+            "polygons": polys,
+            "bounds": [*pts.min(0).tolist(), *pts.max(0).tolist()],
+        }
 
     def _http_refusal(self, conn: ServerConnection, request: Request) -> str | None:
         """None if this HTTP request may read /status (any valid token, as `?token=` or
@@ -746,6 +757,33 @@ class Hub:
             except Exception:  # the view is for people looking; it must never stop the tick
                 self.internal_errors += 1
                 log.exception("tick %d: the Foxglove view failed", out.tick)
+
+
+WEB = Path(__file__).parent / "web"  # the web client, built there by `make web` (web/)
+MIME = {".html": "text/html; charset=utf-8", ".js": "text/javascript", ".css": "text/css",
+        ".svg": "image/svg+xml", ".png": "image/png", ".json": "application/json",
+        ".wasm": "application/wasm", ".ico": "image/x-icon"}  # fmt: skip
+
+
+def web_file(path: str) -> Response:
+    """A file of the built web client (GET / is its index.html), or 404 saying what is served."""
+    rel = "index.html" if path in ("/", "") else path.lstrip("/")
+    target = (WEB / rel).resolve()
+    if WEB.resolve() in target.parents and target.is_file():
+        data = target.read_bytes()
+        ctype = MIME.get(target.suffix, "application/octet-stream")
+        cache = "no-cache" if target.suffix == ".html" else "max-age=86400"
+        headers = Headers({"Content-Type": ctype, "Content-Length": str(len(data)),
+                           "Cache-Control": cache})  # fmt: skip
+        return Response(HTTPStatus.OK, "OK", headers, data)
+    why = "" if (WEB / "index.html").is_file() else " (the web client is not built: `make web`)"
+    text = (
+        "xrdt hub: WebSocket on /, HTTP on /health, /status, /schemas, /world, "
+        f"the web client at /{why}\n"
+    )
+    return Response(
+        HTTPStatus.NOT_FOUND, "Not Found", Headers({"Content-Type": "text/plain"}), text.encode()
+    )
 
 
 class Refused(proto.ProtocolError):

@@ -1,0 +1,42 @@
+// The hub connection: roslibjs (the `roslib` npm package, a stock rosbridge client) on the page's
+// own origin, the token from the page's URL. Messages are the protocol's (docs/protocol.md).
+import { Ros, Topic } from "roslib";
+
+export function stamp(ms = Date.now()) {
+  const sec = Math.floor(ms / 1000);
+  return { sec, nanosec: Math.round((ms - sec * 1000) * 1e6) };
+}
+
+export class Twin {
+  constructor({ token, onStatus }) {
+    const scheme = location.protocol === "https:" ? "wss" : "ws";
+    const url = `${scheme}://${location.host}/` + (token ? `?token=${encodeURIComponent(token)}` : "");
+    this.ros = new Ros({ url });
+    this.topics = {};
+    this.onStatus = onStatus;
+    this.ros.on("connection", () => onStatus("connected"));
+    this.ros.on("close", () => onStatus("closed"));
+    this.ros.on("error", () => onStatus("error"));
+  }
+
+  subscribe(name, messageType, cb, throttle = 0) {
+    const t = new Topic({ ros: this.ros, name, messageType, throttle_rate: throttle, queue_length: 1 });
+    t.subscribe(cb);
+    return t;
+  }
+
+  publish(name, messageType, msg) {
+    let t = this.topics[name];
+    if (!t) {
+      t = this.topics[name] = new Topic({ ros: this.ros, name, messageType });
+      t.advertise();
+    }
+    t.publish(msg);
+  }
+}
+
+export async function fetchWorld() {
+  const r = await fetch("./world");
+  if (!r.ok) throw new Error(`GET /world: ${r.status}`);
+  return r.json();
+}
