@@ -143,5 +143,4 @@ def test_the_web_client_in_chromium_with_an_emulated_quest(tmp_path):
     for name in ("desktop", "ar"):
         share, std = _plan_drawn(tmp_path / f"{name}.png", res[f"{name}PlanPx"])
         print(f"{name}.png: plan drawn at {share:.0%} of its projected points, pixel std {std:.1f}")
-        # In the session the see-through footprint covers the plan's first ~0.5 m (blended).
-        assert std > 10 and share >= (0.8 if name == "desktop" else 0.7), (name, share, std)
+        assert std > 10 and share >= 0.8, (name, share, std)

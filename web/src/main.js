@@ -9,7 +9,7 @@ import { XRClient } from "./xr.js";
 
 const params = new URLSearchParams(location.search);
 const $ = (id) => document.getElementById(id);
-window.xrdt = { overlays: 0, overlayCount: 0, plan: null, states: 0, posesSent: 0, goalsSent: 0,
+window.xrdt = { freeze: false, overlays: 0, overlayCount: 0, plan: null, states: 0, posesSent: 0, goalsSent: 0,
                 xrFrames: 0, sessionStarted: false, errors: [], messages: [] };
 
 function log(text) {
@@ -48,6 +48,7 @@ async function main() {
   });
   twin.subscribe("/xrdt/overlays", "xrdt_msgs/msg/OverlayArray", (msg) => {
     window.xrdt.overlays += 1;
+    if (window.xrdt.freeze) return; // a tool holds the picture still (tests' screenshots)
     window.xrdt.overlayCount = view.setOverlays(msg, robot);
     window.xrdt.overlayIds = msg.overlays.map((o) => o.id);
     const plan = msg.overlays.find((o) => o.id === "robot/plan");

@@ -130,6 +130,7 @@ export class XRClient {
     // The viewer pose itself (three's XR camera is moved back to fit both eyes' frusta).
     const viewer = xrFrame.getViewerPose(this.view.renderer.xr.getReferenceSpace());
     if (!viewer) return;
+    // On a 100 ms grid; a frame more than a slot late restarts the grid (no burst to catch up).
     this.nextPose = this.nextPose + 100 > now ? this.nextPose + 100 : now + 100;
     const tp = viewer.transform.position, to = viewer.transform.orientation;
     const pos = new THREE.Vector3(tp.x, tp.y, tp.z);

@@ -18,17 +18,23 @@ const browser = await chromium.launch({
 });
 const result = { console: [], pageErrors: [] };
 try {
-  const page = await browser.newPage({ viewport: { width: 1280, height: 720 } });
+  // 1024x576: swiftshader renders every frame on the CPU, which the CI machine shares with tests.
+  const page = await browser.newPage({ viewport: { width: 1024, height: 576 } });
   page.on("console", (m) => result.console.push(`${m.type()}: ${m.text()}`.slice(0, 300)));
   page.on("pageerror", (e) => result.pageErrors.push(String(e).slice(0, 300)));
   await page.goto(url);
   // The desktop view: the twin with the operator's plan.
   await page.waitForFunction(() => window.xrdt && window.xrdt.overlays > 3 && window.xrdt.plan, null, { timeout: 30000 });
   await page.waitForTimeout(500);
+  // The overlays are held still while the picture is taken, so that the plan projected into it
+  // is the plan drawn in it.
   const shoot = async (name) => {
+    await page.evaluate(() => { window.xrdt.freeze = true; });
+    await page.waitForTimeout(200);
     const plan = await page.evaluate(() => window.xrdt.plan);
     await page.screenshot({ path: `${out}/${name}.png` });
     const px = await page.evaluate((p) => window.xrdtProject(p.map(([x, y]) => [x, y, 0.06])), plan);
+    await page.evaluate(() => { window.xrdt.freeze = false; });
     return { plan, px };
   };
   await page.waitForFunction(() => window.xrdt.overlayIds && window.xrdt.overlayIds.some((i) => i.endsWith("/2sigma")), null, { timeout: 20000 });
