@@ -117,3 +117,28 @@ def test_commands_while_the_robot_is_unreachable_are_dropped_not_queued():
     b.ros.is_connected = True
     b._send(0.5, 0.0)
     assert len(published) == 1 and b.stats["cmd_out"] == 1
+
+
+def test_bad_robot_odometry_is_dropped_and_counted():
+    b = RobotBridge(BridgeConfig(rosbridge="ws://127.0.0.1:1"))
+    sent: list = []
+    b.hub = type(
+        "Hub", (), {"closed": threading.Event(), "publish": lambda s, t, m: sent.append(m)}
+    )()
+    bad_nan = _odom(float("nan"), 0.0, 0.0)
+    bad_quat = _odom(1.0, 0.0, 0.0)
+    bad_quat["pose"]["pose"]["orientation"] = {"x": 0, "y": 0, "z": 0, "w": 0}
+    for msg in (bad_nan, bad_quat, {"header": {}}, {"pose": "x"}):
+        b._on_odom(msg)
+    assert sent == [] and b.stats["bad"] == 4 and b.stats["odom_in"] == 4
+    b._on_odom(_odom(1.0, 2.0, 0.0))
+    assert len(sent) == 1 and b.stats["odom_out"] == 1
+    # /tf mode: nothing is forwarded until a map→odom transform has arrived.
+    t = RobotBridge(BridgeConfig(rosbridge="ws://127.0.0.1:1", frames="tf"))
+    t.hub = b.hub
+    t._on_odom(_odom(1.0, 2.0, 0.0))
+    t._on_tf({"transforms": [{"header": {"frame_id": "map"}, "child_frame_id": "odom",
+                              "transform": {"translation": {"x": 1, "y": 0, "z": 0},
+                                            "rotation": {"w": 1}}}]})  # fmt: skip
+    t._on_odom(_odom(1.0, 2.0, 0.0))
+    assert len(sent) == 2 and sent[-1]["pose"]["pose"]["position"]["x"] == 2.0

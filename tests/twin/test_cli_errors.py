@@ -21,6 +21,35 @@ runner = CliRunner()
         (["sim-robot", "--url", "http://127.0.0.1:1"], "--url must start with ws://"),
         (["sim-robot", "--url", "{url}"], "cannot connect to the hub"),
         (["serve", "--config", "{bad_config}"], "port"),
+        (["serve", "--tokens", "{missing}"], "not found; create one with"),
+        (["serve", "--tokens", "{bad_tokens}"], "token file"),
+        (["serve", "--insecure-local", "--tls", "bogus"], "the only value is 'self-signed'"),
+        (
+            ["serve", "--insecure-local", "--tls-cert", "{missing}", "--tls-key", "{missing}"],
+            "TLS certificate file not found",
+        ),
+        (
+            ["token", "new", "--role", "viewer", "--tokens", "{tokens}", "--expires-in", "5x"],
+            "expected a number and s, m, h or d",
+        ),
+        (
+            ["token", "new", "--role", "viewer", "--tokens", "{tokens}", "--headset-id", "q1"],
+            "--headset-id binds headset tokens only",
+        ),
+        (["token", "revoke", "nobody", "--tokens", "{tokens}"], "has no token named 'nobody'"),
+        (["robot-bridge", "--rosbridge", "http://robot:9090"], "--rosbridge must start with ws://"),
+        (
+            [
+                "robot-bridge",
+                "--rosbridge",
+                "ws://127.0.0.1:1",
+                "--cmd-type",
+                "std_msgs/msg/String",
+            ],
+            "cmd_type",
+        ),
+        (["foxglove-render", "{not_mcap}"], "not a readable MCAP recording"),
+        (["foxglove-render", "{missing}"], "recording not found"),
     ],
 )
 def test_bad_arguments_are_one_clear_error(tmp_path, args, needle):
@@ -28,11 +57,15 @@ def test_bad_arguments_are_one_clear_error(tmp_path, args, needle):
     not_mcap.write_text("hello")
     bad_config = tmp_path / "hub.yaml"
     bad_config.write_text("port: -1\n")
+    bad_tokens = tmp_path / "bad_tokens.json"
+    bad_tokens.write_text('{"tokens": [{"name": "x", "role": "admin"}]}')
     subs = {
         "{missing}": str(tmp_path / "nothing.mcap"),
         "{not_mcap}": str(not_mcap),
         "{url}": f"ws://127.0.0.1:{free_port()}",  # nothing listens there
         "{bad_config}": str(bad_config),
+        "{bad_tokens}": str(bad_tokens),
+        "{tokens}": str(tmp_path / "tokens.json"),
     }
     res = runner.invoke(app, [subs.get(a, a) for a in args])
     assert res.exit_code == 2, res.output

@@ -21,18 +21,21 @@ def read_view(path: str | Path) -> tuple[list[tuple[float, Any]], list[dict[str,
 
     scenes: list[tuple[float, Any]] = []
     metrics: list[dict[str, Any]] = []
-    with open(path, "rb") as f:
-        for schema, channel, msg in make_reader(f).iter_messages(topics=[SCENE, METRICS]):
-            if (
-                channel.topic == SCENE
-                and schema is not None
-                and schema.name == "foxglove.SceneUpdate"
-            ):
-                s = SceneUpdate()
-                s.ParseFromString(msg.data)
-                scenes.append((msg.log_time / 1e9, s))
-            elif channel.topic == METRICS:
-                metrics.append(json.loads(msg.data))
+    if not Path(path).is_file():
+        raise ValueError(f"recording not found: {path}")
+    try:
+        with open(path, "rb") as f:
+            for schema, channel, msg in make_reader(f).iter_messages(topics=[SCENE, METRICS]):
+                if channel.topic == SCENE and schema and schema.name == "foxglove.SceneUpdate":
+                    s = SceneUpdate()
+                    s.ParseFromString(msg.data)
+                    scenes.append((msg.log_time / 1e9, s))
+                elif channel.topic == METRICS:
+                    metrics.append(json.loads(msg.data))
+    except Exception as exc:  # mcap and protobuf raise their own types for damaged files
+        if not scenes:
+            raise ValueError(f"{path} is not a readable MCAP recording: {exc}") from None
+        # a truncated tail (a killed hub): what was read before it is drawn
     if not scenes:
         raise ValueError(f"{path} holds no {SCENE} messages (was it recorded by xrdt serve?)")
     return scenes, metrics

@@ -141,6 +141,23 @@ class Hub:
 
     def __init__(self, cfg: HubConfig, record: str | Path | None = None) -> None:
         self.cfg = cfg
+        # Access and TLS first: a bad token file or certificate is reported before the tick
+        # process is started.
+        self.tokens = auth.TokenStore(cfg.tokens) if cfg.tokens else None
+        if self.tokens is None and not cfg.insecure_local:
+            raise ValueError(
+                "the hub authenticates every client: give a token file (--tokens FILE, made "
+                "with `xrdt token new`) or, for development on this machine, --insecure-local"
+            )
+        if cfg.insecure_local and cfg.host not in ("127.0.0.1", "localhost", "::1"):
+            raise ValueError(
+                f"--insecure-local serves loopback only, not {cfg.host}: give --tokens"
+            )
+        self._ssl = None
+        if cfg.tls_cert or cfg.tls_key:
+            from xrdt.twin.tls import server_context
+
+            self._ssl = server_context(cfg.tls_cert, cfg.tls_key)
         self.state = TwinState(cfg.max_extrapolation, cfg.watchdog.forget_after)
         from xrdt.robot import ROBOTS
 
@@ -171,7 +188,6 @@ class Hub:
         self.bad_messages = 0
         self.internal_errors = 0
         self._last_out: TickOutput | None = None
-        self.tokens = auth.TokenStore(cfg.tokens) if cfg.tokens else None
         self.refused: dict[str, int] = {}  # role → ops refused for being outside it
         self.auth_failures = 0
         self.claims: dict[str, str] = {}  # headset id → client id publishing as it
@@ -181,21 +197,7 @@ class Hub:
 
     # ---- lifecycle ----------------------------------------------------------------------
     async def start(self) -> None:
-        loopback = self.cfg.host in ("127.0.0.1", "localhost", "::1")
-        if self.tokens is None and not self.cfg.insecure_local:
-            raise ValueError(
-                "the hub authenticates every client: give a token file (--tokens FILE, made "
-                "with `xrdt token new`) or, for development on this machine, --insecure-local"
-            )
-        if self.cfg.insecure_local and not loopback:
-            raise ValueError(
-                f"--insecure-local serves loopback only, not {self.cfg.host}: give --tokens"
-            )
-        ssl_ctx = None
-        if self.cfg.tls_cert or self.cfg.tls_key:
-            from xrdt.twin.tls import server_context
-
-            ssl_ctx = server_context(self.cfg.tls_cert, self.cfg.tls_key)
+        ssl_ctx = self._ssl
         try:
             self.server = await serve(
                 self._connection,
@@ -226,7 +228,6 @@ class Hub:
                 try:
                     self.foxglove = FoxgloveServer(self.cfg.host, self.cfg.foxglove_port)
                 except Exception as exc:  # the sdk raises its own error types
-                    await self.stop()
                     raise ValueError(
                         f"cannot serve Foxglove on {self.cfg.host}:{self.cfg.foxglove_port}: {exc}"
                     ) from exc
@@ -811,7 +812,11 @@ async def run_hub(
     import signal
 
     hub = Hub(cfg, record)
-    await hub.start()
+    try:
+        await hub.start()
+    except BaseException:
+        await hub.stop()  # the tick process and anything started before the failure
+        raise
     if ready is not None:
         ready(hub)
     stop = asyncio.Event()
@@ -855,6 +860,8 @@ class HubThread:
                 self.hub = Hub(self.cfg, self.record)
                 await self.hub.start()
             except BaseException as exc:
+                if self.hub is not None:
+                    await self.hub.stop()
                 self._error = exc
                 self._ready.set()
                 return
