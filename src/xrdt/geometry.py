@@ -213,11 +213,30 @@ def _grid_values(
 ) -> torch.Tensor:
     """(ny, nx) float64 exact signed distance at the grid's points, from the cache when the same
     polygons were sampled on the same grid before."""
-    key = (tuple((p.shape, p.tobytes()) for p in world.polygons), lo, hi, nx, ny)
+    polys = tuple((p.shape, p.tobytes()) for p in world.polygons)
+    key = (polys, lo, hi, nx, ny)
+    base: torch.Tensor | None = None
+    done = 0
     with _GRID_LOCK:
         if key in _GRID_CACHE:
             _GRID_CACHE.move_to_end(key)
             return _GRID_CACHE[key]
+        # The same grid of a world with the first polygons of this one (the twin's world plus
+        # sensed obstacles): the signed distance is a minimum over polygons, so only the new
+        # polygons need sampling.
+        for (cpolys, *cgrid), values in _GRID_CACHE.items():
+            if tuple(cgrid) == (lo, hi, nx, ny) and done < len(cpolys) < len(polys):
+                if polys[: len(cpolys)] == cpolys:
+                    base, done = values, len(cpolys)
+    if base is not None:
+        rest = World(polygons=list(world.polygons[done:]))
+        return _store(key, torch.minimum(base, _sample(rest, lo, hi, nx, ny)))
+    return _store(key, _sample(world, lo, hi, nx, ny))
+
+
+def _sample(
+    world: World, lo: tuple[float, float], hi: tuple[float, float], nx: int, ny: int
+) -> torch.Tensor:
     if world.polygons:
         xs = torch.linspace(lo[0], hi[0], nx, dtype=torch.float64)
         ys = torch.linspace(lo[1], hi[1], ny, dtype=torch.float64)
@@ -227,6 +246,10 @@ def _grid_values(
         values = torch.cat(chunks, dim=0)
     else:
         values = torch.full((ny, nx), 1e6, dtype=torch.float64)
+    return values
+
+
+def _store(key: tuple, values: torch.Tensor) -> torch.Tensor:
     if values.numel() <= _GRID_CACHE_CELLS:
         with _GRID_LOCK:
             _GRID_CACHE[key] = values

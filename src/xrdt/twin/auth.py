@@ -7,8 +7,9 @@
   when it changes, so a revoked token stops working at the next connection.
 * Roles (`ROLES`): `viewer` subscribes only; `headset` publishes its own `/headset/<id>/*` (and
   `/xrdt/goal` when the hub's `headset_goals` allows); `operator` sends goals, estop, strategy
-  choices and topics outside the contract; `robot` publishes `/robot/odom`; `tracker` publishes
-  `/people/tracked` (the protocol's "any tracker"). Everyone may subscribe.
+  choices and topics outside the contract; `robot` publishes `/robot/odom`, `/map` and
+  `/scan`; `tracker` publishes `/people/tracked` (the protocol's "any tracker"). Everyone may
+  subscribe.
 * `local`: what an unauthenticated client gets under `--insecure-local` (loopback only), every
   right, for development.
 
@@ -38,6 +39,8 @@ LOCAL = "local"  # --insecure-local: every right, loopback only
 
 #: services and the roles that may call them
 SERVICE_ROLES: dict[str, frozenset[str]] = {"/xrdt/estop": frozenset({"operator", LOCAL})}
+#: what the robot publishes: its odometry and its sensing of the world (environment sync)
+ROBOT_TOPICS = ("/robot/odom", "/map", "/scan")
 #: topics the operator's choices arrive on (issue 15 publishes the strategy choice here)
 OPERATOR_TOPICS = ("/xrdt/goal", "/xrdt/strategy")
 
@@ -221,8 +224,8 @@ def may_publish(
         if own is not None and hid != own:
             return f"headset {own} may not publish as headset {hid} ({topic})"
         return None
-    if topic == "/robot/odom":
-        return None if role == "robot" else f"role {role} may not publish /robot/odom"
+    if topic in ROBOT_TOPICS:
+        return None if role == "robot" else f"role {role} may not publish {topic}"
     if topic == "/people/tracked":
         return None if role == "tracker" else f"role {role} may not publish /people/tracked"
     if topic in OPERATOR_TOPICS:

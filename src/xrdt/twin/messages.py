@@ -182,6 +182,52 @@ class Image(Msg):
         )
 
 
+class MapMetaData(Msg):
+    """nav_msgs/msg/MapMetaData: cell size (m), size in cells, the pose of cell (0, 0)'s corner."""
+
+    map_load_time: Time = Field(default_factory=Time)
+    resolution: float = Field(gt=0, le=10)
+    width: int = Field(gt=0, le=4096)
+    height: int = Field(gt=0, le=4096)
+    origin: Pose = Field(default_factory=Pose)
+
+
+class OccupancyGrid(Msg):
+    """nav_msgs/msg/OccupancyGrid: row-major cells, -1 unknown, 0..100 occupancy probability."""
+
+    header: Header = Field(default_factory=Header)
+    info: MapMetaData
+    data: list[int] = Field(max_length=4096 * 4096)
+
+    @model_validator(mode="after")
+    def _cells(self) -> OccupancyGrid:
+        n = self.info.width * self.info.height
+        if len(self.data) != n:
+            raise ValueError(
+                f"data holds {len(self.data)} cells; a {self.info.width}x{self.info.height} "
+                f"grid holds {n}"
+            )
+        if self.data and (min(self.data) < -1 or max(self.data) > 100):
+            raise ValueError("cells must be -1 (unknown) or 0..100")
+        return self
+
+
+class LaserScan(Msg):
+    """sensor_msgs/msg/LaserScan (in the robot's frame; ranges outside [range_min, range_max]
+    are no return)."""
+
+    header: Header = Field(default_factory=Header)
+    angle_min: float
+    angle_max: float
+    angle_increment: float = Field(gt=0)
+    time_increment: float = 0.0
+    scan_time: float = 0.0
+    range_min: float = Field(ge=0)
+    range_max: float = Field(gt=0, le=100)
+    ranges: list[float | None] = Field(max_length=8192)
+    intensities: list[float] = Field(default_factory=list, max_length=8192)
+
+
 class RegionOfInterest(Msg):
     x_offset: int = 0
     y_offset: int = 0
@@ -365,6 +411,8 @@ SCHEMAS: dict[str, type[Msg]] = {
     "geometry_msgs/msg/PoseStamped": PoseStamped,
     "sensor_msgs/msg/Image": Image,
     "sensor_msgs/msg/CameraInfo": CameraInfo,
+    "nav_msgs/msg/OccupancyGrid": OccupancyGrid,
+    "sensor_msgs/msg/LaserScan": LaserScan,
     "xrdt_msgs/msg/EyeGaze": EyeGaze,
     "xrdt_msgs/msg/Keypoints2D": Keypoints2D,
     "xrdt_msgs/msg/TrackedPersonArray": TrackedPersonArray,

@@ -41,6 +41,8 @@ TOPICS: tuple[tuple[str, str, str], ...] = (
     ("/headset/<id>/segmentation", "sensor_msgs/msg/Image", "headset"),
     ("/headset/<id>/camera_info", "sensor_msgs/msg/CameraInfo", "headset"),
     ("/people/tracked", "xrdt_msgs/msg/TrackedPersonArray", "tracker"),
+    ("/map", "nav_msgs/msg/OccupancyGrid", "robot"),
+    ("/scan", "sensor_msgs/msg/LaserScan", "robot"),
     ("/xrdt/goal", "geometry_msgs/msg/PoseStamped", "operator"),
     ("/xrdt/plan", "nav_msgs/msg/Path", "hub"),
     ("/xrdt/predictions", "xrdt_msgs/msg/PredictionArray", "hub"),

@@ -63,6 +63,11 @@ pose.pose.position.x: Input should be a valid number`). Limits (hub config): fra
 1000 messages/s per client (burst 2000); a subscriber that reads too slowly loses its own oldest
 queued messages. ROS 1 clients may send stamps as `{secs, nsecs}` and types as `pkg/Type`.
 
+The twin's world follows the robot's sensing (`twin/environment.py`): the newest `/map` grid
+(cells >= 65 occupied) and `/scan` returns accumulated on a 0.1 m grid (3 hits make an
+obstacle) become obstacle polygons that join the scenario's world in the planner's
+signed-distance field at the next tick (kept within the scenario world's bounds).
+
 The hub's tick (10 Hz) samples every stream at the tick time (per-client clock offsets
 estimated from sender vs receive stamps), predicts every person (headset wearers from their
 `pose`, others from `/people/tracked`), plans, and publishes `/robot/cmd_vel`, `/xrdt/plan`,
@@ -136,6 +141,22 @@ def _examples() -> dict[str, Any]:
         "/headset/<id>/segmentation": head["segmentation"],
         "/headset/<id>/camera_info": head["camera_info"],
         "/people/tracked": tracked.model_dump(exclude_none=True),
+        "/map": m.OccupancyGrid(
+            header=m.Header(stamp=m.Time.of(t)),
+            info=m.MapMetaData(
+                resolution=0.5, width=4, height=2, origin=m.Pose(position=m.Vector3(x=4.0, y=-1.0))
+            ),
+            data=[0, 0, 100, 100, 0, -1, 100, 100],
+        ).model_dump(exclude_none=True),
+        "/scan": m.LaserScan(
+            header=m.Header(stamp=m.Time.of(t), frame_id="base_link"),
+            angle_min=-0.1,
+            angle_max=0.1,
+            angle_increment=0.05,
+            range_min=0.1,
+            range_max=20.0,
+            ranges=[4.2, 4.1, 4.1, None, 4.3],
+        ).model_dump(exclude_none=True),
         "/xrdt/goal": goal.model_dump(exclude_none=True),
         "/xrdt/plan": plan_msg(out, 0.1),
         "/xrdt/predictions": predictions_msg(out, 0.1),

@@ -108,6 +108,10 @@ class Snapshot:
     goal: np.ndarray | None  # (2,) or (3,)
     estop: bool
     operator_lost: bool
+    obstacles: tuple[
+        np.ndarray, ...
+    ] = ()  # sensed obstacle polygons (V, 2), map (twin/environment)
+    env_version: int = 0  # changes when `obstacles` do
 
 
 class TwinState:
@@ -122,6 +126,9 @@ class TwinState:
         self.ids: dict[str, int] = {}  # stream key -> track id (first come, first numbered)
         self.headsets: dict[str, HeadsetFrame] = {}
         self.arrivals: dict[str, deque[float]] = {}  # headset id -> pose receive times (hub s)
+        from xrdt.twin.environment import Environment
+
+        self.env = Environment()
         self.goal: np.ndarray | None = None
         self.goal_client: str | None = None
         self.estop = False
@@ -146,6 +153,11 @@ class TwinState:
                 self.odom.append(
                     (t, p.position.x, p.position.y, p.orientation.yaw(), tw.linear.x, tw.angular.z)
                 )
+        elif topic == "/map":
+            self.env.grid(msg)
+        elif topic == "/scan":
+            pose = np.array(self.odom[-1][1:4]) if self.odom else None
+            self.env.scan(msg, pose)
         elif topic == "/people/tracked":
             t = self._hub_time(client, msg.header, receive)
             for person in msg.people:
@@ -244,6 +256,8 @@ class TwinState:
             goal=None if self.goal is None else self.goal.copy(),
             estop=self.estop,
             operator_lost=self.operator_lost,
+            obstacles=self.env.polygons,
+            env_version=self.env.version,
         )
         if commit:
             self.tick += 1

@@ -58,19 +58,54 @@ class TickEngine:
         torch.set_num_threads(cfg.threads)
         self.cfg = cfg
         self.trial = load_scenario(cfg.scenario).sample(cfg.seed, cfg.peds)
-        self.world = self.trial.world
+        self.base_world = self.world = self.trial.world
         self.robot = Unicycle(ROBOTS.get(cfg.robot))
-        self.planner = PLANNERS.get(cfg.method)(
-            cfg.mppi_config(), world=self.world, seed=cfg.seed, robot=self.robot, device=cfg.device
+        self._make_planner = lambda world: PLANNERS.get(cfg.method)(
+            cfg.mppi_config(), world=world, seed=cfg.seed, robot=self.robot, device=cfg.device
         )
+        self.planner = self._make_planner(self.world)
+        self._env_version = 0
+        self.world_rebuild_ms: float | None = None  # the last rebuild for sensed obstacles
         setup = LiveSetup(cfg.scenario, self.trial, cfg.seed, cfg.atlas_run)
         self.predictor, _ = LIVE_PREDICTORS.get(cfg.predictor).build(setup)
         self.horizon = self.planner.config.horizon
         self.dt = self.planner.config.dt
         self._last_goal: np.ndarray | None = None
 
+    def _sync_world(self, snap: Snapshot) -> None:
+        """Sensed obstacles changed (twin/environment.py): the planner gets the scenario's world
+        plus them (a new signed-distance field, passages, guide; the warm start is lost)."""
+        from shapely import box
+        from shapely.geometry import Polygon
+
+        from xrdt.geometry import World
+
+        t0 = time.perf_counter()
+        b = self.base_world
+        # Kept within the scenario world's bounds, so that the planner's grid keeps its extent
+        # and only the new polygons are sampled (a map usually reaches past the outer walls).
+        area = box(*b.bounds()) if b.polygons else None
+        sensed = []
+        for poly in snap.obstacles:
+            shape = Polygon(poly) if area is None else Polygon(poly).intersection(area)
+            for part in getattr(shape, "geoms", [shape]):
+                if isinstance(part, Polygon) and part.area > 1e-4:
+                    sensed.append(np.asarray(part.exterior.coords, dtype=np.float64)[:-1])
+        world = World(polygons=[*b.polygons, *sensed], name=f"{b.name}+sensed", doors=b.doors)
+        # In the tick, not beside it: the tick at which the new world applies is then the same
+        # in `xrdt replay`. The signed-distance grid samples only the new polygons
+        # (geometry._grid_values); the tick that rebuilds may still miss its deadline, and the
+        # watchdog holds the robot for it.
+        self.planner = self._make_planner(world)
+        self.world = world
+        self._last_goal = None
+        self._env_version = snap.env_version
+        self.world_rebuild_ms = 1e3 * (time.perf_counter() - t0)
+
     def step(self, snap: Snapshot) -> TickOutput:
         t0 = time.perf_counter()
+        if snap.env_version != self._env_version:
+            self._sync_world(snap)
         N = self.horizon
         if snap.people:
             ego = {k: v for k, v in snap.ego.items() if k in snap.people}
