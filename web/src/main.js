@@ -56,21 +56,11 @@ async function main() {
     const label = msg.overlays.find((o) => o.kind === "label");
     if (label) $("status").textContent = label.text;
   });
-  twin.ros.on("connection", () => {
-    // `status` ops from the hub (a refusal names why) reach the page through roslib's socket.
-    const sock = twin.ros.socket;
-    if (sock && sock.addEventListener) {
-      sock.addEventListener("message", (ev) => {
-        if (typeof ev.data !== "string" || !ev.data.includes('"status"')) return;
-        try {
-          const op = JSON.parse(ev.data);
-          if (op.op === "status") {
-            window.xrdt.errors.push(op.msg);
-            log(op.msg);
-          }
-        } catch (_) { /* not JSON */ }
-      });
-    }
+  // The hub's `status` ops without an id (roslib emits those with an id as `status:<id>`):
+  // an auth failure or a refused op names why.
+  twin.ros.on("status", (op) => {
+    window.xrdt.errors.push(op.msg);
+    log(op.msg);
   });
   const cal = (params.get("cal") || "0,0,2,0").split(",").map(Number);
   const xr = new XRClient({
