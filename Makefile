@@ -9,7 +9,7 @@ ROS2    := $(VENV)/.ros2
 WEB     := src/xrdt/twin/web/index.html
 WEB_SRC := $(wildcard web/src/*.js) web/index.html web/vite.config.js web/package-lock.json
 
-.PHONY: setup ros2 web demo test bench bench-atlas bench-hub bench-fuzz lint format clean
+.PHONY: setup ros2 web browser demo test bench bench-atlas bench-hub bench-fuzz lint format clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -29,17 +29,20 @@ $(ROS2): $(STAMP) scripts/ros2-setup
 ros2: $(ROS2)
 
 # The web client (three.js, roslibjs, IWER from npm; web/package-lock.json) built with vite into
-# the package, where the hub serves it; and Debian's Chromium for its browser tests.
-$(WEB): $(WEB_SRC) scripts/browser-setup
-	scripts/browser-setup
+# the package, where the hub serves it.
+$(WEB): $(WEB_SRC)
 	cd web && npm ci --no-audit --no-fund --loglevel=error && npx vite build --logLevel warn
 
 web: $(WEB)
 
+# Debian's Chromium for the browser tests (tests/twin/test_web_browser.py), if it is missing.
+browser:
+	scripts/browser-setup
+
 demo: $(STAMP)
 	$(BIN)/xrdt demo --out $(OUT)
 
-test: $(STAMP) $(ROS2) $(WEB)
+test: $(STAMP) $(ROS2) $(WEB) browser
 	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/ruff format --check src tests benchmarks examples
 	$(BIN)/mypy src

@@ -37,7 +37,7 @@ def _needs() -> None:
         (f"the built client in {WEB} (vite build)", (WEB / "index.html").exists()),
     ] if not ok]  # fmt: skip
     if missing:
-        pytest.fail(f"missing {', '.join(missing)}: run `make web` (part of `make test`)")
+        pytest.fail(f"missing {', '.join(missing)}: run `make web browser` (part of `make test`)")
 
 
 def _plan_drawn(png: Path, px: list[list[float]]) -> tuple[float, float]:
