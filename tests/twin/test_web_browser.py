@@ -40,12 +40,17 @@ def _needs() -> None:
         pytest.fail(f"missing {', '.join(missing)}: run `make web browser` (part of `make test`)")
 
 
-def _plan_drawn(png: Path, px: list[list[float]]) -> tuple[float, float]:
-    """(share of the plan's projected points with plan-blue within 3 px, the image's pixel std)."""
+def _plan_drawn(
+    png: Path, px: list[list[float]], plan: list[list[float]], radius: float
+) -> tuple[float, float]:
+    """(share of the plan's projected points with plan-blue within 3 px, the image's pixel std),
+    over the points outside the robot's see-through footprint (whose blend they are under)."""
     a = np.asarray(Image.open(png).convert("RGB")).astype(int)
     h, w, _ = a.shape
     hits = total = 0
-    for x, y, depth in px:
+    for (x, y, depth), p in zip(px, plan, strict=True):
+        if math.dist(p, plan[0]) < radius + 0.1:
+            continue
         if not (0 <= x < w and 0 <= y < h and -1 < depth < 1):
             continue  # off screen or behind the camera
         total += 1
@@ -109,6 +114,7 @@ def test_the_web_client_in_chromium_with_an_emulated_quest(tmp_path):
             proc.kill()
         out, err = proc.communicate(timeout=10)
         state_goal = h.call(lambda: h.hub.state.goal)
+        radius = h.call(lambda: h.hub.radius)
         people = h.call(lambda: h.hub.state.snapshot(time.time(), commit=False).people)
         feeder.stop()
         for client in (ros, op, tr):
@@ -140,7 +146,8 @@ def test_the_web_client_in_chromium_with_an_emulated_quest(tmp_path):
     assert any(math.dist(p[:2], (5.0, 1.0)) < 0.3 for p in people.values()), people
     assert res["desktopPeople"] >= 1  # the tracked person's predicted path and 2σ ellipse
     # The pictures show the twin and the plan.
-    for name in ("desktop", "ar"):
-        share, std = _plan_drawn(tmp_path / f"{name}.png", res[f"{name}PlanPx"])
+    shots = {"desktop": res["desktopPlan"], "ar": res["arShotPlan"]}
+    for name, plan in shots.items():
+        share, std = _plan_drawn(tmp_path / f"{name}.png", res[f"{name}PlanPx"], plan, radius)
         print(f"{name}.png: plan drawn at {share:.0%} of its projected points, pixel std {std:.1f}")
         assert std > 10 and share >= 0.8, (name, share, std)

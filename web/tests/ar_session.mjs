@@ -91,7 +91,9 @@ try {
     d.quaternion.set(cy * sp, sy * cp, -sy * sp, cy * cp); // yaw about y, then pitch about x
   });
   await page.waitForTimeout(800);
-  result.arPlanPx = (await shoot("ar")).px;
+  const arShot = await shoot("ar");
+  result.arShotPlan = arShot.plan;
+  result.arPlanPx = arShot.px;
   // Calibration: map points (from ?cal=) marked at two floor points.
   // IWER draws the session over the page, so the button is pressed through the DOM.
   await page.evaluate(() => document.getElementById("calibrate").click());
