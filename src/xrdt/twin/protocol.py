@@ -9,6 +9,7 @@ follows the rosbridge v2 protocol specification (`rosbridge_suite/ROSBRIDGE_PROT
 from __future__ import annotations
 
 import base64
+import functools
 import io
 import json
 import math
@@ -58,6 +59,9 @@ _PATTERNS = [
 ]
 
 
+# Cached: every publish asks twice (the role check and the publish itself), and a topic name is
+# a short string (bounded cache, so a client sending random names cannot grow it).
+@functools.lru_cache(maxsize=4096)
 def topic_type(topic: str) -> tuple[str, str] | None:
     """(type, publisher) of a protocol topic, None for a topic outside the contract."""
     for pat, t, who in _PATTERNS:
@@ -66,6 +70,7 @@ def topic_type(topic: str) -> tuple[str, str] | None:
     return None
 
 
+@functools.lru_cache(maxsize=4096)
 def headset_id(topic: str) -> str | None:
     m = re.match(f"^/headset/({_ID})/", topic)
     return m.group(1) if m else None

@@ -22,6 +22,7 @@ import numpy as np
 
 from xrdt.data.sync import estimate_clock_offset, interpolate_pose
 from xrdt.twin import messages as m
+from xrdt.twin.environment import Environment
 from xrdt.types import EgoObservation
 
 BUFFER = 64  # samples kept per stream (6.4 s at 10 Hz)
@@ -126,8 +127,6 @@ class TwinState:
         self.ids: dict[str, int] = {}  # stream key -> track id (first come, first numbered)
         self.headsets: dict[str, HeadsetFrame] = {}
         self.arrivals: dict[str, deque[float]] = {}  # headset id -> pose receive times (hub s)
-        from xrdt.twin.environment import Environment
-
         self.env = Environment()
         self.goal: np.ndarray | None = None
         self.goal_client: str | None = None
