@@ -112,8 +112,9 @@ class Unicycle:
     ) -> torch.Tensor:
         """Project controls (..., N, 2) onto the velocity and acceleration limits.
 
-        `previous` (2,) is the control applied in the step before the sequence starts; the
-        acceleration limit bounds each step's change from the one before it. Returns a new tensor.
+        `previous` (2,), or (..., 2) broadcastable to controls' leading dims (one per sequence),
+        is the control applied in the step before the sequence starts; the acceleration limit
+        bounds each step's change from the one before it. Returns a new tensor.
         """
         lo, hi, step = self._bounds(controls.device, controls.dtype, dt)
         out = torch.clamp(controls, lo, hi)
@@ -149,11 +150,12 @@ class Unicycle:
             lim.alpha_max * dt if lim.alpha_max is not None else inf,
         )
         lo_l, hi_l = lo.tolist(), hi.tolist()
-        prev0 = [min(max(float(x), lo_l[i]), hi_l[i]) for i, x in enumerate(previous.tolist())]
         flat = out.reshape(-1, out.shape[-2], 2)
+        # previous: (2,) for every sequence, or one per sequence (broadcast to out's leading dims).
+        prevs = previous.to(out).expand(*out.shape[:-2], 2).reshape(-1, 2).tolist()
         rows = flat.tolist()
-        for seq in rows:
-            p = list(prev0)
+        for seq, p0 in zip(rows, prevs, strict=True):
+            p = [min(max(float(x), lo_l[i]), hi_l[i]) for i, x in enumerate(p0)]
             for u in seq:
                 for i in range(2):
                     u[i] = min(max(u[i], p[i] - step[i]), p[i] + step[i])

@@ -181,6 +181,21 @@ class Plan:
 
 
 @dataclass
+class PlanBatch:
+    """Result of one planner step for B problems at once (`MPPIPlanner.step_batch`).
+
+    control:    (B, 2) controls to apply now; trajectory: (B, N+1, 3); controls: (B, N, 2).
+    info:       per-problem flags as (B,) bool tensors (`all_unsafe`, `all_blocked`,
+                `waiting`) and the step's timings in ms.
+    """
+
+    control: torch.Tensor
+    trajectory: torch.Tensor
+    controls: torch.Tensor
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
 class EgoObservation:
     """One person's headset frame.
 

@@ -133,8 +133,8 @@ def test_off_grid_spreads():
     cov[0, 0] = torch.diag(torch.tensor([(25 * R) ** 2, (5 * R) ** 2]))  # α = 25 > 1/σ
     cov[1, 0] = torch.diag(torch.tensor([(1e-4 * R) ** 2, (5e-5 * R) ** 2]))  # α = 1e-4
     dist = (pos[:, :, None] - mean.permute(1, 0, 2)[None]).norm(dim=-1)
-    violated, undecided = region.decide(pos, mean, cov, R, dist)
-    assert not bool(violated[:, 0, 0].any())
+    violated, undecided = region.decide(pos[None], mean[None], cov[None], R, dist[None])
+    assert not bool(violated[0, :, 0, 0].any())
     flat = set(undecided.tolist())
     assert {k * 2 + 1 for k in range(3)} <= flat  # every rollout at the narrow person
     res = AnalyticRisk().evaluate(pos, mean, cov, R, SIGMA, need_probability=False)

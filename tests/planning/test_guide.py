@@ -57,10 +57,13 @@ def test_a_delayed_guide_holds_and_then_drives_the_same_way():
 
 def test_the_planner_adds_guides_only_while_an_obstacle_hides_the_goal():
     planner = HAMPPI(MPPIConfig(num_samples=64), world=ROOM, seed=0)
-    hidden = planner._guides(torch.as_tensor(START), torch.as_tensor(GOAL))
-    assert hidden is not None and hidden.shape == (6, 40, 2)  # 2 speeds x 3 delays
-    seen = planner._guides(torch.as_tensor([6.0, 1.5, 0.0]), torch.as_tensor(GOAL))
-    assert seen is None
+    rest = torch.zeros(1, 2)
+    goal = torch.as_tensor(GOAL, dtype=torch.float32)[None]
+    hidden = planner._guides(torch.as_tensor(START, dtype=torch.float32)[None], goal, rest)
+    assert len(hidden) == 1 and hidden[0][0] == 0
+    assert hidden[0][1].shape == (6, 40, 2)  # 2 speeds x 3 delays
+    seen = planner._guides(torch.tensor([[6.0, 1.5, 0.0]]), goal, rest)
+    assert seen == []
     off = HAMPPI(MPPIConfig(num_samples=64, guide_samples=0), world=ROOM, seed=0)
     assert off._guide_speeds is None
     open_world = HAMPPI(MPPIConfig(num_samples=64), world=None, seed=0)

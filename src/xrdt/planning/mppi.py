@@ -13,6 +13,7 @@ shortest free path.
 
 from __future__ import annotations
 
+import copy
 import enum
 import math
 import time
@@ -35,21 +36,30 @@ from xrdt.planning.costs import (
 from xrdt.planning.guide import follow_field
 from xrdt.planning.passages import PassageYield
 from xrdt.robot import HUSKY, Unicycle
-from xrdt.types import Plan, Prediction, as_tensor
+from xrdt.types import Plan, PlanBatch, Prediction, as_tensor
+
+# Where a batch's padding people stand (m): far enough that no term sees them.
+_FAR = 1.0e5
 
 
 def importance_weights(costs: torch.Tensor, temperature: float) -> torch.Tensor:
-    """w_k = exp(−(J_k − min J)/λ) / Σ_j exp(−(J_j − min J)/λ) for costs (K,).
+    """w_k = exp(−(J_k − min J)/λ) / Σ_j exp(−(J_j − min J)/λ) for costs (K,), or per row of
+    costs (B, K) (B problems).
 
     Stable for any finite cost range (the minimum gets exp(0) = 1); NaN costs count as +inf and
-    get weight 0; if every cost is +inf the weights are uniform.
+    get weight 0; if every cost (of a row) is +inf the weights are uniform.
     """
     c = torch.nan_to_num(costs, nan=float("inf"))
     finite = torch.isfinite(c)
-    if not bool(finite.any()):
-        return torch.full_like(c, 1.0 / c.numel())
-    shifted = (c - c[finite].min()) / temperature
-    return torch.softmax(-shifted, dim=0)
+    if c.dim() == 1:
+        if not bool(finite.any()):
+            return torch.full_like(c, 1.0 / c.numel())
+        shifted = (c - c[finite].min()) / temperature
+        return torch.softmax(-shifted, dim=0)
+    lowest = torch.where(finite, c, torch.full_like(c, float("inf"))).amin(-1, keepdim=True)
+    shifted = (c - lowest) / temperature
+    shifted = torch.where(finite.any(-1, keepdim=True), shifted, torch.zeros_like(shifted))
+    return torch.softmax(-shifted, dim=-1)
 
 
 class SavitzkyGolay:
@@ -65,17 +75,38 @@ class SavitzkyGolay:
         self._coeffs = np.asarray(savgol_coeffs(window, order), dtype=np.float64)
 
     def __call__(self, seq: torch.Tensor, history: torch.Tensor) -> torch.Tensor:
-        """seq (N, m), history (half, m) oldest first -> smoothed (N, m)."""
-        tail = seq[-1:].expand(self.half, -1)
-        padded = torch.cat((history.to(seq), seq, tail), dim=0)  # (N + 2 half, m)
+        """seq (..., N, m), history (..., half, m) oldest first -> smoothed (..., N, m)."""
+        tail = seq[..., -1:, :].expand(*seq.shape[:-2], self.half, seq.shape[-1])
+        padded = torch.cat((history.to(seq), seq, tail), dim=-2)  # (..., N + 2 half, m)
         c = torch.as_tensor(self._coeffs, dtype=seq.dtype, device=seq.device)
-        windows = padded.unfold(0, self.window, 1)  # (N, m, window)
+        windows = padded.unfold(-2, self.window, 1)  # (..., N, m, window)
         return windows @ c
 
 
 # How the chance constraint enters the cost (ChanceConstraintCost): the paper's hard penalty,
 # DRA-MPPI's soft + hard cost, or not at all (None).
 ChanceMode = Literal["hard", "soft+hard"]
+
+
+def _seeds(seed: int | Sequence[int] | None, batch: int | None) -> list[int | None]:
+    """One seed per problem (None: drawn at random)."""
+    n = 1 if batch is None else batch
+
+    def check(x: object) -> int:
+        if isinstance(x, bool) or not isinstance(x, int | np.integer):
+            raise ValueError(f"seed must be an integer, a sequence of them, or None, got {x!r}")
+        return int(x)
+
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        return [int(seed) + b for b in range(n)]
+    if batch is None or not isinstance(seed, Sequence):
+        check(seed)
+    seq = [check(x) for x in seed]  # type: ignore[union-attr]
+    if len(seq) != n:
+        raise ValueError(f"seed gives {len(seq)} seeds for a batch of {n} problems")
+    return list(seq)
 
 
 class ClassDefault(enum.Enum):
@@ -92,6 +123,10 @@ class MPPIPlanner:
 
     config: MPPIConfig; world: static geometry (walls, obstacles) or None; robot: a Unicycle
     (default: the Husky preset); seed: for the noise; device: "cpu" or "cuda".
+    batch: None plans one problem (`step`); B plans B independent problems at once
+    (`step_batch`), each with its own state, goal, people, nominal sequence and noise stream
+    (seed: an int s gives problem b the seed s + b, or one seed per problem), so that problem b
+    of a batch plans as an unbatched planner with its seed does.
     chance: the chance-constraint mode — None (no constraint), "hard" (HA-MPPI) or "soft+hard"
     (DRA-MPPI); evaluator: risk evaluator name for it (default: config.risk.evaluator). Both
     default to the class's `default_chance` / `default_evaluator`, which is all that
@@ -108,10 +143,11 @@ class MPPIPlanner:
         *,
         world: World | None = None,
         robot: Unicycle | None = None,
-        seed: int | None = None,
+        seed: int | Sequence[int] | None = None,
         device: str | torch.device = "cpu",
         chance: ChanceMode | ClassDefault | None = CLASS_DEFAULT,
         evaluator: str | None = None,
+        batch: int | None = None,
     ) -> None:
         chance = self.default_chance if isinstance(chance, ClassDefault) else chance
         if chance not in (None, "hard", "soft+hard"):
@@ -127,12 +163,14 @@ class MPPIPlanner:
             raise ValueError(
                 f"robot must be an xrdt.robot.Unicycle or None, got {type(robot).__name__}"
             )
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
-            raise ValueError(f"seed must be an integer or None, got {seed!r}")
+        if batch is not None and (
+            isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1
+        ):
+            raise ValueError(f"batch must be a positive integer or None, got {batch!r}")
+        self.batch = None if batch is None else int(batch)
+        seeds = _seeds(seed, self.batch)
         self.config = config if config is not None else MPPIConfig()
         cfg = self.config
-        self._goal_has_yaw = False
-        self._waiting = False
         try:
             self.device = torch.device(device)
         except (RuntimeError, TypeError) as exc:
@@ -146,8 +184,13 @@ class MPPIPlanner:
         if robot is None and cfg.robot_radius != HUSKY.radius:
             self.robot = Unicycle(HUSKY.model_copy(update={"radius": cfg.robot_radius}))
         self.world = world
-        self.generator = torch.Generator(device=self.device)
-        self.generator.manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**62))
+        # One noise stream per problem; `generator` is problem 0's (and the risk evaluators').
+        self.generators = []
+        for sd in seeds:
+            gen = torch.Generator(device=self.device)
+            gen.manual_seed(sd if sd is not None else int(torch.seed() % 2**62))
+            self.generators.append(gen)
+        self.generator = self.generators[0]
         self.sdf = (
             SDFGrid(world, cfg.sdf_resolution, device=self.device, dtype=self.dtype)
             if world is not None and world.polygons
@@ -198,6 +241,12 @@ class MPPIPlanner:
         )
         # None where the world has no passage: no host copy of the inputs per step then.
         self.passages = passages if passages is not None and passages.passages else None
+        # Each problem of a batch waits in front of passages on its own.
+        self._passages = (
+            [self.passages] + [copy.copy(self.passages) for _ in range(len(seeds) - 1)]
+            if self.passages is not None
+            else []
+        )
         self._noise_std = torch.tensor(cfg.noise_std, dtype=self.dtype, device=self.device)
         self._u_init = torch.tensor(cfg.u_init, dtype=self.dtype, device=self.device)
         self._sg = SavitzkyGolay(cfg.sg_window, cfg.sg_order) if cfg.sg_window > 1 else None
@@ -270,44 +319,59 @@ class MPPIPlanner:
             out[row, n:, 0] = lim.v_max
         return out
 
-    def _guides(self, state: torch.Tensor, goal: torch.Tensor) -> torch.Tensor | None:
-        """(G, N, 2) controls along the shortest free path to the goal (`planning/guide.py`), or
-        None where the goal is in sight: the path is then the straight line, which the arcs and
-        the turn-then-go samples approximate, and the rows stay ordinary noisy samples."""
+    def _guides(
+        self, states: torch.Tensor, goals: torch.Tensor, last: torch.Tensor
+    ) -> list[tuple[int, torch.Tensor]]:
+        """[(problem, (G, N, 2) controls)] along the shortest free path to each problem's goal
+        (`planning/guide.py`), for the problems whose goal an obstacle hides; where it is in
+        sight the path is the straight line, which the arcs and the turn-then-go samples
+        approximate, and the rows stay ordinary noisy samples. states (B, 3), goals (B, 3),
+        last (B, 2) the controls applied last."""
         assert self._guide_speeds is not None and self.world is not None
-        field = geodesic_field(
-            self.world,
-            goal[:2].detach().cpu().numpy(),
-            self.robot.radius,
-            device=self.device,
-            dtype=self.dtype,
-        )
-        here = state.detach().cpu().numpy()
-        if bool(field.in_sight_at(here[None, :2])[0]):
-            return None
         cfg = self.config
-        controls = follow_field(
-            self.robot.limits,
-            here,
-            self.last_control.detach().cpu().numpy(),
-            field,
-            self._guide_speeds,
-            cfg.horizon,
-            cfg.dt,
-            delays=self._guide_delays,
-        )
-        return torch.as_tensor(controls, dtype=self.dtype, device=self.device)
+        here = states.detach().cpu().numpy()
+        last_np = last.detach().cpu().numpy()
+        goals_np = goals[:, :2].detach().cpu().numpy()
+        out: list[tuple[int, torch.Tensor]] = []
+        if (goals_np == goals_np[0]).all():  # one goal (always so unbatched)
+            groups = [(goals_np[0], np.arange(len(goals_np)))]
+        else:
+            groups = [
+                (goal, np.nonzero((goals_np == goal).all(1))[0])
+                for goal in np.unique(goals_np, axis=0)
+            ]
+        for goal, rows in groups:
+            field = geodesic_field(
+                self.world, goal, self.robot.radius, device=self.device, dtype=self.dtype
+            )
+            hidden = rows[~field.in_sight_at(here[rows, :2])]
+            for b in hidden:
+                controls = follow_field(
+                    self.robot.limits,
+                    here[b],
+                    last_np[b],
+                    field,
+                    self._guide_speeds,
+                    cfg.horizon,
+                    cfg.dt,
+                    delays=self._guide_delays,
+                )
+                out.append(
+                    (int(b), torch.as_tensor(controls, dtype=self.dtype, device=self.device))
+                )
+        return out
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
-        """Forget the nominal sequence and the executed-control history (robot at rest)."""
+        """Forget the nominal sequences and the executed-control history (robots at rest)."""
         cfg = self.config
-        self.U = self._u_init.expand(cfg.horizon, 2).clone()
-        self.last_control = torch.zeros(2, dtype=self.dtype, device=self.device)
+        lead = () if self.batch is None else (self.batch,)
+        self.U = self._u_init.expand(*lead, cfg.horizon, 2).clone()
+        self.last_control = torch.zeros(*lead, 2, dtype=self.dtype, device=self.device)
         half = self._sg.half if self._sg is not None else 0
-        self.history = torch.zeros(half, 2, dtype=self.dtype, device=self.device)
-        if self.passages is not None:
-            self.passages.reset()
+        self.history = torch.zeros(*lead, half, 2, dtype=self.dtype, device=self.device)
+        for ps in self._passages:
+            ps.reset()
 
     @property
     def safety_radius(self) -> float:
@@ -322,7 +386,6 @@ class MPPIPlanner:
         g = as_tensor(goal, "goal", **kw)
         if g.shape not in ((2,), (3,)):
             raise ValueError(f"goal must have shape (2,) or (3,), got {tuple(g.shape)}")
-        self._goal_has_yaw = g.shape == (3,)
         if g.shape == (2,):
             g = torch.cat((g, torch.tensor([float("nan")], **kw)))
         if prediction is None:
@@ -332,130 +395,86 @@ class MPPIPlanner:
         mean, cov = prediction.validated(self.config.horizon, **kw)
         return s, g, mean, cov
 
-    def _batch(
-        self,
-        state: torch.Tensor,
-        controls: torch.Tensor,
-        goal: torch.Tensor,
-        mean: torch.Tensor,
-        cov: torch.Tensor | None,
-    ) -> RolloutBatch:
-        states = self.robot.rollout(state, controls, self.config.dt)
-        return RolloutBatch(
-            states,
-            controls,
-            self.last_control,
-            goal,
-            mean,
-            cov,
-            self.config.dt,
-            has_goal_yaw=self._goal_has_yaw,
-            waiting=self._waiting,
-        )
+    def _inputs_batch(
+        self, states: Any, goals: Any, predictions: Sequence[Prediction | None] | None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None, list[int]]:
+        """(states (B, 3), goals (B, 3), means (B, H, N, 2), covs or None, people per problem),
+        H the most people of any problem; the others are padded with people far away, who
+        cost nothing and violate nothing."""
+        B = self.batch
+        assert B is not None
+        kw: dict[str, Any] = {"dtype": self.dtype, "device": self.device}
+        s = as_tensor(states, "states", shape=(B, 3), **kw)
+        try:
+            g = torch.as_tensor(np.asarray(goals, dtype=np.float64), **kw)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"goals must be a numeric array, got {type(goals).__name__}") from exc
+        if g.dim() != 2 or g.shape[0] != B or g.shape[1] not in (2, 3):
+            raise ValueError(f"goals must have shape ({B}, 2) or ({B}, 3), got {tuple(g.shape)}")
+        # A NaN yaw is a goal without one (a batch may mix both kinds); nothing else may be NaN.
+        if not bool(torch.isfinite(g[:, :2]).all()) or bool(torch.isinf(g[:, 2:]).any()):
+            raise ValueError("goals contain NaN or inf (only a yaw may be NaN: no yaw)")
+        if g.shape[1] == 2:
+            g = torch.cat((g, torch.full((B, 1), float("nan"), **kw)), dim=1)
+        preds = [None] * B if predictions is None else list(predictions)
+        if len(preds) != B:
+            raise ValueError(
+                f"predictions must hold {B} entries (one per problem), got {len(preds)}"
+            )
+        parts = []
+        for b, p in enumerate(preds):
+            p = Prediction.empty(self.config.horizon) if p is None else p
+            if not isinstance(p, Prediction):
+                raise ValueError(
+                    f"predictions[{b}] must be an xrdt.types.Prediction, got {type(p)}"
+                )
+            parts.append(p.validated(self.config.horizon, **kw))
+        with_cov = {c is not None for m, c in parts if m.shape[0] > 0}
+        if len(with_cov) > 1:
+            raise ValueError("predictions of a batch must all have covariances or all have none")
+        people = [int(m.shape[0]) for m, _ in parts]
+        H, N = max(people), self.config.horizon
+        mean = torch.full((B, H, N, 2), _FAR, **kw)
+        cov = None
+        if with_cov == {True}:
+            cov = torch.eye(2, **kw).expand(B, H, N, 2, 2) * 1e-4
+            cov = cov.clone()
+        for b, (m, c) in enumerate(parts):
+            mean[b, : people[b]] = m
+            if cov is not None and c is not None:
+                cov[b, : people[b]] = c
+        return s, g, mean, cov, people
 
     # ------------------------------------------------------------------ the step
     def step(self, state: Any, goal: Any, prediction: Prediction | None = None) -> Plan:
         """One control cycle. state (3,) [x, y, yaw]; goal (2,) or (3,); prediction of people
         over at least the planner's horizon. Returns the Plan (see xrdt.types.Plan)."""
+        if self.batch is not None:
+            raise ValueError(f"this planner plans a batch of {self.batch}: call step_batch")
         t0 = time.perf_counter()
-        cfg = self.config
         s, g, mean, cov = self._inputs(state, goal, prediction)
-        waiting = None
-        self._waiting = False
-        if self.passages is not None:
-            waiting = self.passages.goal(
-                s.cpu().numpy(), g[:2].cpu().numpy(), mean.detach().cpu().numpy()
-            )
-            if waiting is not None:  # someone comes through the passage ahead: wait in front
-                g = torch.as_tensor(waiting, dtype=self.dtype, device=self.device)
-                self._goal_has_yaw = self._waiting = True
-        t_in = time.perf_counter()
-        K, N = cfg.num_samples, cfg.horizon
-        timings: dict[str, float] = {"inputs_ms": 1e3 * (t_in - t0)}
-        all_unsafe = all_blocked = False
-        fallback: dict[str, Any] = {}
-        for _ in range(cfg.iterations):
-            ta = time.perf_counter()
-            noise = torch.randn(
-                K, N, 2, dtype=self.dtype, device=self.device, generator=self.generator
-            )
-            perturbed = torch.addcmul(self.U, noise, self._noise_std)
-            perturbed[0] = self.U  # the nominal sequence itself
-            perturbed[1] = 0.0  # stop: brake as hard as the limits allow
-            row = 2
-            if self._arcs is not None:
-                perturbed[row : row + self._arcs.shape[0]] = self._arcs[:, None, :]
-                row += self._arcs.shape[0]
-            if self._turns is not None:
-                perturbed[row : row + self._turns.shape[0]] = self._turns
-                row += self._turns.shape[0]
-            if self._hold_mask is not None:  # the nominal for k steps, then stop and hold
-                perturbed[row : row + self._hold_mask.shape[0]] = self.U[None] * self._hold_mask
-                row += self._hold_mask.shape[0]
-            # The nominal's speeds along a bent path; not on the way to a waiting pose, where the
-            # pose fixes the path's end and bent creeping added up to 2.2 rad of turning.
-            if self._steer is not None and not self._waiting:
-                n_steer = self._steer.shape[0]
-                bent = perturbed[row : row + n_steer]
-                bent[:] = self.U
-                bent[..., 1] += self._steer[:, None] * self.U[None, :, 0]
-                row += n_steer
-            if self._guide_speeds is not None:
-                guides = self._guides(s, g)
-                if guides is not None:
-                    perturbed[row : row + guides.shape[0]] = guides
-            applied = self.robot.clamp_controls(perturbed, cfg.dt, previous=self.last_control)
-            batch = self._batch(s, applied, g, mean, cov)
-            tb = time.perf_counter()
-            breakdown = total_cost(self.terms, batch)
-            costs = breakdown.total
-            tc = time.perf_counter()
-            feasible = None if breakdown.infeasible is None else ~breakdown.infeasible
-            blocked = feasible is not None and not bool(feasible.any())  # one device sync
-            if feasible is not None and not blocked:
-                costs = torch.where(feasible, costs, torch.full_like(costs, float("inf")))
-            weights = importance_weights(costs, cfg.temperature)
-            new_U = torch.einsum("k,knm->nm", weights, applied)
-            if blocked:
-                # No sample keeps the wall margin: brake and hold rather than squeeze through.
-                new_U = torch.zeros_like(new_U)
-            elif self.chance is not None and breakdown.risk is not None:
-                per_step = self.chance.violations(breakdown.risk)  # (K, N)
-                unsafe = per_step.sum(-1) > 0
-                if bool((unsafe if feasible is None else unsafe[feasible]).all()):
-                    all_unsafe = True
-                    new_U, fallback = self._safest(
-                        per_step, costs, applied, breakdown.chance_stage, feasible
-                    )
-            all_blocked = all_blocked or blocked
-            self.U = new_U
-            td = time.perf_counter()
-            timings["sample_rollout_ms"] = timings.get("sample_rollout_ms", 0.0) + 1e3 * (tb - ta)
-            timings["cost_ms"] = timings.get("cost_ms", 0.0) + 1e3 * (tc - tb)
-            timings["update_ms"] = timings.get("update_ms", 0.0) + 1e3 * (td - tc)
-        te = time.perf_counter()
-        if self._sg is not None:
-            self.U = self._sg(self.U, self.history)
-        self.U = self.robot.clamp_controls(self.U[None], cfg.dt, previous=self.last_control)[0]
-        trajectory = self.robot.rollout(s, self.U[None], cfg.dt)[0]
-        controls = self.U.clone()
-        control = controls[0].clone()
+        out = self._plan(s[None], g[None], mean[None], cov if cov is None else cov[None], None, t0)
+        costs, weights, batch, breakdown, fallback = out.pop("_last")
+        plan = out["plan"]
+        g = out["goals"][0]
+        info = self._diagnostics(costs[0], weights[0], plan.trajectory[0], plan.controls[0],
+                                 g, mean, cov)  # fmt: skip
         tf = time.perf_counter()
-        info = self._diagnostics(costs, weights, trajectory, controls, g, mean, cov)
         # 32 of the last iteration's sampled rollouts (a view, no copy) for the live view.
         info["rollouts"] = batch.states[:: max(1, batch.states.shape[0] // 32), :, :2]
         # Per-term costs, importance-weighted over the samples and of the best sample, for
         # tuning weights (the last iteration's batch).
-        best = int(torch.argmin(costs))
+        best = int(torch.argmin(costs[0]))
         info["cost_terms"] = {
-            name: {"weighted": float((weights * c).sum()), "best": float(c[best])}
+            name: {"weighted": float((weights[0] * c).sum()), "best": float(c[best])}
             for name, c in breakdown.terms.items()
         }
-        timings["smooth_ms"] = 1e3 * (tf - te)
-        timings["diagnostics_ms"] = 1e3 * (time.perf_counter() - tf)
+        timings = plan.info["timings"]
+        all_unsafe = bool(plan.info["all_unsafe"][0])
+        all_blocked = bool(plan.info["all_blocked"][0])
         info["all_unsafe"] = all_unsafe
-        if waiting is not None:
-            info["waiting_at"] = [float(x) for x in waiting]
+        if bool(plan.info["waiting"][0]):
+            info["waiting_at"] = [float(x) for x in g]
         info["all_blocked"] = all_blocked
         if all_blocked:
             info["warning"] = "no sample keeps the wall margin; braking and holding"
@@ -464,15 +483,250 @@ class MPPIPlanner:
                 "every sample violates the chance constraint; applied the safest samples "
                 f"(fewest violations in the first {fallback['window_s']:.1f} s)"
             )
-            info["fallback"] = fallback
-        # Receding-horizon shift.
-        self.U = torch.cat((self.U[1:], self._u_init[None]), dim=0)
-        if self.history.shape[0] > 0:
-            self.history = torch.cat((self.history[1:], control[None]), dim=0)
-        self.last_control = control
+            info["fallback"] = {
+                "window_s": fallback["window_s"],
+                "near_term_violations": int(fallback["near_term_violations"][0]),
+                "candidates": int(fallback["candidates"][0]),
+            }
+        timings["diagnostics_ms"] = 1e3 * (time.perf_counter() - tf) + timings.pop("_diag_ms")
         timings["total_ms"] = 1e3 * (time.perf_counter() - t0)
         info["timings"] = timings
-        return Plan(control=control, trajectory=trajectory, controls=controls, info=info)
+        return Plan(
+            control=plan.control[0],
+            trajectory=plan.trajectory[0],
+            controls=plan.controls[0],
+            info=info,
+        )
+
+    def step_batch(
+        self,
+        states: Any,
+        goals: Any,
+        predictions: Sequence[Prediction | None] | None = None,
+    ) -> PlanBatch:
+        """One control cycle of each of the batch's B problems: states (B, 3), goals (B, 2) or
+        (B, 3), predictions one per problem (None: nobody). Costs a few tensor operations more
+        than one `step`, not B times as many. Returns a PlanBatch; the per-problem diagnostics
+        of `step` (risk, cost terms, rollouts) are not computed."""
+        if self.batch is None:
+            raise ValueError("this planner plans one problem: call step, or build it with batch=B")
+        t0 = time.perf_counter()
+        s, g, mean, cov, people = self._inputs_batch(states, goals, predictions)
+        out = self._plan(s, g, mean, cov, people, t0)
+        plan = out["plan"]
+        plan.info["timings"].pop("_diag_ms")
+        plan.info["timings"]["total_ms"] = 1e3 * (time.perf_counter() - t0)
+        return plan
+
+    def _state(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(U (B, N, 2), last control (B, 2), history (B, half, 2)) of every problem."""
+        if self.batch is None:
+            return self.U[None], self.last_control[None], self.history[None]
+        return self.U, self.last_control, self.history
+
+    def _set_state(self, U: torch.Tensor, last: torch.Tensor, history: torch.Tensor) -> None:
+        if self.batch is None:
+            self.U, self.last_control, self.history = U[0], last[0], history[0]
+        else:
+            self.U, self.last_control, self.history = U, last, history
+
+    def _plan(
+        self,
+        s: torch.Tensor,
+        g: torch.Tensor,
+        mean: torch.Tensor,
+        cov: torch.Tensor | None,
+        people: list[int] | None,
+        t0: float,
+    ) -> dict[str, Any]:
+        """The step of B problems: s (B, 3), g (B, 3) (NaN yaw: none), mean (B, H, N, 2), cov
+        (B, H, N, 2, 2) or None, people per problem (None: B = 1, all H)."""
+        cfg = self.config
+        B = s.shape[0]
+        U, last, history = self._state()
+        waiting = torch.zeros(B, dtype=torch.bool, device=self.device)
+        if self._passages:
+            s_np, g_np, m_np = s.cpu().numpy(), g.cpu().numpy(), mean.detach().cpu().numpy()
+            g = g.clone()
+            for b, ps in enumerate(self._passages):
+                h = mean.shape[1] if people is None else people[b]
+                pose = ps.goal(s_np[b], g_np[b, :2], m_np[b, :h])
+                if pose is not None:  # someone comes through the passage ahead: wait in front
+                    g[b] = torch.as_tensor(pose, dtype=self.dtype, device=self.device)
+                    waiting[b] = True
+        has_yaw = ~torch.isnan(g[:, 2])
+        t_in = time.perf_counter()
+        K, N = cfg.num_samples, cfg.horizon
+        timings: dict[str, float] = {"inputs_ms": 1e3 * (t_in - t0)}
+        all_unsafe = torch.zeros(B, dtype=torch.bool, device=self.device)
+        all_blocked = torch.zeros(B, dtype=torch.bool, device=self.device)
+        fallback: dict[str, Any] = {}
+        prev = last[0] if B == 1 else last.repeat_interleave(K, dim=0)  # (2,) or (B K, 2)
+        start = s[0] if B == 1 else s.repeat_interleave(K, dim=0)  # (3,) or (B K, 3)
+        steer_ok = ~waiting
+        every_steers = not self._passages or bool(steer_ok.all())
+        for _ in range(cfg.iterations):
+            ta = time.perf_counter()
+            draws = [
+                torch.randn(K, N, 2, dtype=self.dtype, device=self.device, generator=gen)
+                for gen in self.generators[:B]
+            ]
+            noise = draws[0] if B == 1 else torch.stack(draws)
+            if B == 1:  # the same op on the unbatched shapes: broadcasting (1, 1, N, 2) is slower
+                perturbed = torch.addcmul(U[0], draws[0], self._noise_std)[None]
+            else:
+                perturbed = torch.addcmul(U[:, None], noise, self._noise_std)  # (B, K, N, 2)
+            perturbed[:, 0] = U  # the nominal sequence itself
+            perturbed[:, 1] = 0.0  # stop: brake as hard as the limits allow
+            row = 2
+            if self._arcs is not None:
+                perturbed[:, row : row + self._arcs.shape[0]] = self._arcs[:, None, :]
+                row += self._arcs.shape[0]
+            if self._turns is not None:
+                perturbed[:, row : row + self._turns.shape[0]] = self._turns
+                row += self._turns.shape[0]
+            if self._hold_mask is not None:  # the nominal for k steps, then stop and hold
+                n_hold = self._hold_mask.shape[0]
+                perturbed[:, row : row + n_hold] = U[:, None] * self._hold_mask
+                row += n_hold
+            # The nominal's speeds along a bent path; not on the way to a waiting pose, where the
+            # pose fixes the path's end and bent creeping added up to 2.2 rad of turning.
+            if self._steer is not None:
+                n_steer = self._steer.shape[0]
+                rows = perturbed[:, row : row + n_steer]
+                if every_steers:
+                    rows[:] = U[:, None]
+                    rows[..., 1] += self._steer[None, :, None] * U[:, None, :, 0]
+                elif bool(steer_ok.any()):
+                    bent = U[:, None].repeat(1, n_steer, 1, 1)
+                    bent[..., 1] += self._steer[None, :, None] * U[:, None, :, 0]
+                    rows[steer_ok] = bent[steer_ok]
+                row += n_steer
+            if self._guide_speeds is not None:
+                for b, guides in self._guides(s, g, last):
+                    perturbed[b, row : row + guides.shape[0]] = guides
+            applied = self.robot.clamp_controls(
+                perturbed.reshape(B * K, N, 2), cfg.dt, previous=prev
+            )
+            batch = self._batch(start, applied, prev, g, mean, cov, has_yaw, waiting, people)
+            tb = time.perf_counter()
+            breakdown = total_cost(self.terms, batch)
+            costs = breakdown.total.reshape(B, K)
+            tc = time.perf_counter()
+            feasible = None if breakdown.infeasible is None else ~breakdown.infeasible.reshape(B, K)
+            app = applied.reshape(B, K, N, 2)
+            if B == 1:  # one host decision, as fewer and smaller operations
+                blocked_1 = feasible is not None and not bool(feasible.any())
+                blocked = torch.tensor([blocked_1], device=self.device)
+                if feasible is not None and not blocked_1:
+                    costs = torch.where(feasible, costs, torch.full_like(costs, float("inf")))
+                weights = importance_weights(costs[0], cfg.temperature)[None]
+                new_U = torch.einsum("k,knm->nm", weights[0], applied)[None]
+                if blocked_1:
+                    new_U = torch.zeros_like(new_U)
+            else:
+                blocked = (
+                    torch.zeros_like(all_blocked) if feasible is None else ~feasible.any(1)
+                )  # (B,)
+                if feasible is not None:
+                    costs = torch.where(
+                        feasible | blocked[:, None], costs, torch.full_like(costs, float("inf"))
+                    )
+                weights = importance_weights(costs, cfg.temperature)  # (B, K)
+                new_U = torch.einsum("bk,bknm->bnm", weights, app)
+                # No sample keeps the wall margin: brake and hold rather than squeeze through.
+                new_U = torch.where(blocked[:, None, None], torch.zeros_like(new_U), new_U)
+            if self.chance is not None and breakdown.risk is not None:
+                per_step = self.chance.violations(breakdown.risk).reshape(B, K, N)
+                unsafe = per_step.sum(-1) > 0
+                if feasible is not None:
+                    unsafe = unsafe | ~feasible
+                every = unsafe.all(1) & ~blocked
+                if bool(every.any()):
+                    stage = breakdown.chance_stage
+                    safest, fallback = self._safest(
+                        per_step,
+                        costs,
+                        app,
+                        None if stage is None else stage.reshape(B, K, N),
+                        feasible,
+                    )
+                    new_U = torch.where(every[:, None, None], safest, new_U)
+                    all_unsafe = all_unsafe | every
+            all_blocked = all_blocked | blocked
+            U = new_U
+            td = time.perf_counter()
+            timings["sample_rollout_ms"] = timings.get("sample_rollout_ms", 0.0) + 1e3 * (tb - ta)
+            timings["cost_ms"] = timings.get("cost_ms", 0.0) + 1e3 * (tc - tb)
+            timings["update_ms"] = timings.get("update_ms", 0.0) + 1e3 * (td - tc)
+        te = time.perf_counter()
+        if self._sg is not None:
+            U = self._sg(U, history)
+        U = self.robot.clamp_controls(U, cfg.dt, previous=last)
+        trajectory = self.robot.rollout(s, U, cfg.dt)  # (B, N+1, 3)
+        controls = U.clone()
+        control = controls[:, 0].clone()
+        tf = time.perf_counter()
+        timings["smooth_ms"] = 1e3 * (tf - te)
+        # Receding-horizon shift.
+        U = torch.cat((U[:, 1:], self._u_init.expand(B, 1, 2)), dim=1)
+        if history.shape[1] > 0:
+            history = torch.cat((history[:, 1:], control[:, None]), dim=1)
+        self._set_state(U, control, history)
+        timings["_diag_ms"] = 1e3 * (time.perf_counter() - tf)
+        info = {
+            "all_unsafe": all_unsafe,
+            "all_blocked": all_blocked,
+            "waiting": waiting,
+            "timings": timings,
+        }
+        return {
+            "plan": PlanBatch(control=control, trajectory=trajectory, controls=controls, info=info),
+            "goals": g,
+            "_last": (costs, weights, batch, breakdown, fallback),
+        }
+
+    def _batch(
+        self,
+        start: torch.Tensor,
+        controls: torch.Tensor,
+        previous: torch.Tensor,
+        goal: torch.Tensor,
+        mean: torch.Tensor,
+        cov: torch.Tensor | None,
+        has_yaw: torch.Tensor,
+        waiting: torch.Tensor,
+        people: list[int] | None,
+    ) -> RolloutBatch:
+        """The rollouts of controls (B K, N, 2) from start (3,) or (B K, 3) as the cost terms
+        see them: unbatched when B = 1, else batched (`RolloutBatch.problems`)."""
+        states = self.robot.rollout(start, controls, self.config.dt)
+        B = goal.shape[0]
+        if B == 1:
+            return RolloutBatch(
+                states,
+                controls,
+                previous,
+                goal[0],
+                mean[0],
+                None if cov is None else cov[0],
+                self.config.dt,
+                has_goal_yaw=bool(has_yaw[0]),
+                waiting=bool(waiting[0]),
+            )
+        return RolloutBatch(
+            states,
+            controls,
+            previous,
+            goal,
+            mean,
+            cov,
+            self.config.dt,
+            has_goal_yaw=has_yaw,
+            waiting=waiting,
+            problems=B,
+            people=None if people is None else tuple(people),
+        )
 
     def _safest(
         self,
@@ -482,7 +736,8 @@ class MPPIPlanner:
         chance_stage: torch.Tensor | None,
         feasible: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, dict[str, Any]]:
-        """Update used when every sample violates the chance constraint somewhere.
+        """Update used when every sample violates the chance constraint somewhere, for each of
+        B problems: per_step (B, K, N) violations, costs (B, K), applied (B, K, N, 2).
 
         The safest samples are those with the fewest violations within the first
         `risk.fallback_horizon` seconds; they are averaged with MPPI weights from their costs
@@ -493,21 +748,21 @@ class MPPIPlanner:
         cfg = self.config
         assert self.chance is not None
         W = max(1, min(cfg.horizon, round(cfg.risk.fallback_horizon / cfg.dt)))
-        near = per_step[:, :W].sum(-1)
+        near = per_step[..., :W].sum(-1)
         if feasible is not None:  # never a sample that breaks a hard constraint
             near = torch.where(feasible, near, torch.full_like(near, torch.iinfo(near.dtype).max))
-        best = near.min()
+        best = near.amin(-1, keepdim=True)
         relaxed = costs
         if chance_stage is not None and W < cfg.horizon:
-            relaxed = costs - chance_stage[:, W:].sum(-1)
+            relaxed = costs - chance_stage[..., W:].sum(-1)
         relaxed = torch.where(near == best, relaxed, torch.full_like(relaxed, float("inf")))
         w = importance_weights(relaxed, cfg.temperature)
         info = {
             "window_s": W * cfg.dt,
-            "near_term_violations": int(best),
-            "candidates": int((near == best).sum()),
+            "near_term_violations": best[:, 0],
+            "candidates": (near == best).sum(-1),
         }
-        return torch.einsum("k,knm->nm", w, applied), info
+        return torch.einsum("bk,bknm->bnm", w, applied), info
 
     def _diagnostics(
         self,

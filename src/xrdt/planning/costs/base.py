@@ -16,7 +16,7 @@ from xrdt.planning.risk import RiskResult
 
 @dataclass
 class RolloutBatch:
-    """What cost terms see.
+    """What cost terms see: K rollouts of one problem, or of each of B problems.
 
     states:   (K, T+1, 3) states; index 0 is the state before the first control.
     controls: (K, T, 2) applied controls (after limits).
@@ -25,6 +25,14 @@ class RolloutBatch:
     ped_mean: (H, T, 2) predicted positions at the T steps, ped_cov: (H, T, 2, 2) or None.
     waiting:  the goal is a waiting pose in front of a passage (planning/passages.py), not the
               robot's own goal.
+
+    A batch of B problems (`problems` = B, planned at once by `MPPIPlanner.step_batch`) holds
+    their rollouts one after the other, B·K rows problem-major: states (B K, T+1, 3), controls
+    (B K, T, 2), previous (B K, 2); and per problem goal (B, 3), ped_mean (B, H, T, 2) and
+    ped_cov (B, H, T, 2, 2) with H the most people of any problem (the others padded with
+    people far away, `people` the real counts), has_goal_yaw and waiting (B,) bool tensors.
+    Terms that set `CostTerm.batched` score such a batch at once (the `*_b` views below give
+    every quantity with its leading B); the others see each problem's own batch (`problem`).
     """
 
     states: torch.Tensor
@@ -34,19 +42,107 @@ class RolloutBatch:
     ped_mean: torch.Tensor
     ped_cov: torch.Tensor | None
     dt: float
-    has_goal_yaw: bool = False
-    waiting: bool = False
+    has_goal_yaw: bool | torch.Tensor = False
+    waiting: bool | torch.Tensor = False
+    problems: int = 1
+    people: tuple[int, ...] | None = None
 
     @property
     def positions(self) -> torch.Tensor:
         """(K, T, 2) positions after each control."""
         return self.states[:, 1:, :2]
 
+    # ---------------------------------------------------------------- batched views
+    @property
+    def samples(self) -> int:
+        """K, rollouts per problem."""
+        return self.states.shape[0] // self.problems
+
+    def split(self, x: torch.Tensor) -> torch.Tensor:
+        """(B K, ...) -> (B, K, ...) (a view)."""
+        return x.reshape(self.problems, self.samples, *x.shape[1:])
+
+    def merge(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, K, ...) -> (B K, ...)."""
+        return x.reshape(self.problems * self.samples, *x.shape[2:])
+
+    @property
+    def goal_b(self) -> torch.Tensor:
+        """(B, 3) goals."""
+        return self.goal if self.problems > 1 else self.goal[None]
+
+    @property
+    def ped_mean_b(self) -> torch.Tensor:
+        """(B, H, T, 2) predicted means."""
+        return self.ped_mean if self.problems > 1 else self.ped_mean[None]
+
+    @property
+    def ped_cov_b(self) -> torch.Tensor | None:
+        """(B, H, T, 2, 2) predicted covariances, or None."""
+        if self.ped_cov is None:
+            return None
+        return self.ped_cov if self.problems > 1 else self.ped_cov[None]
+
+    @property
+    def waiting_b(self) -> torch.Tensor:
+        """(B,) bool: the problem's goal is a waiting pose."""
+        return (
+            torch.as_tensor(self.waiting, device=self.states.device)
+            .reshape(-1)
+            .expand(self.problems)
+        )
+
+    @property
+    def start_b(self) -> torch.Tensor:
+        """(B, 3) each problem's state before the first control."""
+        return self.states[:: self.samples, 0]
+
+    def per_sample(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, ...) per problem -> (B K, ...) per rollout (repeated)."""
+        return x.repeat_interleave(self.samples, dim=0) if self.problems > 1 else x
+
+    def goal_groups(self) -> list[tuple[torch.Tensor, torch.Tensor | None]]:
+        """[(goal xy (2,), rows or None)]: the problems that share a goal, as the rows of the
+        (B K, ...) rollouts that belong to them (None: every row). Terms that build a field per
+        goal (the geodesic distance) evaluate it once per group."""
+        if self.problems == 1:
+            return [(self.goal[:2], None)]
+        xy = self.goal[:, :2]
+        if bool((xy == xy[:1]).all()):
+            return [(xy[0], None)]
+        uniq, inverse = torch.unique(xy, dim=0, return_inverse=True)
+        rows = self.per_sample(inverse)
+        return [(uniq[i], (rows == i).nonzero(as_tuple=True)[0]) for i in range(uniq.shape[0])]
+
+    def problem(self, b: int) -> RolloutBatch:
+        """Problem b's own batch (K rollouts, its people only), as an unbatched term sees it."""
+        if self.problems == 1:
+            return self
+        K = self.samples
+        rows = slice(b * K, (b + 1) * K)
+        h = self.ped_mean.shape[1] if self.people is None else self.people[b]
+        prev = self.previous[rows] if self.previous.dim() > 1 else self.previous
+        yaw = self.has_goal_yaw
+        wait = self.waiting
+        return RolloutBatch(
+            self.states[rows],
+            self.controls[rows],
+            prev,
+            self.goal[b],
+            self.ped_mean[b, :h],
+            None if self.ped_cov is None else self.ped_cov[b, :h],
+            self.dt,
+            has_goal_yaw=bool(yaw[b]) if isinstance(yaw, torch.Tensor) else yaw,
+            waiting=bool(wait[b]) if isinstance(wait, torch.Tensor) else wait,
+        )
+
     # Quantities several terms need are computed once per batch.
     @cached_property
     def to_goal(self) -> torch.Tensor:
         """(K, T, 2) vector from each position to the goal."""
-        return self.goal[:2] - self.positions
+        if self.problems == 1:
+            return self.goal[:2] - self.positions
+        return self.merge(self.goal[:, None, None, :2] - self.split(self.positions))
 
     @cached_property
     def goal_distance(self) -> torch.Tensor:
@@ -63,6 +159,12 @@ class RolloutBatch:
     @cached_property
     def ped_distance(self) -> torch.Tensor:
         """(K, T, H) centre distance to each person's predicted mean, m."""
+        if self.problems > 1:
+            pos = self.split(self.positions)  # (B, K, T, 2)
+            m = self.ped_mean.transpose(1, 2)  # (B, T, H, 2)
+            dx = pos[..., 0:1] - m[:, None, :, :, 0]
+            dy = pos[..., 1:2] - m[:, None, :, :, 1]
+            return self.merge(torch.sqrt(dx * dx + dy * dy))
         pos = self.positions
         # Contiguous (1, T, H): a transposed view would make every (K, T, H) result, and each
         # op that mixes them with (K, T, ...) tensors, strided.
@@ -101,6 +203,10 @@ class CostTerm:
 
     name: str = "term"
     Params: ClassVar[type[TermParams]] = TermParams
+    # Whether `evaluate` scores a batch of B problems at once (`RolloutBatch.problems`); a term
+    # that does not is given each problem's own batch in turn, which is correct but costs its
+    # operations B times.
+    batched: ClassVar[bool] = False
 
     @classmethod
     def build(cls, params: Any, ctx: CostContext) -> CostTerm | None:
@@ -156,7 +262,11 @@ def total_cost(terms: list[CostTerm], batch: RolloutBatch) -> CostBreakdown:
     per: dict[str, torch.Tensor] = {}
     out = CostBreakdown(total, per)
     for term in terms:
-        c = term.evaluate(batch)
+        c = (
+            term.evaluate(batch)
+            if batch.problems == 1 or term.batched
+            else _per_problem(term, batch)
+        )
         part: torch.Tensor | None = None
         if c.stage is not None:
             part = c.stage.sum(-1)
@@ -173,3 +283,27 @@ def total_cost(terms: list[CostTerm], batch: RolloutBatch) -> CostBreakdown:
             )
     out.total = total
     return out
+
+
+def _per_problem(term: CostTerm, batch: RolloutBatch) -> TermCost:
+    """An unbatched term's cost of a batch of problems: each problem's own batch in turn, the
+    parts concatenated problem-major (a part one problem has and another lacks counts 0)."""
+    parts = [term.evaluate(batch.problem(b)) for b in range(batch.problems)]
+    K, T = batch.samples, batch.controls.shape[1]
+    like = batch.states
+
+    def cat(items: list[torch.Tensor | None], shape: tuple[int, ...], dtype: Any) -> Any:
+        if all(x is None for x in items):
+            return None
+        zero = torch.zeros(shape, dtype=dtype, device=like.device)
+        return torch.cat([x.to(dtype) if x is not None else zero for x in items])
+
+    stage = cat([p.stage for p in parts], (K, T), like.dtype)
+    terminal = cat([p.terminal for p in parts], (K,), like.dtype)
+    infeasible = cat([p.infeasible for p in parts], (K,), torch.bool)
+    if any(p.risk is not None for p in parts):
+        raise ValueError(
+            f"cost term {term.name!r} returns a risk evaluation but is not batched: set "
+            "`batched = True` and score a batch of problems at once"
+        )
+    return TermCost(stage, terminal, None, infeasible)

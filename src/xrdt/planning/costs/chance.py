@@ -38,6 +38,7 @@ class ChanceConstraintCost(CostTerm):
     """
 
     name = "chance"
+    batched = True
 
     def __init__(
         self,
@@ -71,16 +72,17 @@ class ChanceConstraintCost(CostTerm):
         batch: RolloutBatch, M: int, close: torch.Tensor, rest_speed: float
     ) -> torch.Tensor:
         """(K, M, H) steps at which the robot moves away from a person it is already too close
-        to (`close` (H,): every sample violates the constraint for them at the first step, so
+        to (`close` (B, H): every sample violates the constraint for them at the first step, so
         no control avoids it — a violation the robot inherits from where it stands, which
         holding keeps): it moves (speed > `rest_speed`) and its velocity has no component
         towards their predicted mean."""
         cos, sin = batch.heading
         v = batch.controls[:, :M, 0]
         vel = torch.stack((v * cos[:, 1 : M + 1], v * sin[:, 1 : M + 1]), -1)  # (K, M, 2)
-        offset = batch.ped_mean[:, :M].permute(1, 0, 2)[None] - batch.positions[:, :M, None]
+        mean = batch.ped_mean_b[:, :, :M].permute(0, 2, 1, 3)  # (B, M, H, 2)
+        offset = batch.merge(mean[:, None] - batch.split(batch.positions[:, :M])[..., None, :])
         away = (offset * vel[:, :, None]).sum(-1) <= 0  # (K, M, H)
-        return away & (v.abs() > rest_speed)[..., None] & close
+        return away & (v.abs() > rest_speed)[..., None] & batch.per_sample(close)[:, None]
 
     def violations(self, result: RiskResult) -> torch.Tensor:
         """(K, T) count of violated constraints per step under this term's mode (int32)."""
@@ -97,30 +99,36 @@ class ChanceConstraintCost(CostTerm):
         return self.evaluate(batch).stage
 
     def evaluate(self, batch: RolloutBatch) -> TermCost:
-        if batch.ped_mean.shape[0] == 0:
+        if batch.ped_mean.shape[-3] == 0:
             return TermCost(None, None)
         T = batch.positions.shape[1]
         M = T if self.steps is None else min(T, self.steps)
-        res = self.evaluator.evaluate(
-            batch.positions[:, :M],
-            batch.ped_mean[:, :M],
-            None if batch.ped_cov is None else batch.ped_cov[:, :M],
+        cov = batch.ped_cov_b
+        res = self.evaluator.evaluate_batch(
+            batch.split(batch.positions[:, :M]),
+            batch.ped_mean_b[:, :, :M],
+            None if cov is None else cov[:, :, :M],
             self.safety_radius,
             self.sigma,
             need_probability=self.mode != "hard",
-            distance=batch.ped_distance[:, :M],
+            distance=batch.split(batch.ped_distance[:, :M]),
+        )
+        res = RiskResult(
+            None if res.probability is None else batch.merge(res.probability),
+            batch.merge(res.violation),
+            None if res.joint is None else batch.merge(res.joint),
         )
         if self.rest_speed is not None:
             moving = batch.controls[:, :M, 0].abs() > self.rest_speed  # (K, M)
             counts = moving[..., None]  # (K, M, 1)
-            close = res.violation[:, 0].all(0) if self.retreat else None  # (H,)
+            close = batch.split(res.violation[:, 0]).all(1) if self.retreat else None  # (B, H)
             if close is not None and bool(close.any()):
                 # Holding counts for a person predicted inside the collision distance of where
                 # the robot stands: avoidance has not kept them away, so being at rest does not
                 # make the step safe; moving away does.
-                here = batch.states[0, 0, :2]
-                gap = planar_norm(batch.ped_mean[:, 0] - here)  # (H,)
-                touching = close & (gap < self.safety_radius)
+                here = batch.start_b[:, :2]
+                gap = planar_norm(batch.ped_mean_b[:, :, 0] - here[:, None])  # (B, H)
+                touching = batch.per_sample(close & (gap < self.safety_radius))[:, None]
                 counts = (counts | touching) & ~self._leaving(batch, M, close, self.rest_speed)
             res = RiskResult(
                 res.probability,

@@ -19,6 +19,7 @@ class ControlCost(CostTerm):
 
     name = "control"
     Params = ControlParams
+    batched = True
 
     def __init__(self, params: ControlParams, ctx: CostContext | None = None) -> None:
         self.p = params

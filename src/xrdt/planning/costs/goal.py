@@ -32,6 +32,7 @@ class GoalCost(CostTerm):
 
     name = "goal"
     Params = GoalParams
+    batched = True
 
     def __init__(self, params: GoalParams, ctx: CostContext | None = None) -> None:
         self.p = params
@@ -39,13 +40,28 @@ class GoalCost(CostTerm):
         self.clearance = ctx.robot_radius if ctx is not None else 0.0
 
     def _distance(self, batch: RolloutBatch, points: torch.Tensor) -> torch.Tensor:
+        """Distance (S, ...) to the goal of points (S, ..., 2), S the batch's rows."""
         if self.world is None or not self.world.polygons:
-            return planar_norm(points - batch.goal[:2])
-        goal = batch.goal[:2].detach().cpu().numpy()
-        f = geodesic_field(
-            self.world, goal, self.clearance, device=points.device, dtype=points.dtype
-        )
-        return f(points)
+            if batch.problems == 1:
+                return planar_norm(points - batch.goal[:2])
+            g = batch.per_sample(batch.goal[:, :2]).reshape(-1, *([1] * (points.dim() - 2)), 2)
+            return planar_norm(points - g)
+        out: torch.Tensor | None = None
+        for goal, rows in batch.goal_groups():
+            f = geodesic_field(
+                self.world,
+                goal.detach().cpu().numpy(),
+                self.clearance,
+                device=points.device,
+                dtype=points.dtype,
+            )
+            if rows is None:
+                return f(points)
+            if out is None:
+                out = points.new_empty(points.shape[:-1])
+            out[rows] = f(points[rows])
+        assert out is not None
+        return out
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor:
         if self.world is None or not self.world.polygons:
@@ -55,6 +71,11 @@ class GoalCost(CostTerm):
     def terminal(self, batch: RolloutBatch) -> torch.Tensor:
         end = batch.states[:, -1]
         cost = self.p.terminal_weight * self._distance(batch, end[:, :2])
-        if self.p.yaw_weight > 0 and batch.has_goal_yaw:
+        if self.p.yaw_weight > 0 and batch.problems > 1:
+            # Per problem: a goal without a yaw has NaN there, and costs nothing for it.
+            yaw = batch.per_sample(batch.goal[:, 2])
+            turn = self.p.yaw_weight * (1.0 - torch.cos(end[:, 2] - yaw))
+            cost = cost + torch.nan_to_num(turn, nan=0.0)
+        elif self.p.yaw_weight > 0 and batch.has_goal_yaw:
             cost = cost + self.p.yaw_weight * (1.0 - torch.cos(end[:, 2] - batch.goal[2]))
         return cost

@@ -90,6 +90,7 @@ class KeepRightCost(CostTerm):
 
     name = "lane"
     Params = LaneParams
+    batched = True
 
     def __init__(self, params: LaneParams, ctx: CostContext) -> None:
         if ctx.sdf is None:
@@ -106,73 +107,111 @@ class KeepRightCost(CostTerm):
         return cls(params, ctx)
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
-        mean = batch.ped_mean
-        if mean.shape[0] == 0 or batch.waiting:
-            # Waiting in front of a passage: the waiting spot is already on the right of the way
-            # through; kept to the wall on the way there, the robot arrived from the side and
-            # turned by up to 100° into the spot (planning/passages.py).
+        mean = batch.ped_mean_b  # (B, H, T, 2)
+        if mean.shape[1] == 0:
+            return None
+        # Waiting in front of a passage: the waiting spot is already on the right of the way
+        # through; kept to the wall on the way there, the robot arrived from the side and
+        # turned by up to 100° into the spot (planning/passages.py).
+        if batch.problems == 1 and batch.waiting:
             return None
         # Someone coming closer (predicted at least 0.5 m nearer the robot's position now, or
         # crossing its way ahead within `cross`) and within `near`: a person standing about
         # is no one to keep right for, nor is one walking ahead along the robot's way.
-        here = batch.states[0, 0, :2]
-        rel = mean[..., :2] - here
-        d = planar_norm(rel)  # (H, T)
-        d_min = d.amin(1)
+        start = batch.start_b  # (B, 3)
+        here = start[:, :2]
+        rel = mean[..., :2] - here[:, None, None]
+        d = planar_norm(rel)  # (B, H, T)
+        d_min = d.amin(2)
         # Crossing the robot's way ahead: the predicted path crosses the line of the robot's
         # heading in front of it, within `cross`.
-        yaw0 = batch.states[0, 0, 2]
-        ahead = rel[..., 0] * torch.cos(yaw0) + rel[..., 1] * torch.sin(yaw0)  # (H, T)
-        side = rel[..., 1] * torch.cos(yaw0) - rel[..., 0] * torch.sin(yaw0)
-        crosses = ((side * side[:, :1] < 0) & (ahead > 0) & (d < self.p.cross)).any(1)
-        passing = crosses & (ahead[:, 0] > 0)
-        coming = (d_min < self.p.near) & ((d_min < d[:, 0] - 0.5) | passing)
-        if not bool(coming.any()):
+        c0, s0 = torch.cos(start[:, 2])[:, None, None], torch.sin(start[:, 2])[:, None, None]
+        ahead = rel[..., 0] * c0 + rel[..., 1] * s0  # (B, H, T)
+        side = rel[..., 1] * c0 - rel[..., 0] * s0
+        crosses = ((side * side[..., :1] < 0) & (ahead > 0) & (d < self.p.cross)).any(2)
+        passing = crosses & (ahead[..., 0] > 0)
+        on = ((d_min < self.p.near) & ((d_min < d[..., 0] - 0.5) | passing)).any(1)  # (B,)
+        if batch.problems > 1:
+            on = on & ~batch.waiting_b
+        if not bool(on.any()):
             return None
         gated = self.world is not None and self.world.polygons and self.p.along < 90.0
-        if gated and not self.in_corridor(batch):
-            return None
+        if gated and batch.problems == 1:
+            if not bool(self.corridor(here, batch.goal[None, :2])[0]):
+                return None
+        elif gated:
+            rows = on.nonzero(as_tuple=True)[0]
+            inside = torch.zeros_like(on)
+            inside[rows] = self.corridor(here[rows], batch.goal_b[rows, :2])
+            on = on & inside
+            if not bool(on.any()):
+                return None
         cos, sin = batch.heading
         right = torch.stack((sin[:, 1:], -cos[:, 1:]), dim=-1)  # (K, T, 2)
         free = self.sdf(batch.positions + self.offset * right)
         fade = (batch.goal_distance / self.p.fade).clamp(max=1.0)
-        return self.p.weight * fade * free.clamp(0.0, self.p.reach)
+        cost = self.p.weight * fade * free.clamp(0.0, self.p.reach)
+        if batch.problems > 1 and not bool(on.all()):
+            cost = cost * batch.per_sample(on)[:, None].to(cost.dtype)
+        return cost
 
     def in_corridor(self, batch: RolloutBatch) -> bool:
-        """Whether the robot is in a corridor: at its position, or `span` m behind it along its
-        way w, a wall on each side across w, both running along w (|n · w| ≤
-        sin `along`, n a wall's normal), at most `width` m apart. w is the shortest free path's
-        direction; within `fade` of the goal, where that points at the goal rather than along
-        the corridor, it is the nearest wall's direction."""
+        """Whether the robot of an unbatched batch is in a corridor (`corridor`)."""
+        return bool(self.corridor(batch.states[0, 0, :2][None], batch.goal[:2][None])[0])
+
+    def corridor(self, here: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """(P,) bool for robots at `here` (P, 2) with goals (P, 2): whether each is in a
+        corridor: at its position, or `span` m behind it along its way w, a wall on each side
+        across w, both running along w (|n · w| ≤ sin `along`, n a wall's normal), at most
+        `width` m apart. w is the shortest free path's direction; within `fade` of the goal,
+        where that points at the goal rather than along the corridor, it is the nearest wall's
+        direction."""
         assert self.world is not None
-        here = batch.states[0, 0, :2]
-        goal = batch.goal[:2]
-        if float(planar_norm(goal - here)) < self.p.fade:
-            n = self.sdf.normal(here[None])[0]
-            way = torch.stack((-n[1], n[0]))
+        P = here.shape[0]
+        dist = planar_norm(goal - here).tolist()
+        far = [i for i, x in enumerate(dist) if x >= self.p.fade]
+        near = [i for i, x in enumerate(dist) if x < self.p.fade]
+        way = here.new_empty(P, 2)
+        if near:
+            n = self.sdf.normal(here[near])
+            way[near] = torch.stack((-n[:, 1], n[:, 0]), -1)
+        groups: list[tuple[torch.Tensor, list[int]]]
+        if len(far) == P and bool((goal == goal[:1]).all()):
+            groups = [(goal[0], far)]  # one goal (always so unbatched): no grouping
         else:
-            way = geodesic_field(
+            groups = [(goal[i], [j for j in far if bool((goal[j] == goal[i]).all())]) for i in far]
+            groups = [(gl, rows) for k, (gl, rows) in enumerate(groups) if rows[0] == far[k]]
+        for gl, rows in groups:
+            field = geodesic_field(
                 self.world,
-                goal.detach().cpu().numpy(),
+                gl.detach().cpu().numpy(),
                 self.clearance,
                 device=here.device,
                 dtype=here.dtype,
-            ).direction(here[None])[0]
-        across = torch.stack((way[1], -way[0]))  # the way's right
-        base = torch.stack((here, here - self.p.span * way))  # (2, 2)
-        start = base.repeat(2, 1)  # (4, 2): both points, right then left
-        ray = torch.cat((across.expand(2, 2), -across.expand(2, 2)))
+            )
+            if len(rows) == P:
+                way = field.direction(here)
+            else:
+                way[rows] = field.direction(here[rows])
+        across = torch.stack((way[:, 1], -way[:, 0]), -1)  # the way's right, (P, 2)
+        base = torch.stack((here, here - self.p.span * way), 1)  # (P, 2, 2)
+        start = base.repeat(1, 2, 1)  # (P, 4, 2): both points, right then left
+        ray = torch.cat((across[:, None].expand(P, 2, 2), -across[:, None].expand(P, 2, 2)), 1)
         # March across to the wall on each side (sphere tracing on the signed distance: each
-        # step is free by construction; a few steps between parallel walls).
-        t = torch.zeros(4, dtype=here.dtype, device=here.device)
+        # step is free by construction; a few steps between parallel walls). A robot whose four
+        # rays have all arrived stops marching while the others go on.
+        t = torch.zeros(P, 4, dtype=here.dtype, device=here.device)
+        going: torch.Tensor | None = None  # (P, 1) once some robot has arrived (None: none has)
         for _ in range(12):
-            step = self.sdf(start + t[:, None] * ray).clamp_min(0.0)
-            t = t + step
-            if bool(((step < 1e-3) | (t > self.p.width)).all()):
+            step = self.sdf(start + t[..., None] * ray).clamp_min(0.0)
+            t = t + step if going is None else torch.where(going, t + step, t)
+            arrived = ((step < 1e-3) | (t > self.p.width)).all(1, keepdim=True)
+            if bool(arrived.all() if going is None else (arrived | ~going).all()):
                 break
-        hit = start + t[:, None] * ray
-        n = self.sdf.normal(hit)
-        wall = (self.sdf(hit) < 0.05) & ((n @ way).abs() <= self._sin_along)  # (4,)
-        free = self.sdf(base) > 0
-        ok = free & wall[:2] & wall[2:] & (t[:2] + t[2:] <= self.p.width)
-        return bool(ok.any())
+            if P > 1 and bool(arrived.any()):
+                going = ~arrived if going is None else going & ~arrived
+        hit = start + t[..., None] * ray
+        n_hit = self.sdf.normal(hit.reshape(-1, 2)).reshape(P, 4, 2)
+        wall = (self.sdf(hit) < 0.05) & ((n_hit * way[:, None]).sum(-1).abs() <= self._sin_along)
+        free = self.sdf(base) > 0  # (P, 2)
+        return (free & wall[:, :2] & wall[:, 2:] & (t[:, :2] + t[:, 2:] <= self.p.width)).any(1)

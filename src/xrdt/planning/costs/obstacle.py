@@ -89,6 +89,7 @@ class StaticObstacleCost(CostTerm):
 
     name = "obstacle"
     Params = ObstacleParams
+    batched = True
 
     def __init__(self, params: ObstacleParams, ctx: CostContext) -> None:
         if ctx.sdf is None:
@@ -115,8 +116,13 @@ class StaticObstacleCost(CostTerm):
         if self.p.hard:
             # A robot already inside the margin (pushed there by noise) may stay or move out but
             # not closer: the bound is the smaller of the margin and its clearance now.
-            now = float(self.sdf(batch.states[:1, 0, :2])[0]) - self.robot_radius
-            bound = min(self.hard_margin, now - 1e-3)
+            if batch.problems == 1:
+                now = float(self.sdf(batch.states[:1, 0, :2])[0]) - self.robot_radius
+                bound: float | torch.Tensor = min(self.hard_margin, now - 1e-3)
+            else:  # per problem, (B K, 1), in double as above so that both decide alike
+                now_b = self.sdf(batch.start_b[:, :2]).tolist()
+                bounds = [min(self.hard_margin, n - self.robot_radius - 1e-3) for n in now_b]
+                bound = batch.per_sample(clearance.new_tensor(bounds))[:, None]
             infeasible = (clearance[:, : self.hard_steps] < bound).any(-1)
         return TermCost(cost, None, infeasible=infeasible)
 

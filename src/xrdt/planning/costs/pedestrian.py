@@ -24,13 +24,14 @@ class PedestrianProximityCost(CostTerm):
 
     name = "pedestrian"
     Params = PedestrianParams
+    batched = True  # everything it reads is per row (ped_distance handles the batch)
 
     def __init__(self, params: PedestrianParams, ctx: CostContext) -> None:
         self.p, self.safety_radius = params, ctx.safety_radius
         self.rest_speed = ctx.rest_speed
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
-        if batch.ped_mean.shape[0] == 0:
+        if batch.ped_mean.shape[-3] == 0:
             return None
         clearance = batch.ped_distance - self.safety_radius  # (K, T, H)
         cost = self.p.weight * (self.p.margin - clearance).clamp_min(0) ** 2

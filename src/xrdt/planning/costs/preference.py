@@ -66,6 +66,7 @@ class PreferenceCost(CostTerm):
 
     name = "preference"
     Params = PreferenceParams
+    batched = True
 
     def __init__(self, params: PreferenceParams, ctx: CostContext | None = None) -> None:
         self.p = params
@@ -78,14 +79,22 @@ class PreferenceCost(CostTerm):
         if self.world is None:
             return batch.to_goal / batch.goal_distance.clamp_min(1e-6)[..., None]
         pos = batch.positions
-        field = geodesic_field(
-            self.world,
-            batch.goal[:2].detach().cpu().numpy(),
-            self.clearance,
-            device=pos.device,
-            dtype=pos.dtype,
-        )
-        return field.direction(pos)
+        out: torch.Tensor | None = None
+        for goal, rows in batch.goal_groups():
+            field = geodesic_field(
+                self.world,
+                goal.detach().cpu().numpy(),
+                self.clearance,
+                device=pos.device,
+                dtype=pos.dtype,
+            )
+            if rows is None:
+                return field.direction(pos)
+            if out is None:
+                out = torch.empty_like(pos)
+            out[rows] = field.direction(pos[rows])
+        assert out is not None
+        return out
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor:
         dist = batch.goal_distance
@@ -108,7 +117,12 @@ class PreferenceCost(CostTerm):
             omega = batch.controls[..., 1]
             away = (omega * left < 0).to(cost.dtype)
             slow = (1.0 - batch.controls[..., 0].abs() / self.p.spin_speed).clamp_min(0)
-            spin = self.p.waiting_spin if batch.waiting else self.p.spin
+            spin: float | torch.Tensor
+            if batch.problems > 1:  # per problem: (B K, 1)
+                w = batch.per_sample(batch.waiting_b)[:, None]
+                spin = torch.where(w, self.p.waiting_spin, self.p.spin).to(cost.dtype)
+            else:
+                spin = self.p.waiting_spin if batch.waiting else self.p.spin
             cost = cost + spin * away * (omega * slow) ** 2 * fade
         if self.p.reverse > 0:
             cost = cost + self.p.reverse * (-batch.controls[..., 0]).clamp_min(0) * fade

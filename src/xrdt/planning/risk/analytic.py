@@ -240,11 +240,37 @@ class AnalyticRisk(RiskEvaluator):
         need_probability: bool = True,
         distance: torch.Tensor | None = None,
     ) -> RiskResult:
-        K, N = positions.shape[:2]
-        H = mean.shape[0]
+        res = self.evaluate_batch(
+            positions[None],
+            mean[None],
+            None if cov is None else cov[None],
+            radius,
+            sigma,
+            need_probability=need_probability,
+            distance=None if distance is None else distance[None],
+        )
+        return RiskResult(
+            None if res.probability is None else res.probability[0],
+            res.violation[0],
+            None if res.joint is None else res.joint[0],
+        )
+
+    def evaluate_batch(
+        self,
+        positions: torch.Tensor,
+        mean: torch.Tensor,
+        cov: torch.Tensor | None,
+        radius: float,
+        sigma: float,
+        *,
+        need_probability: bool = True,
+        distance: torch.Tensor | None = None,
+    ) -> RiskResult:
+        B, K, N = positions.shape[:3]
+        H = mean.shape[1]
         if H == 0:
-            empty = positions.new_zeros(K, N, 0)
-            return RiskResult(empty, empty.bool(), positions.new_zeros(K, N))
+            empty = positions.new_zeros(B, K, N, 0)
+            return RiskResult(empty, empty.bool(), positions.new_zeros(B, K, N))
         if distance is None:
             distance = planar_norm(_relative(positions, mean))
         d = distance
@@ -253,10 +279,10 @@ class AnalyticRisk(RiskEvaluator):
             violation = d < radius
             prob = violation.to(d.dtype) if need_probability else None
         else:
-            iso = _is_isotropic(cov)  # (H, N)
+            iso = _is_isotropic(cov)  # (B, H, N)
             any_iso, all_iso = bool(iso.any()), bool(iso.all())
-            s_iso = (0.5 * (cov[..., 0, 0] + cov[..., 1, 1])).clamp_min(0).sqrt()  # (H, N)
-            s_b = s_iso.transpose(0, 1)[None]  # (1, N, H)
+            s_iso = (0.5 * (cov[..., 0, 0] + cov[..., 1, 1])).clamp_min(0).sqrt()  # (B, H, N)
+            s_b = s_iso.transpose(1, 2)[:, None]  # (B, 1, N, H)
             # Decisions alone come from the critical-region table where it covers σ; otherwise
             # (σ >= 0.5) the anisotropic entries take the probability path.
             table = not need_probability and supports(sigma)
@@ -312,17 +338,19 @@ class AnalyticRisk(RiskEvaluator):
         quadrature's."""
         region = self._region(sigma, positions.device, positions.dtype)
         violated, flat = region.decide(positions, mean, cov, radius, d)
-        N, H = d.shape[1:]
+        _, K, N, H = d.shape
         if violation is not None:
-            aniso = (~iso).transpose(0, 1)[None]
+            aniso = (~iso).transpose(1, 2)[:, None]
             violated = torch.where(aniso, violated, violation)
-            keep = (~iso).transpose(0, 1).reshape(-1)[flat % (N * H)]
+            bnh = (flat // (K * N * H)) * (N * H) + flat % (N * H)
+            keep = (~iso).transpose(1, 2).reshape(-1)[bnh]
             flat = flat[keep]
         if flat.numel() > 0:
-            k, n, h = flat // (N * H), (flat // H) % N, flat % H
-            rel = positions[k, n] - mean[h, n]
+            b, k = flat // (K * N * H), (flat // (N * H)) % K
+            n, h = (flat // H) % N, flat % H
+            rel = positions[b, k, n] - mean[b, h, n]
             violated = violated.contiguous()
-            violated.view(-1)[flat] = self._quadrature(rel, cov[h, n], radius) > sigma
+            violated.view(-1)[flat] = self._quadrature(rel, cov[b, h, n], radius) > sigma
         return violated
 
     def _anisotropic_probability(
@@ -340,9 +368,9 @@ class AnalyticRisk(RiskEvaluator):
         P_coll within 1e-7 of 0 or 1 where they can, the quadrature gives the rest."""
         sxx, syy, sxy = cov[..., 0, 0], cov[..., 1, 1], cov[..., 0, 1]
         major, minor = _principal_stds(cov)
-        a = major.transpose(0, 1)[None]  # (1, N, H) major std
-        b = minor.transpose(0, 1)[None]  # minor std
-        aniso = (~iso).transpose(0, 1)[None].expand_as(d)
+        a = major.transpose(1, 2)[:, None]  # (B, 1, N, H) major std
+        b = minor.transpose(1, 2)[:, None]  # minor std
+        aniso = (~iso).transpose(1, 2)[:, None].expand_as(d)
         # Bounds from ‖e‖ <= a ‖z‖ with z standard normal in 2D (P(‖z‖ >= q) = exp(-q²/2)).
         a_c = a.clamp_min(1e-12)
         gap = d - radius
@@ -351,7 +379,7 @@ class AnalyticRisk(RiskEvaluator):
         # Tighter for elongated Σ, in its eigenframe where the two coordinates are independent:
         # the disc lies in the strips |c_u − y| < r and |c_w − x| < r (upper bounds) and holds
         # the square of half-side r/√2 (lower bound).
-        ang = (0.5 * torch.atan2(2 * sxy, sxx - syy)).transpose(0, 1)[None]
+        ang = (0.5 * torch.atan2(2 * sxy, sxx - syy)).transpose(1, 2)[:, None]
         cos, sin = torch.cos(ang), torch.sin(ang)
         c_u = rel[..., 0] * cos + rel[..., 1] * sin
         c_w = -rel[..., 0] * sin + rel[..., 1] * cos
@@ -373,10 +401,10 @@ class AnalyticRisk(RiskEvaluator):
         prob = torch.where(aniso, pinned, prob)
         idx = open_.nonzero(as_tuple=False)
         if idx.shape[0] > 0:
-            k, n, h = idx.unbind(1)
-            p = self._quadrature(rel[k, n, h], cov[h, n], radius)
+            bi, k, n, h = idx.unbind(1)
+            p = self._quadrature(rel[bi, k, n, h], cov[bi, h, n], radius)
             violation = violation.clone()
-            violation[k, n, h] = p > sigma
+            violation[bi, k, n, h] = p > sigma
             prob = prob.clone()
-            prob[k, n, h] = p
+            prob[bi, k, n, h] = p
         return prob, violation

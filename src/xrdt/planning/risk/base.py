@@ -25,7 +25,10 @@ class RiskResult:
 
 
 def _relative(positions: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
-    """Robot minus person positions: positions (K, N, 2), mean (H, N, 2) -> (K, N, H, 2)."""
+    """Robot minus person positions: positions (K, N, 2), mean (H, N, 2) -> (K, N, H, 2); with
+    a leading batch, (B, K, N, 2) and (B, H, N, 2) -> (B, K, N, H, 2)."""
+    if positions.dim() == 4:
+        return positions[:, :, :, None, :] - mean.permute(0, 2, 1, 3)[:, None]
     return positions[:, :, None, :] - mean.permute(1, 0, 2)[None]
 
 
@@ -71,6 +74,37 @@ class RiskEvaluator(ABC):
         need_probability: when False, an evaluator may skip probabilities and return decisions.
         distance: optional precomputed (K, N, H) ‖position − mean‖, to save recomputing it.
         """
+
+    def evaluate_batch(
+        self,
+        positions: torch.Tensor,
+        mean: torch.Tensor,
+        cov: torch.Tensor | None,
+        radius: float,
+        sigma: float,
+        *,
+        need_probability: bool = True,
+        distance: torch.Tensor | None = None,
+    ) -> RiskResult:
+        """`evaluate` for B problems at once: positions (B, K, N, 2), mean (B, H, N, 2), cov
+        (B, H, N, 2, 2) or None, distance (B, K, N, H) or None; the result's tensors carry the
+        leading B. This default evaluates each problem in turn; an evaluator whose operations
+        take the batch at once overrides it (AnalyticRisk)."""
+        parts = [
+            self.evaluate(
+                positions[b],
+                mean[b],
+                None if cov is None else cov[b],
+                radius,
+                sigma,
+                need_probability=need_probability,
+                distance=None if distance is None else distance[b],
+            )
+            for b in range(positions.shape[0])
+        ]
+        prob = None if parts[0].probability is None else torch.stack([p.probability for p in parts])  # type: ignore[misc]
+        joint = None if parts[0].joint is None else torch.stack([p.joint for p in parts])  # type: ignore[misc]
+        return RiskResult(prob, torch.stack([p.violation for p in parts]), joint)
 
     def prepare(self, sigma: float, device: torch.device, dtype: torch.dtype) -> None:
         """Build any tables now rather than on the first call (a planner calls this once)."""

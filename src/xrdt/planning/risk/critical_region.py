@@ -227,52 +227,53 @@ class CriticalRegion:
         radius: float,
         distance: torch.Tensor,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Decisions for robot positions (K, N, 2), predicted means (H, N, 2) and covariances
-        (H, N, 2, 2) at distances ‖position − mean‖ (K, N, H): (violated (K, N, H) bool,
-        the flat indices into (K, N, H) of the entries the table leaves to the quadrature).
+        """Decisions for robot positions (B, K, N, 2), predicted means (B, H, N, 2) and
+        covariances (B, H, N, 2, 2) at distances ‖position − mean‖ (B, K, N, H), B problems:
+        (violated (B, K, N, H) bool, the flat indices into (B, K, N, H) of the entries the table
+        leaves to the quadrature).
 
         Most entries lie outside the disc that holds the region (‖c‖² > (max_t q + band)·
         (r + za)², since the scaling divides by at most r + za) or inside the one it holds
         (‖c‖² < (min_t q − band)·(r + zb)²), which two comparisons with the distance decide;
         only the annulus between is looked up, as a flat list of entries."""
-        K, N, H = distance.shape
+        B, K, N, H = distance.shape
         sxx, syy, sxy = cov[..., 0, 0], cov[..., 1, 1], cov[..., 0, 1]
         major, minor = _principal_stds(cov)
-        a = major.transpose(0, 1).reshape(-1)  # (N H,), step-major like (K, N, H)
-        b = minor.transpose(0, 1).reshape(-1)
+        a = major.transpose(1, 2).reshape(-1)  # (B N H,), step-major like (B, K, N, H)
+        b = minor.transpose(1, 2).reshape(-1)
         r = float(radius)
         log_alpha = torch.log((a / r).clamp_min(1e-30))
         la = self.grid[0]
         bad = ~(log_alpha >= float(la[0]))  # too narrow for the grid (or NaN): quadrature
         empty = log_alpha > float(la[-1])  # too wide to violate at any offset
         root_beta = (b / a.clamp_min(1e-30)).sqrt()
-        curves = _interpolate_ab(self.table, log_alpha, root_beta, self.grid)  # (N H, TS)
+        curves = _interpolate_ab(self.table, log_alpha, root_beta, self.grid)  # (B N H, TS)
         step = float(la[1] - la[0])
         cell_a = ((log_alpha - float(la[0])) / step).floor().clamp(0, len(la) - 2).long()
         nb = len(self.grid[1])
         cell_b = (root_beta * (nb - 1)).floor().clamp(0, nb - 2).long()
-        band = self.band[cell_a, cell_b]  # (N H,)
+        band = self.band[cell_a, cell_b]  # (B N H,)
         su, sw = r + self.z * a, r + self.z * b
-        r_out = ((curves.amax(-1) + band).clamp_min(0).sqrt() * su).reshape(N, H)
-        r_in = ((curves.amin(-1) - band).clamp_min(0).sqrt() * sw).reshape(N, H)
+        r_out = ((curves.amax(-1) + band).clamp_min(0).sqrt() * su).reshape(B, 1, N, H)
+        r_in = ((curves.amin(-1) - band).clamp_min(0).sqrt() * sw).reshape(B, 1, N, H)
         # Off the grid nothing is decided here: too wide never violates, too narrow is the
         # quadrature's.
-        off = (bad | empty).reshape(N, H)
+        off = (bad | empty).reshape(B, 1, N, H)
         r_out = torch.where(off, torch.full_like(r_out, -1.0), r_out)
         r_in = torch.where(off, torch.full_like(r_in, -1.0), r_in)
         violated = distance < r_in
         near = (distance >= r_in) & (distance <= r_out)
         flat = near.reshape(-1).nonzero(as_tuple=True)[0]  # 1-D indices: cheap to gather with
-        left = [self._bad_entries(bad, K, distance.device)] if bool(bad.any()) else []
+        left = [self._bad_entries(bad, B, K, distance.device)] if bool(bad.any()) else []
         if flat.numel() > 0:
-            nh = flat % (N * H)
-            kn = flat // H  # k N + n
-            ang = 0.5 * torch.atan2(2 * sxy, sxx - syy).transpose(0, 1).reshape(-1)
+            nh = (flat // (K * N * H)) * (N * H) + flat % (N * H)  # b N H + n H + h
+            kn = flat // H  # (b K + k) N + n
+            ang = 0.5 * torch.atan2(2 * sxy, sxx - syy).transpose(1, 2).reshape(-1)
             cos, sin = torch.cos(ang), torch.sin(ang)
             # Per (step, person): the scaled axes and the band, gathered once per entry.
             axes = torch.stack((cos / su, sin / su, cos / sw, sin / sw, band), -1)
             ax = axes.index_select(0, nh)
-            c = positions.reshape(-1, 2).index_select(0, kn) - mean.transpose(0, 1).reshape(
+            c = positions.reshape(-1, 2).index_select(0, kn) - mean.transpose(1, 2).reshape(
                 -1, 2
             ).index_select(0, nh)  # (M, 2) robot minus person
             x = c[:, 0] * ax[:, 0] + c[:, 1] * ax[:, 1]  # scaled c_u, up to sign
@@ -293,7 +294,10 @@ class CriticalRegion:
         return violated, undecided
 
     @staticmethod
-    def _bad_entries(bad: torch.Tensor, K: int, device: torch.device) -> torch.Tensor:
-        """Flat (K, N, H) indices of every rollout at the (step, person)s `bad` (N H,)."""
-        nh = bad.nonzero(as_tuple=True)[0]
-        return (torch.arange(K, device=device)[:, None] * bad.numel() + nh[None]).reshape(-1)
+    def _bad_entries(bad: torch.Tensor, B: int, K: int, device: torch.device) -> torch.Tensor:
+        """Flat (B, K, N, H) indices of every rollout at the (problem, step, person)s `bad`
+        (B N H,)."""
+        nh_all = bad.numel() // B
+        bi, nh = bad.reshape(B, nh_all).nonzero(as_tuple=True)
+        rows = bi[:, None] * K + torch.arange(K, device=device)[None]  # (M, K): b K + k
+        return (rows * nh_all + nh[:, None]).reshape(-1)
