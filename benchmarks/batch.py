@@ -40,7 +40,7 @@ from xrdt.types import Prediction
 console = Console()
 
 
-def problems(B: int, seed: int) -> tuple[np.ndarray, np.ndarray, list[Prediction], object]:
+def problems(B: int, seed: int) -> tuple[np.ndarray, np.ndarray, Prediction, object]:
     enc = oncoming_encounter(2)
     rng = np.random.default_rng(seed)
     states = np.tile(enc.state, (B, 1))
@@ -48,7 +48,8 @@ def problems(B: int, seed: int) -> tuple[np.ndarray, np.ndarray, list[Prediction
     shift = rng.uniform(-0.3, 0.3, (B, 1, 1, 2))
     mean = np.asarray(enc.prediction.mean)[None] + shift
     cov = enc.prediction.cov
-    preds = [Prediction(mean=mean[b], cov=cov) for b in range(B)]
+    # Stacked, as a simulator of B worlds holds them (step_batch validates them at once).
+    preds = Prediction(mean=mean, cov=np.broadcast_to(cov, (B, *np.shape(cov))).copy())
     return states, np.tile(enc.goal, (B, 1)), preds, enc.world
 
 
@@ -67,7 +68,8 @@ def single_step_times(K: int, steps: int, warmup: int) -> np.ndarray:
     """ms of the unbatched step() of whichever xrdt is importable (also the --single mode)."""
     s, g, p, world = problems(1, 0)
     planner = HAMPPI(MPPIConfig(num_samples=K), world=world, seed=0)
-    return time_steps(lambda: planner.step(s[0], g[0], p[0]), steps, warmup)
+    one = Prediction(mean=p.mean[0], cov=p.cov[0])
+    return time_steps(lambda: planner.step(s[0], g[0], one), steps, warmup)
 
 
 def batch_step_times(K: int, B: int, steps: int, warmup: int) -> np.ndarray:

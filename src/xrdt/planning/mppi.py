@@ -396,7 +396,7 @@ class MPPIPlanner:
         return s, g, mean, cov
 
     def _inputs_batch(
-        self, states: Any, goals: Any, predictions: Sequence[Prediction | None] | None
+        self, states: Any, goals: Any, predictions: Sequence[Prediction | None] | Prediction | None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None, list[int]]:
         """(states (B, 3), goals (B, 3), means (B, H, N, 2), covs or None, people per problem),
         H the most people of any problem; the others are padded with people far away, who
@@ -416,6 +416,8 @@ class MPPIPlanner:
             raise ValueError("goals contain NaN or inf (only a yaw may be NaN: no yaw)")
         if g.shape[1] == 2:
             g = torch.cat((g, torch.full((B, 1), float("nan"), **kw)), dim=1)
+        if isinstance(predictions, Prediction):
+            return (s, g, *self._stacked_prediction(predictions, B))
         preds = [None] * B if predictions is None else list(predictions)
         if len(preds) != B:
             raise ValueError(
@@ -444,6 +446,38 @@ class MPPIPlanner:
             if cov is not None and c is not None:
                 cov[b, : people[b]] = c
         return s, g, mean, cov, people
+
+    def _stacked_prediction(
+        self, pred: Prediction, B: int
+    ) -> tuple[torch.Tensor, torch.Tensor | None, list[int]]:
+        """A batch's predictions as one Prediction with mean (B, H, T, 2|3) and cov
+        (B, H, T, 2, 2) or None: validated at once (a simulator that steps B worlds has them
+        stacked already; B separate checks cost more than the step)."""
+        kw: dict[str, Any] = {"dtype": self.dtype, "device": self.device}
+        mean = as_tensor(pred.mean, "predictions.mean", **kw)
+        if mean.dim() != 4 or mean.shape[0] != B:
+            raise ValueError(
+                f"a stacked prediction's mean must have shape ({B}, H, T, 2), got "
+                f"{tuple(mean.shape)}"
+            )
+        H, T = int(mean.shape[1]), int(mean.shape[2])
+        cov = None
+        if pred.cov is not None:
+            cov = as_tensor(pred.cov, "predictions.cov", **kw)
+            if cov.dim() != 5 or tuple(cov.shape[:2]) != (B, H):
+                raise ValueError(
+                    f"a stacked prediction's cov must have shape ({B}, {H}, T, 2, 2), got "
+                    f"{tuple(cov.shape)}"
+                )
+            cov = cov.reshape(B * H, *cov.shape[2:])
+        flat = Prediction(mean=mean.reshape(B * H, T, mean.shape[-1]), cov=cov)
+        m, c = flat.validated(self.config.horizon, **kw)
+        N = self.config.horizon
+        return (
+            m.reshape(B, H, N, 2),
+            None if c is None else c.reshape(B, H, N, 2, 2),
+            [H] * B,
+        )
 
     # ------------------------------------------------------------------ the step
     def step(self, state: Any, goal: Any, prediction: Prediction | None = None) -> Plan:
@@ -502,12 +536,13 @@ class MPPIPlanner:
         self,
         states: Any,
         goals: Any,
-        predictions: Sequence[Prediction | None] | None = None,
+        predictions: Sequence[Prediction | None] | Prediction | None = None,
     ) -> PlanBatch:
         """One control cycle of each of the batch's B problems: states (B, 3), goals (B, 2) or
-        (B, 3), predictions one per problem (None: nobody). Costs a few tensor operations more
-        than one `step`, not B times as many. Returns a PlanBatch; the per-problem diagnostics
-        of `step` (risk, cost terms, rollouts) are not computed."""
+        (B, 3) (a NaN yaw: none), predictions one per problem (None: nobody), or stacked as one
+        Prediction with mean (B, H, T, 2) and cov (B, H, T, 2, 2) or None. Costs a few tensor
+        operations more than one `step`, not B times as many. Returns a PlanBatch; the
+        per-problem diagnostics of `step` (risk, cost terms, rollouts) are not computed."""
         if self.batch is None:
             raise ValueError("this planner plans one problem: call step, or build it with batch=B")
         t0 = time.perf_counter()

@@ -95,9 +95,17 @@ class Detours:
         p = self.params
         e = e.copy()
         skip = np.zeros(len(pos), dtype=int)
-        rp = np.asarray(robot_pos, dtype=np.float64)[:2]
-        robot_still = float(np.linalg.norm(robot_vel)) < p.stuck_speed
+        # One robot (2,), or each person's own (H, 2) when one crowd steps several worlds.
+        rps = np.broadcast_to(np.asarray(robot_pos, dtype=np.float64)[..., :2], (len(pos), 2))
+        stills = (
+            np.linalg.norm(
+                np.broadcast_to(np.asarray(robot_vel, dtype=np.float64)[..., :2], (len(pos), 2)),
+                axis=-1,
+            )
+            < p.stuck_speed
+        )
         for i in range(len(pos)):
+            rp, robot_still = rps[i], bool(stills[i])
             if not active[i]:
                 self.blocked[i], self.field[i] = 0.0, None
                 continue

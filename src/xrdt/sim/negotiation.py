@@ -160,10 +160,16 @@ class PassingSides:
         if robot_pos is None or H == 0:
             return e_out, factor
         p = self.p
-        rp = np.asarray(robot_pos, dtype=np.float64)[:2]
-        rv = np.zeros(2) if robot_vel is None else np.asarray(robot_vel, dtype=np.float64)[:2]
+        # One robot, or each person's own (H, 2), (H, M, 2|3) when one crowd steps several worlds.
+        rps = np.broadcast_to(np.asarray(robot_pos, dtype=np.float64)[..., :2], (H, 2))
+        rv_all = np.zeros(2) if robot_vel is None else np.asarray(robot_vel, dtype=np.float64)
+        rvs = np.broadcast_to(rv_all[..., :2], (H, 2))
+        plans = None if robot_plan is None else np.asarray(robot_plan, dtype=np.float64)
+        per_plan = plans is not None and plans.ndim == 3
         ts = np.arange(0.0, p.horizon + 1e-9, 0.1)
         for i in range(H):
+            rp, rv = rps[i], rvs[i]
+            robot_plan = plans[i] if per_plan else plans  # type: ignore[index]
             if not active[i]:
                 self.side[i] = 0
                 continue

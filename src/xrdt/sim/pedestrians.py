@@ -156,17 +156,22 @@ def robot_velocity_seen(
 ) -> np.ndarray:
     """(H, 2) robot velocity each person uses for anticipation (module docstring): the current
     velocity for plan-unaware people; for plan-aware ones the robot's average velocity along its
-    broadcast plan up to the time of closest approach with their own straight walk."""
+    broadcast plan up to the time of closest approach with their own straight walk. robot_pos,
+    robot_vel (2,) and robot_plan (M, 2|3) are one robot's, or (H, 2) and (H, M, 2|3) the robot
+    each person sees (a batch of worlds, `sim/crowd_batch.py`)."""
     H = len(pos)
     out = np.broadcast_to(np.asarray(robot_vel, dtype=np.float64), (H, 2)).copy()
     if robot_plan is None or not aware.any():
         return out
-    n = min(len(robot_plan) - 1, max(1, round(horizon / plan_dt)))
+    plan = np.asarray(robot_plan, dtype=np.float64)
+    n = min(plan.shape[-2] - 1, max(1, round(horizon / plan_dt)))
     ts = plan_dt * np.arange(1, n + 1)  # (n,)
-    future = robot_plan[1 : n + 1, :2]  # (n, 2) robot positions at ts
+    # The robot's positions at ts: one plan for everyone (n, 2), or each person's robot's.
+    future = np.broadcast_to(plan[..., 1 : n + 1, :2], (H, n, 2))
     mine = pos[:, None, :] + ts[None, :, None] * vel[:, None, :]  # (H, n, 2)
-    k = np.linalg.norm(mine - future[None], axis=-1).argmin(axis=1)  # closest approach
-    avg = (future[k] - np.asarray(robot_pos)[None, :2]) / ts[k][:, None]
+    k = np.linalg.norm(mine - future, axis=-1).argmin(axis=1)  # closest approach
+    here = np.broadcast_to(np.asarray(robot_pos, dtype=np.float64)[..., :2], (H, 2))
+    avg = (future[np.arange(H), k] - here) / ts[k][:, None]
     out[aware] = avg[aware]
     return out
 
@@ -180,6 +185,9 @@ class SocialForceCrowd:
     params: SocialForceParams = field(default_factory=SocialForceParams)
     # A passing-side decision towards the robot (sim/negotiation.py); None: no decision.
     negotiation: NegotiationParams | None = None
+    # (H,) int: the world each person is in, when one crowd steps several worlds at once
+    # (sim/crowd_batch.py); people of different worlds never interact. None: one world.
+    groups: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         H = len(self.walkers)
@@ -314,7 +322,8 @@ class SocialForceCrowd:
         plan_dt: float = 0.1,
     ) -> None:
         """Advance by dt (s). robot_plan: (M, 2|3) the robot's broadcast plan from now, spaced
-        plan_dt, used by plan-aware people."""
+        plan_dt, used by plan-aware people. With `groups`, robot_pos and robot_vel may be (H, 2)
+        and robot_plan (H, M, 2|3): the robot of each person's world."""
         p = self.params
         H = self.size
         if H == 0:
@@ -329,6 +338,8 @@ class SocialForceCrowd:
         n = x / np.maximum(d, 1e-9)[..., None]
         rr = self.radius[:, None] + self.radius[None, :]
         near = d < p.neighbour_range
+        if self.groups is not None:
+            near &= self.groups[:, None] == self.groups[None, :]
         speed = np.linalg.norm(self.vel, axis=-1, keepdims=True)
         heading = np.where(speed > 1e-6, self.vel / np.maximum(speed, 1e-9), e)
         # Anisotropy: interactions from behind count λ (Helbing et al. 2005).
@@ -344,7 +355,7 @@ class SocialForceCrowd:
         # Robot (people react; it does not react to the forces).
         if robot_pos is not None:
             rv = np.zeros(2) if robot_vel is None else np.asarray(robot_vel, dtype=np.float64)
-            rp = np.asarray(robot_pos, dtype=np.float64)[:2]
+            rp = np.asarray(robot_pos, dtype=np.float64)[..., :2]  # (2,) or (H, 2) per person
             xr = self.pos - rp
             dr = np.linalg.norm(xr, axis=-1)
             nr = xr / np.maximum(dr, 1e-9)[:, None]
