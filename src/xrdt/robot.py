@@ -121,7 +121,12 @@ class Unicycle:
         lim = self.limits
         if previous is None or (lim.accel_max is None and lim.alpha_max is None):
             return out
-        if out.numel() <= 4096 and out.device.type == "cpu":
+        # A few sequences (the nominal's final clamp): plain Python beats per-op dispatch.
+        if (
+            out.numel() <= 4096
+            and out.numel() <= 8 * out.shape[-2] * 2
+            and out.device.type == "cpu"
+        ):
             return self._clamp_small(out, dt, previous, lo, hi)
         prev = torch.clamp(previous.to(out), lo, hi)
         # The rate limit is a sequential scan over the horizon. Scanning a time-major contiguous

@@ -320,7 +320,11 @@ class MPPIPlanner:
         return out
 
     def _guides(
-        self, states: torch.Tensor, goals: torch.Tensor, last: torch.Tensor
+        self,
+        states: torch.Tensor,
+        goals: torch.Tensor,
+        last: torch.Tensor,
+        skip: np.ndarray | None = None,
     ) -> list[tuple[int, torch.Tensor]]:
         """[(problem, (G, N, 2) controls)] along the shortest free path to each problem's goal
         (`planning/guide.py`), for the problems whose goal an obstacle hides; where it is in
@@ -333,12 +337,13 @@ class MPPIPlanner:
         last_np = last.detach().cpu().numpy()
         goals_np = goals[:, :2].detach().cpu().numpy()
         out: list[tuple[int, torch.Tensor]] = []
-        if (goals_np == goals_np[0]).all():  # one goal (always so unbatched)
+        keep = np.ones(len(goals_np), dtype=bool) if skip is None else ~skip
+        if keep.all() and (goals_np == goals_np[0]).all():  # one goal (always so unbatched)
             groups = [(goals_np[0], np.arange(len(goals_np)))]
         else:
             groups = [
-                (goal, np.nonzero((goals_np == goal).all(1))[0])
-                for goal in np.unique(goals_np, axis=0)
+                (goal, np.nonzero((goals_np == goal).all(1) & keep)[0])
+                for goal in np.unique(goals_np[keep], axis=0)
             ]
         for goal, rows in groups:
             field = geodesic_field(
@@ -480,14 +485,26 @@ class MPPIPlanner:
         )
 
     # ------------------------------------------------------------------ the step
-    def step(self, state: Any, goal: Any, prediction: Prediction | None = None) -> Plan:
+    def step(
+        self,
+        state: Any,
+        goal: Any,
+        prediction: Prediction | None = None,
+        *,
+        local_goal: bool = False,
+    ) -> Plan:
         """One control cycle. state (3,) [x, y, yaw]; goal (2,) or (3,); prediction of people
-        over at least the planner's horizon. Returns the Plan (see xrdt.types.Plan)."""
+        over at least the planner's horizon; local_goal: the goal is a nearby target in sight
+        (a strategy's, twin/strategies.py), measured in straight lines. Returns the Plan (see
+        xrdt.types.Plan)."""
         if self.batch is not None:
             raise ValueError(f"this planner plans a batch of {self.batch}: call step_batch")
         t0 = time.perf_counter()
         s, g, mean, cov = self._inputs(state, goal, prediction)
-        out = self._plan(s[None], g[None], mean[None], cov if cov is None else cov[None], None, t0)
+        local = torch.tensor([bool(local_goal)], device=self.device)
+        out = self._plan(
+            s[None], g[None], mean[None], cov if cov is None else cov[None], None, t0, local
+        )
         costs, weights, batch, breakdown, fallback = out.pop("_last")
         plan = out["plan"]
         g = out["goals"][0]
@@ -537,17 +554,26 @@ class MPPIPlanner:
         states: Any,
         goals: Any,
         predictions: Sequence[Prediction | None] | Prediction | None = None,
+        local_goals: Any = None,
     ) -> PlanBatch:
         """One control cycle of each of the batch's B problems: states (B, 3), goals (B, 2) or
         (B, 3) (a NaN yaw: none), predictions one per problem (None: nobody), or stacked as one
         Prediction with mean (B, H, T, 2) and cov (B, H, T, 2, 2) or None. Costs a few tensor
         operations more than one `step`, not B times as many. Returns a PlanBatch; the
-        per-problem diagnostics of `step` (risk, cost terms, rollouts) are not computed."""
+        per-problem diagnostics of `step` (risk, cost terms, rollouts) are not computed.
+        local_goals: (B,) bool, the problems whose goal is a local target (see `step`)."""
         if self.batch is None:
             raise ValueError("this planner plans one problem: call step, or build it with batch=B")
         t0 = time.perf_counter()
         s, g, mean, cov, people = self._inputs_batch(states, goals, predictions)
-        out = self._plan(s, g, mean, cov, people, t0)
+        local = torch.zeros(self.batch, dtype=torch.bool, device=self.device)
+        if local_goals is not None:
+            local = torch.as_tensor(np.asarray(local_goals, dtype=bool), device=self.device)
+            if local.shape != (self.batch,):
+                raise ValueError(
+                    f"local_goals must have shape ({self.batch},), got {tuple(local.shape)}"
+                )
+        out = self._plan(s, g, mean, cov, people, t0, local)
         plan = out["plan"]
         plan.info["timings"].pop("_diag_ms")
         plan.info["timings"]["total_ms"] = 1e3 * (time.perf_counter() - t0)
@@ -573,6 +599,7 @@ class MPPIPlanner:
         cov: torch.Tensor | None,
         people: list[int] | None,
         t0: float,
+        local: torch.Tensor,
     ) -> dict[str, Any]:
         """The step of B problems: s (B, 3), g (B, 3) (NaN yaw: none), mean (B, H, N, 2), cov
         (B, H, N, 2, 2) or None, people per problem (None: B = 1, all H)."""
@@ -637,13 +664,14 @@ class MPPIPlanner:
                     bent[..., 1] += self._steer[None, :, None] * U[:, None, :, 0]
                     rows[steer_ok] = bent[steer_ok]
                 row += n_steer
-            if self._guide_speeds is not None:
-                for b, guides in self._guides(s, g, last):
+            if self._guide_speeds is not None and not bool(local.all()):
+                # A local target is in sight: no guides towards it.
+                for b, guides in self._guides(s, g, last, skip=local.cpu().numpy()):
                     perturbed[b, row : row + guides.shape[0]] = guides
             applied = self.robot.clamp_controls(
                 perturbed.reshape(B * K, N, 2), cfg.dt, previous=prev
             )
-            batch = self._batch(start, applied, prev, g, mean, cov, has_yaw, waiting, people)
+            batch = self._batch(start, applied, prev, g, mean, cov, has_yaw, waiting, people, local)
             tb = time.perf_counter()
             breakdown = total_cost(self.terms, batch)
             costs = breakdown.total.reshape(B, K)
@@ -732,6 +760,7 @@ class MPPIPlanner:
         has_yaw: torch.Tensor,
         waiting: torch.Tensor,
         people: list[int] | None,
+        local: torch.Tensor,
     ) -> RolloutBatch:
         """The rollouts of controls (B K, N, 2) from start (3,) or (B K, 3) as the cost terms
         see them: unbatched when B = 1, else batched (`RolloutBatch.problems`)."""
@@ -748,6 +777,7 @@ class MPPIPlanner:
                 self.config.dt,
                 has_goal_yaw=bool(has_yaw[0]),
                 waiting=bool(waiting[0]),
+                local_goal=bool(local[0]),
             )
         return RolloutBatch(
             states,
@@ -761,6 +791,7 @@ class MPPIPlanner:
             waiting=waiting,
             problems=B,
             people=None if people is None else tuple(people),
+            local_goal=local,
         )
 
     def _safest(

@@ -104,11 +104,18 @@ class Detours:
             )
             < p.stuck_speed
         )
-        for i in range(len(pos)):
+        # Only people walking into a still robot next to them, or walking round one, need the
+        # per-person steps below; the others are decided for all at once.
+        away_all = pos - rps
+        gap_all = np.linalg.norm(away_all, axis=1) - radius - robot_radius
+        into_all = (e * -away_all).sum(1) > 0.5 * np.linalg.norm(away_all, axis=1)
+        has_field = np.array([f is not None for f in self.field], dtype=bool)
+        needs = active & (has_field | (stills & into_all & (gap_all < p.contact_gap)))
+        self.blocked[~needs] = 0.0
+        for i in np.nonzero(~active & has_field)[0]:
+            self.field[i] = None
+        for i in np.nonzero(needs)[0]:
             rp, robot_still = rps[i], bool(stills[i])
-            if not active[i]:
-                self.blocked[i], self.field[i] = 0.0, None
-                continue
             f = self.field[i]
             if f is not None:
                 moved = np.linalg.norm(rp - self.anchor[i]) > p.margin + p.contact_gap

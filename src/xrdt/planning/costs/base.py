@@ -46,6 +46,10 @@ class RolloutBatch:
     waiting: bool | torch.Tensor = False
     problems: int = 1
     people: tuple[int, ...] | None = None
+    # The goal is a local target in sight (a strategy's waiting pose or the place behind a
+    # person, twin/strategies.py): terms measure straight lines to it rather than building a
+    # shortest-path field for every such target. (B,) bool for a batch.
+    local_goal: bool | torch.Tensor = False
 
     @property
     def positions(self) -> torch.Tensor:
@@ -101,18 +105,31 @@ class RolloutBatch:
         """(B, ...) per problem -> (B K, ...) per rollout (repeated)."""
         return x.repeat_interleave(self.samples, dim=0) if self.problems > 1 else x
 
-    def goal_groups(self) -> list[tuple[torch.Tensor, torch.Tensor | None]]:
-        """[(goal xy (2,), rows or None)]: the problems that share a goal, as the rows of the
-        (B K, ...) rollouts that belong to them (None: every row). Terms that build a field per
-        goal (the geodesic distance) evaluate it once per group."""
+    def goal_groups(self) -> list[tuple[torch.Tensor | None, torch.Tensor | None]]:
+        """[(goal xy (2,) or None, rows or None)]: the problems that share a goal, as the rows
+        of the (B K, ...) rollouts that belong to them (None: every row). Terms that build a
+        field per goal (the geodesic distance) evaluate it once per group; a goal of None
+        stands for the local goals (`local_goal`), measured in straight lines."""
+        local = self.local_goal
         if self.problems == 1:
-            return [(self.goal[:2], None)]
+            return [(None if bool(local) else self.goal[:2], None)]
         xy = self.goal[:, :2]
-        if bool((xy == xy[:1]).all()):
+        flags = torch.as_tensor(local, device=xy.device).reshape(-1).expand(self.problems)
+        if not bool(flags.any()) and bool((xy == xy[:1]).all()):
             return [(xy[0], None)]
-        uniq, inverse = torch.unique(xy, dim=0, return_inverse=True)
-        rows = self.per_sample(inverse)
-        return [(uniq[i], (rows == i).nonzero(as_tuple=True)[0]) for i in range(uniq.shape[0])]
+        if bool(flags.all()):
+            return [(None, None)]
+        out: list[tuple[torch.Tensor | None, torch.Tensor | None]] = []
+        rows_of = self.per_sample(torch.arange(self.problems, device=xy.device))
+        if bool(flags.any()):
+            out.append((None, flags[rows_of].nonzero(as_tuple=True)[0]))
+        far = (~flags).nonzero(as_tuple=True)[0]
+        uniq, inverse = torch.unique(xy[far], dim=0, return_inverse=True)
+        label = torch.full((self.problems,), -1, dtype=torch.long, device=xy.device)
+        label[far] = inverse
+        rows = label[rows_of]
+        out += [(uniq[i], (rows == i).nonzero(as_tuple=True)[0]) for i in range(uniq.shape[0])]
+        return out
 
     def problem(self, b: int) -> RolloutBatch:
         """Problem b's own batch (K rollouts, its people only), as an unbatched term sees it."""
@@ -134,6 +151,9 @@ class RolloutBatch:
             self.dt,
             has_goal_yaw=bool(yaw[b]) if isinstance(yaw, torch.Tensor) else yaw,
             waiting=bool(wait[b]) if isinstance(wait, torch.Tensor) else wait,
+            local_goal=bool(self.local_goal[b])
+            if isinstance(self.local_goal, torch.Tensor)
+            else self.local_goal,
         )
 
     # Quantities several terms need are computed once per batch.

@@ -39,32 +39,42 @@ class GoalCost(CostTerm):
         self.world = ctx.world if ctx is not None and params.geodesic else None
         self.clearance = ctx.robot_radius if ctx is not None else 0.0
 
+    @staticmethod
+    def _straight(batch: RolloutBatch, points: torch.Tensor) -> torch.Tensor:
+        """Straight-line distance (S, ...) to each row's goal of points (S, ..., 2)."""
+        if batch.problems == 1:
+            return planar_norm(points - batch.goal[:2])
+        g = batch.per_sample(batch.goal[:, :2]).reshape(-1, *([1] * (points.dim() - 2)), 2)
+        return planar_norm(points - g)
+
     def _distance(self, batch: RolloutBatch, points: torch.Tensor) -> torch.Tensor:
         """Distance (S, ...) to the goal of points (S, ..., 2), S the batch's rows."""
         if self.world is None or not self.world.polygons:
-            if batch.problems == 1:
-                return planar_norm(points - batch.goal[:2])
-            g = batch.per_sample(batch.goal[:, :2]).reshape(-1, *([1] * (points.dim() - 2)), 2)
-            return planar_norm(points - g)
+            return self._straight(batch, points)
         out: torch.Tensor | None = None
         for goal, rows in batch.goal_groups():
-            f = geodesic_field(
-                self.world,
-                goal.detach().cpu().numpy(),
-                self.clearance,
-                device=points.device,
-                dtype=points.dtype,
-            )
+            if goal is None:  # local goals: straight lines
+                d = self._straight(batch, points)
+                d = d if rows is None else d[rows]
+            else:
+                f = geodesic_field(
+                    self.world,
+                    goal.detach().cpu().numpy(),
+                    self.clearance,
+                    device=points.device,
+                    dtype=points.dtype,
+                )
+                d = f(points if rows is None else points[rows])
             if rows is None:
-                return f(points)
+                return d
             if out is None:
                 out = points.new_empty(points.shape[:-1])
-            out[rows] = f(points[rows])
+            out[rows] = d
         assert out is not None
         return out
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor:
-        if self.world is None or not self.world.polygons:
+        if self.world is None or not self.world.polygons or batch.local_goal is True:
             return self.p.weight * batch.goal_distance
         return self.p.weight * self._distance(batch, batch.positions)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import torch
 from pydantic import Field
@@ -60,6 +61,11 @@ class LaneParams(TermParams):
         ge=0,
         description="... at the robot's position or this far behind it along its way, m: a "
         "side corridor's mouth (3 m at the T junction) does not end the corridor",
+    )
+    side: Literal["right", "left"] = Field(
+        "right",
+        description="the side kept to: right, as people do in right-hand-traffic countries "
+        "(and the shipped scenarios' people), or left (the what-if service's `pass_left`)",
     )
     fade: float = Field(
         3.0,
@@ -136,18 +142,22 @@ class KeepRightCost(CostTerm):
         if not bool(on.any()):
             return None
         gated = self.world is not None and self.world.polygons and self.p.along < 90.0
+        local = torch.as_tensor(batch.local_goal, device=on.device).reshape(-1)
+        local = local.expand(batch.problems)
         if gated and batch.problems == 1:
-            if not bool(self.corridor(here, batch.goal[None, :2])[0]):
+            if not bool(self.corridor(here, batch.goal[None, :2], local)[0]):
                 return None
         elif gated:
             rows = on.nonzero(as_tuple=True)[0]
             inside = torch.zeros_like(on)
-            inside[rows] = self.corridor(here[rows], batch.goal_b[rows, :2])
+            inside[rows] = self.corridor(here[rows], batch.goal_b[rows, :2], local[rows])
             on = on & inside
             if not bool(on.any()):
                 return None
         cos, sin = batch.heading
         right = torch.stack((sin[:, 1:], -cos[:, 1:]), dim=-1)  # (K, T, 2)
+        if self.p.side == "left":
+            right = -right  # the side kept to
         free = self.sdf(batch.positions + self.offset * right)
         fade = (batch.goal_distance / self.p.fade).clamp(max=1.0)
         cost = self.p.weight * fade * free.clamp(0.0, self.p.reach)
@@ -157,21 +167,30 @@ class KeepRightCost(CostTerm):
 
     def in_corridor(self, batch: RolloutBatch) -> bool:
         """Whether the robot of an unbatched batch is in a corridor (`corridor`)."""
-        return bool(self.corridor(batch.states[0, 0, :2][None], batch.goal[:2][None])[0])
+        local = torch.tensor([bool(batch.local_goal)])
+        return bool(self.corridor(batch.states[0, 0, :2][None], batch.goal[:2][None], local)[0])
 
-    def corridor(self, here: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+    def corridor(
+        self, here: torch.Tensor, goal: torch.Tensor, local: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """(P,) bool for robots at `here` (P, 2) with goals (P, 2): whether each is in a
         corridor: at its position, or `span` m behind it along its way w, a wall on each side
         across w, both running along w (|n · w| ≤ sin `along`, n a wall's normal), at most
         `width` m apart. w is the shortest free path's direction; within `fade` of the goal,
         where that points at the goal rather than along the corridor, it is the nearest wall's
-        direction."""
+        direction; towards a local goal (`RolloutBatch.local_goal`, `local` (P,) bool), the
+        straight line to it."""
         assert self.world is not None
         P = here.shape[0]
         dist = planar_norm(goal - here).tolist()
-        far = [i for i, x in enumerate(dist) if x >= self.p.fade]
+        straight = [False] * P if local is None else local.tolist()
+        far = [i for i, x in enumerate(dist) if x >= self.p.fade and not straight[i]]
         near = [i for i, x in enumerate(dist) if x < self.p.fade]
         way = here.new_empty(P, 2)
+        direct = [i for i, x in enumerate(dist) if x >= self.p.fade and straight[i]]
+        if direct:
+            to = goal[direct] - here[direct]
+            way[direct] = to / planar_norm(to).clamp_min(1e-9)[:, None]
         if near:
             n = self.sdf.normal(here[near])
             way[near] = torch.stack((-n[:, 1], n[:, 0]), -1)

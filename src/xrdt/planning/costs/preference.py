@@ -81,18 +81,25 @@ class PreferenceCost(CostTerm):
         pos = batch.positions
         out: torch.Tensor | None = None
         for goal, rows in batch.goal_groups():
-            field = geodesic_field(
-                self.world,
-                goal.detach().cpu().numpy(),
-                self.clearance,
-                device=pos.device,
-                dtype=pos.dtype,
-            )
-            if rows is None:
-                return field.direction(pos)
+            if goal is None:  # local goals: the straight line
+                straight = batch.to_goal / batch.goal_distance.clamp_min(1e-6)[..., None]
+                if rows is None:
+                    return straight
+                d = straight[rows]
+            else:
+                field = geodesic_field(
+                    self.world,
+                    goal.detach().cpu().numpy(),
+                    self.clearance,
+                    device=pos.device,
+                    dtype=pos.dtype,
+                )
+                if rows is None:
+                    return field.direction(pos)
+                d = field.direction(pos[rows])
             if out is None:
                 out = torch.empty_like(pos)
-            out[rows] = field.direction(pos[rows])
+            out[rows] = d
         assert out is not None
         return out
 
