@@ -66,7 +66,7 @@ def test_a_batch_plans_each_problem_as_the_unbatched_planner_does(name, cls):
     rng = np.random.default_rng(3)
     x = states.copy()
     flags = {"waiting": 0, "all_unsafe": 0}
-    for step in range(6):
+    for _ in range(6):
         preds = [_people(rng, h, x[b]) for b, h in enumerate(people)]
         same_kind = len({g.size for g in goals}) == 1
         got = batch.step_batch(x, np.stack(goals) if same_kind else _goals3(goals), preds)

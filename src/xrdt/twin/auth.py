@@ -38,10 +38,14 @@ ROLES: tuple[str, ...] = ("viewer", "headset", "operator", "robot", "tracker")
 LOCAL = "local"  # --insecure-local: every right, loopback only
 
 #: services and the roles that may call them
-SERVICE_ROLES: dict[str, frozenset[str]] = {"/xrdt/estop": frozenset({"operator", LOCAL})}
+SERVICE_ROLES: dict[str, frozenset[str]] = {
+    "/xrdt/estop": frozenset({"operator", LOCAL}),
+    # A what-if costs about a second of CPU: the people who choose strategies ask for one.
+    "/xrdt/whatif": frozenset({"operator", "headset", LOCAL}),
+}
 #: what the robot publishes: its odometry and its sensing of the world (environment sync)
 ROBOT_TOPICS = ("/robot/odom", "/map", "/scan")
-#: topics the operator's choices arrive on (issue 15 publishes the strategy choice here)
+#: topics the operator's choices arrive on
 OPERATOR_TOPICS = ("/xrdt/goal", "/xrdt/strategy")
 
 
@@ -229,7 +233,9 @@ def may_publish(
     if topic == "/people/tracked":
         return None if role == "tracker" else f"role {role} may not publish /people/tracked"
     if topic in OPERATOR_TOPICS:
-        if role == "operator" or (role == "headset" and topic == "/xrdt/goal" and headset_goals):
+        # headset_goals: the wearer commands too (a goal from the controller, a strategy from
+        # the what-if list).
+        if role == "operator" or (role == "headset" and headset_goals):
             return None
         return f"role {role} may not publish {topic}"
     if known is None:  # a topic outside the contract

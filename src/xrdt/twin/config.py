@@ -10,6 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from xrdt.config_files import load_config
 from xrdt.experiments.config import PlannerName, SetupConfig
+from xrdt.twin.whatif import WhatIfConfig
 
 
 class WatchdogConfig(BaseModel):
@@ -56,7 +57,20 @@ class HubConfig(SetupConfig):
         description="development: unauthenticated clients get every right; the hub then "
         "listens on loopback only",
     )
-    headset_goals: bool = Field(False, description="headset tokens may publish /xrdt/goal")
+    headset_goals: bool = Field(
+        False, description="headset tokens may publish /xrdt/goal and /xrdt/strategy"
+    )
+    strategies: str | None = Field(
+        None, description="strategy file (twin/strategies.py) added to the shipped four"
+    )
+    strategy: str | None = Field(None, description="the strategy at start (None: none, `go`)")
+    whatif: WhatIfConfig = Field(default_factory=WhatIfConfig)
+    whatif_every: float | None = Field(
+        None, gt=0, description="run a what-if every this many s while planning (None: on call)"
+    )
+    auto_strategy: bool = Field(
+        False, description="after each what-if the best-ranked strategy becomes the planner's"
+    )
     auth_timeout: float = Field(
         10.0, gt=0, description="a client that has not authenticated by then is closed, s"
     )

@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from xrdt.geometry import World
+
 OCCUPIED = 65
 MIN_AREA = 1e-4  # m², polygons smaller than this are dropped
 
@@ -113,3 +115,22 @@ class Environment:
         self.polygons = new
         self.version += 1
         return True
+
+
+def world_with(base: World, obstacles: tuple[np.ndarray, ...]) -> World:
+    """The scenario's world plus sensed obstacle polygons (V, 2), kept within the scenario
+    world's bounds, so that a planner's grid keeps its extent and only the new polygons are
+    sampled (a map usually reaches past the outer walls)."""
+    from shapely import box
+    from shapely.geometry import Polygon
+
+    if not obstacles:
+        return base
+    area = box(*base.bounds()) if base.polygons else None
+    sensed = []
+    for poly in obstacles:
+        shape = Polygon(poly) if area is None else Polygon(poly).intersection(area)
+        for part in getattr(shape, "geoms", [shape]):
+            if isinstance(part, Polygon) and part.area > 1e-4:
+                sensed.append(np.asarray(part.exterior.coords, dtype=np.float64)[:-1])
+    return World(polygons=[*base.polygons, *sensed], name=f"{base.name}+sensed", doors=base.doors)

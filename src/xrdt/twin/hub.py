@@ -160,6 +160,17 @@ class Hub:
             self._ssl = server_context(cfg.tls_cert, cfg.tls_key)
         self.state = TwinState(cfg.max_extrapolation, cfg.watchdog.forget_after)
         from xrdt.robot import ROBOTS
+        from xrdt.twin.strategies import by_name, load_strategies
+
+        self.strategies = load_strategies(cfg.strategies)
+        if cfg.strategy is not None:
+            by_name(self.strategies, cfg.strategy)  # a clear error before anything starts
+        self.state.strategy = cfg.strategy
+        self.whatif_result: Any = None  # the latest twin.whatif.WhatIfResult
+        self.whatifs = 0
+        self._whatif_task: asyncio.Task[Any] | None = None
+        self._whatif_pool = ThreadPoolExecutor(1, thread_name_prefix="xrdt-whatif")
+        self.decision_auto = False
 
         self.dt = cfg.mppi_config().dt
         self.radius = ROBOTS.get(cfg.robot).radius
@@ -233,6 +244,8 @@ class Hub:
                     ) from exc
         loop = asyncio.get_running_loop()
         self._tasks = [loop.create_task(self._tick_loop()), loop.create_task(self._watch_loop())]
+        if self.cfg.whatif_every is not None:
+            self._tasks.append(loop.create_task(self._whatif_loop()))
         log.info("xrdt hub on %s://%s:%d", "wss" if ssl_ctx else "ws", self.cfg.host, self.port)
 
     async def stop(self) -> None:
@@ -245,6 +258,7 @@ class Hub:
             self.server.close()
             await self.server.wait_closed()
         self._pool.shutdown(wait=True)
+        self._whatif_pool.shutdown(wait=True, cancel_futures=True)
         if isinstance(self.engine, TickProcess):
             self.engine.close()
         if self.foxglove is not None:
@@ -583,6 +597,14 @@ class Hub:
         if known is not None and known[1] == "hub":
             raise proto.ProtocolError(f"{op.topic} is published by the hub only", op.id)
         msg = proto.validate_msg(tname, op.msg, f"publish {op.topic}")
+        if op.topic == "/xrdt/strategy":
+            from xrdt.twin.strategies import by_name
+
+            assert isinstance(msg, msgs.StrategyChoice)
+            try:
+                by_name(self.strategies, msg.name)
+            except ValueError as exc:
+                raise proto.ProtocolError(f"publish /xrdt/strategy: {exc}", op.id) from None
         sent = msg.header.stamp.to_sec() if hasattr(msg, "header") else now
         if self.recorder is not None:
             self.recorder.inbound(op.topic, tname, c.id, proto.dumps(op.msg).encode(), now, sent)
@@ -590,6 +612,9 @@ class Hub:
         if known is not None:
             self.state.ingest(op.topic, c.id, msg, now)
         self._fan_out(op.topic, op.msg, exclude=c)
+        if op.topic == "/xrdt/strategy":
+            self.decision_auto = False
+            self._publish_decision(now)
 
     def _subscribe(self, c: Client, op: proto.Subscribe) -> None:
         known = proto.topic_type(op.topic)
@@ -614,8 +639,18 @@ class Hub:
                 body["id"] = op.id
             c.reply(proto.dumps(body))
 
+        if op.service == "/xrdt/whatif":
+            req_w = proto.validate_msg("xrdt_msgs/srv/WhatIf_Request", op.args or {}, op.service)
+            assert isinstance(req_w, msgs.WhatIfRequest)
+            if self._whatif_task is not None and not self._whatif_task.done():
+                respond("a what-if is running; ask again when it has answered", False)
+                return
+            self._whatif_task = asyncio.get_running_loop().create_task(self._whatif(req_w, respond))
+            return
         if op.service != "/xrdt/estop":
-            respond(f"unknown service {op.service!r}; the hub offers /xrdt/estop", False)
+            respond(
+                f"unknown service {op.service!r}; the hub offers /xrdt/estop, /xrdt/whatif", False
+            )
             raise proto.ProtocolError(f"unknown service {op.service!r}", op.id)
         req = proto.validate_msg("std_srvs/srv/SetBool_Request", op.args or {}, op.service)
         assert isinstance(req, msgs.SetBoolRequest)
@@ -624,6 +659,75 @@ class Hub:
         if req.data:
             self._hold(["estop"], now)
         respond({"success": True, "message": "holding" if req.data else "released"}, True)
+
+    # ---- what-if (VR-DT) and decision (MR-DT) --------------------------------------------
+    async def _whatif(self, req: Any = None, respond: Any = None) -> Any:
+        """Simulate every strategy from the twin now (twin/whatif.py) beside the hub's loop,
+        publish the result on /xrdt/whatif, answer the call, and with `auto_strategy` make the
+        best-ranked strategy the planner's."""
+        from xrdt.robot import ROBOTS, Unicycle
+        from xrdt.twin.decision import twin_view, whatif_msg
+        from xrdt.twin.environment import world_with
+        from xrdt.twin.whatif import run_whatif
+
+        cfg = self.cfg.whatif
+        if req is not None and (req.duration or req.rollouts):
+            asked = {"duration": req.duration, "rollouts": req.rollouts}
+            cfg = cfg.model_copy(update={k: v for k, v in asked.items() if v})
+        now = time.time()
+        try:
+            snap = self.state.snapshot(now, commit=False)
+            view = twin_view(snap, self._last_out, world_with(self.world, snap.obstacles), self.dt)
+        except ValueError as exc:
+            if respond is not None:
+                respond(str(exc), False)
+            return None
+        planner_cfg = self.cfg.mppi_config()
+        robot = Unicycle(ROBOTS.get(self.cfg.robot))
+        try:
+            res = await asyncio.get_running_loop().run_in_executor(
+                self._whatif_pool,
+                lambda: run_whatif(view, self.strategies, cfg, planner_cfg, self.cfg.method, robot),
+            )
+        except Exception as exc:  # a what-if must never take the hub down
+            self.internal_errors += 1
+            log.exception("what-if failed")
+            if respond is not None:
+                respond(f"what-if failed: {exc}", False)
+            return None
+        self.whatif_result = res
+        self.whatifs += 1
+        msg = whatif_msg(res)
+        self.publish("/xrdt/whatif", msg, time.time())
+        if respond is not None:
+            respond(msg, True)
+        if self.cfg.auto_strategy:
+            self.state.strategy = res.best.strategy.name
+            self.decision_auto = True
+            self._event(HubEvent(kind="strategy", t=time.time(), name=res.best.strategy.name))
+        if self.state.strategy is not None:
+            self._publish_decision(time.time())
+        return res
+
+    async def _whatif_loop(self) -> None:
+        every = self.cfg.whatif_every
+        assert every is not None
+        while True:
+            await asyncio.sleep(every)
+            snap = self.state.snapshot(time.time(), commit=False)
+            if snap.robot is not None and snap.goal is not None:
+                if self._whatif_task is None or self._whatif_task.done():
+                    self._whatif_task = asyncio.get_running_loop().create_task(self._whatif())
+                    await asyncio.wait({self._whatif_task})
+
+    def _publish_decision(self, now: float) -> None:
+        from xrdt.twin.decision import decision_msg
+
+        name = self.state.strategy
+        if name is None:
+            return
+        self.publish("/xrdt/decision", decision_msg(self.whatif_result, name,
+                                                     self.decision_auto, now), now)  # fmt: skip
 
     # ---- output -----------------------------------------------------------------------
     def _event(self, ev: HubEvent) -> None:
@@ -739,7 +843,12 @@ class Hub:
         # twin's state; their senders run before the plan and predictions that viewers and
         # plan-aware clients read are built (2-3 ms with eight people).
         self.publish("/robot/cmd_vel", twist(command), now)
-        self.publish("/xrdt/overlays", overlays_msg(out, snap, self.radius, bool(reasons)), now)
+        overlays = overlays_msg(out, snap, self.radius, bool(reasons))
+        if self.whatif_result is not None:
+            from xrdt.twin.decision import decision_overlays
+
+            overlays["overlays"] += decision_overlays(self.whatif_result, snap.strategy)
+        self.publish("/xrdt/overlays", overlays, now)
         self.publish(
             "/xrdt/state",
             state_msg(out, snap, command, reasons, out.compute_ms, self.misses),

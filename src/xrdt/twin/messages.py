@@ -403,6 +403,85 @@ class SetBoolResponse(Msg):
     message: str = ""
 
 
+class StrategyChoice(Msg):
+    """xrdt_msgs/msg/StrategyChoice (`/xrdt/strategy`, the operator): the strategy the planner
+    follows, by name (a name of the hub's strategies, `/xrdt/whatif`'s list)."""
+
+    name: str = Field(min_length=1, max_length=40)
+
+
+class Interval(Msg):
+    """A mean and its 95% confidence interval."""
+
+    mean: float
+    lo: float
+    hi: float
+
+
+class StrategyScore(Msg):
+    """One strategy's simulated outcome (twin/whatif.py): times s, distances m."""
+
+    name: str
+    description: str = ""
+    behaviour: str = "go"
+    rank: int
+    score: float
+    time_to_goal: Interval
+    reached: float = Field(ge=0, le=1, description="fraction of rollouts that reached the goal")
+    spread: list[float] = Field(description="5th and 95th percentile time to goal of the rollouts")
+    min_distance: Interval
+    contact: Interval = Field(description="P(within the collision distance at some step)")
+    people_delay: Interval = Field(description="person-seconds lost against walking freely")
+    person: int = Field(-1, description="track id of the person approached closest (-1: none)")
+    crossing: list[float] = Field(
+        default_factory=list, description="[s from now, x, y] of that closest approach, or []"
+    )
+    path: list[Vector3] = Field(default_factory=list, description="mean robot path, 0.5 s apart")
+
+
+class WhatIfResult(Msg):
+    """xrdt_msgs/msg/WhatIfResult (`/xrdt/whatif` topic and the service's response): every
+    strategy simulated from the twin at t, ranked (best first)."""
+
+    header: Header
+    duration: float
+    rollouts: int
+    samples: int
+    sigma: float = Field(description="the chance constraint's risk level, beside `contact`")
+    wall_ms: float
+    strategies: list[StrategyScore]
+
+
+class WhatIfRequest(Msg):
+    """xrdt_msgs/srv/WhatIf request: 0 keeps the hub's setting."""
+
+    duration: float = Field(0.0, ge=0, le=120)
+    rollouts: int = Field(0, ge=0, le=256)
+
+
+class DecisionReasons(Msg):
+    person: int = Field(-1, description="track id of the person the decision is about")
+    crossing_t: float = Field(-1.0, description="s from the what-if's time to the crossing")
+    crossing: Vector3 = Field(default_factory=Vector3, description="where (map)")
+    risk: float = Field(0.0, description="simulated contact probability of the strategy")
+    sigma: float = 0.0
+    expected_time_s: float = Field(0.0, description="simulated time to the goal")
+    expected_delay_s: float = Field(0.0, description="against the fastest strategy")
+    people_delay_s: float = 0.0
+    text: str = ""
+
+
+class Decision(Msg):
+    """xrdt_msgs/msg/Decision (`/xrdt/decision`): the strategy the planner follows, why, and
+    the alternatives' scores (from the latest what-if)."""
+
+    header: Header
+    strategy: str
+    auto: bool = Field(description="chosen by the hub (best-ranked), not by the operator")
+    reasons: DecisionReasons
+    alternatives: list[StrategyScore] = Field(default_factory=list)
+
+
 #: Every message type of the protocol by its ROS name.
 SCHEMAS: dict[str, type[Msg]] = {
     "nav_msgs/msg/Odometry": Odometry,
@@ -419,6 +498,10 @@ SCHEMAS: dict[str, type[Msg]] = {
     "xrdt_msgs/msg/PredictionArray": PredictionArray,
     "xrdt_msgs/msg/OverlayArray": OverlayArray,
     "xrdt_msgs/msg/TwinState": TwinState,
+    "xrdt_msgs/msg/StrategyChoice": StrategyChoice,
+    "xrdt_msgs/msg/WhatIfResult": WhatIfResult,
+    "xrdt_msgs/msg/Decision": Decision,
+    "xrdt_msgs/srv/WhatIf_Request": WhatIfRequest,
     "std_srvs/srv/SetBool_Request": SetBoolRequest,
     "std_srvs/srv/SetBool_Response": SetBoolResponse,
 }

@@ -45,12 +45,18 @@ TOPICS: tuple[tuple[str, str, str], ...] = (
     ("/map", "nav_msgs/msg/OccupancyGrid", "robot"),
     ("/scan", "sensor_msgs/msg/LaserScan", "robot"),
     ("/xrdt/goal", "geometry_msgs/msg/PoseStamped", "operator"),
+    ("/xrdt/strategy", "xrdt_msgs/msg/StrategyChoice", "operator"),
+    ("/xrdt/whatif", "xrdt_msgs/msg/WhatIfResult", "hub"),
+    ("/xrdt/decision", "xrdt_msgs/msg/Decision", "hub"),
     ("/xrdt/plan", "nav_msgs/msg/Path", "hub"),
     ("/xrdt/predictions", "xrdt_msgs/msg/PredictionArray", "hub"),
     ("/xrdt/overlays", "xrdt_msgs/msg/OverlayArray", "hub"),
     ("/xrdt/state", "xrdt_msgs/msg/TwinState", "hub"),
 )
-SERVICES: dict[str, str] = {"/xrdt/estop": "std_srvs/srv/SetBool"}
+SERVICES: dict[str, str] = {
+    "/xrdt/estop": "std_srvs/srv/SetBool",
+    "/xrdt/whatif": "xrdt_msgs/srv/WhatIf",
+}
 
 _ID = r"[A-Za-z0-9_]{1,64}"
 _PATTERNS = [

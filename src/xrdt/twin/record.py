@@ -35,11 +35,12 @@ class HubEvent(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    kind: Literal["tick", "connect", "disconnect", "estop"]
+    kind: Literal["tick", "connect", "disconnect", "estop", "strategy"]
     t: float
     tick: int = -1
     client: str = ""
     value: bool = False
+    name: str = ""  # the strategy the hub chose itself (`auto_strategy`)
 
 
 def _schema(name: str) -> bytes:

@@ -88,6 +88,7 @@ def replay_recording(path: str | Path, override: dict[str, Any] | None = None) -
 
         cfg = HubConfig.model_validate(merged(cfg.model_dump(), override))
     state = TwinState(cfg.max_extrapolation, cfg.watchdog.forget_after)
+    state.strategy = cfg.strategy
     engine = TickEngine(cfg)
     replayed: list[TickOutput] = []
     plans: list[dict[str, Any]] = []
@@ -107,6 +108,8 @@ def replay_recording(path: str | Path, override: dict[str, Any] | None = None) -
                 state.client_left(r.data["client"])
             elif kind == "estop":
                 state.set_estop(bool(r.data["value"]))
+            elif kind == "strategy":  # chosen by the hub after a what-if
+                state.strategy = r.data["name"]
             elif kind == "tick":
                 snap = state.snapshot(r.data["t"])
                 if snap.tick != r.data["tick"]:

@@ -113,6 +113,7 @@ class Snapshot:
         np.ndarray, ...
     ] = ()  # sensed obstacle polygons (V, 2), map (twin/environment)
     env_version: int = 0  # changes when `obstacles` do
+    strategy: str | None = None  # the strategy the planner follows (twin/strategies.py)
 
 
 class TwinState:
@@ -130,6 +131,7 @@ class TwinState:
         self.env = Environment()
         self.goal: np.ndarray | None = None
         self.goal_client: str | None = None
+        self.strategy: str | None = None
         self.estop = False
         self.operator_lost = False
         self.tick = 0
@@ -170,6 +172,8 @@ class TwinState:
             self.goal = np.array([pos.x, pos.y, q.yaw()] if yaw_given else [pos.x, pos.y])
             self.goal_client = client
             self.operator_lost = False
+        elif topic == "/xrdt/strategy":  # the hub has checked the name
+            self.strategy = msg.name
         elif topic.startswith("/headset/"):
             hid = topic.split("/")[2]
             kind = topic.split("/")[3]
@@ -257,6 +261,7 @@ class TwinState:
             operator_lost=self.operator_lost,
             obstacles=self.env.polygons,
             env_version=self.env.version,
+            strategy=self.strategy,
         )
         if commit:
             self.tick += 1

@@ -18,6 +18,7 @@ import torch
 from xrdt.twin import messages as m
 from xrdt.twin.config import HubConfig
 from xrdt.twin.state import Snapshot
+from xrdt.twin.strategies import GoalPolicy, Strategy, by_name, load_strategies
 
 
 @dataclass
@@ -47,7 +48,8 @@ def clamp(u: np.ndarray, limits: Any) -> np.ndarray:
 
 
 class TickEngine:
-    """The predictor and planner of a hub config, stepped once per tick."""
+    """The predictor and planner of a hub config, stepped once per tick, following the
+    strategy the twin's state names (`Snapshot.strategy`, twin/strategies.py)."""
 
     def __init__(self, cfg: HubConfig) -> None:
         from xrdt.experiments.predictors import LIVE_PREDICTORS, LiveSetup
@@ -60,10 +62,16 @@ class TickEngine:
         self.trial = load_scenario(cfg.scenario).sample(cfg.seed, cfg.peds)
         self.base_world = self.world = self.trial.world
         self.robot = Unicycle(ROBOTS.get(cfg.robot))
+        self.strategies = load_strategies(cfg.strategies)
+        self.strategy: Strategy | None = None  # None: the hub's planner configuration as is
+        self.policy: GoalPolicy | None = None
         self._make_planner = lambda world: PLANNERS.get(cfg.method)(
-            cfg.mppi_config(), world=world, seed=cfg.seed, robot=self.robot, device=cfg.device
+            self.planner_config(), world=world, seed=cfg.seed, robot=self.robot, device=cfg.device
         )
+        if cfg.strategy is not None:
+            self.strategy = by_name(self.strategies, cfg.strategy)
         self.planner = self._make_planner(self.world)
+        self._set_policy()
         self._env_version = 0
         self.world_rebuild_ms: float | None = None  # the last rebuild for sensed obstacles
         setup = LiveSetup(cfg.scenario, self.trial, cfg.seed, cfg.atlas_run)
@@ -72,32 +80,53 @@ class TickEngine:
         self.dt = self.planner.config.dt
         self._last_goal: np.ndarray | None = None
 
+    def planner_config(self) -> Any:
+        """The hub's planner configuration with the current strategy's overrides."""
+        base = self.cfg.mppi_config()
+        return base if self.strategy is None else self.strategy.planner_config(base)
+
+    def _set_policy(self) -> None:
+        s = self.strategy
+        self.policy = (
+            None
+            if s is None or s.behaviour == "go"
+            else GoalPolicy(s, 1, self.world, self.robot.radius)
+        )
+
+    def _use_strategy(self, name: str | None) -> None:
+        """The planner follows strategy `name` from this tick (None: none)."""
+        self.strategy = None if name is None else by_name(self.strategies, name)
+        self.planner = self._make_planner(self.world)
+        self._set_policy()
+        self._last_goal = None
+
+    def _goal(self, snap: Snapshot, mean: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The planner's goal this tick: the operator's, or the strategy's target (and whether
+        it is a local one), from the people's positions and velocities the prediction implies."""
+        assert snap.goal is not None and snap.robot is not None
+        if self.policy is None:
+            return snap.goal, False
+        H = mean.shape[0]
+        vel = (mean[:, 1] - mean[:, 0]) / self.dt if H and mean.shape[1] > 1 else np.zeros((H, 2))
+        pos = mean[:, 0] - vel * self.dt if H else np.zeros((0, 2))
+        g = self.policy.goals(snap.robot[None, :3], snap.goal, pos[None], vel[None])[0]
+        local = bool(self.policy.local[0])
+        return (g[:2] if np.isnan(g[2]) else g), local
+
     def _sync_world(self, snap: Snapshot) -> None:
         """Sensed obstacles changed (twin/environment.py): the planner gets the scenario's world
         plus them (a new signed-distance field, passages, guide; the warm start is lost)."""
-        from shapely import box
-        from shapely.geometry import Polygon
-
-        from xrdt.geometry import World
+        from xrdt.twin.environment import world_with
 
         t0 = time.perf_counter()
-        b = self.base_world
-        # Kept within the scenario world's bounds, so that the planner's grid keeps its extent
-        # and only the new polygons are sampled (a map usually reaches past the outer walls).
-        area = box(*b.bounds()) if b.polygons else None
-        sensed = []
-        for poly in snap.obstacles:
-            shape = Polygon(poly) if area is None else Polygon(poly).intersection(area)
-            for part in getattr(shape, "geoms", [shape]):
-                if isinstance(part, Polygon) and part.area > 1e-4:
-                    sensed.append(np.asarray(part.exterior.coords, dtype=np.float64)[:-1])
-        world = World(polygons=[*b.polygons, *sensed], name=f"{b.name}+sensed", doors=b.doors)
+        world = world_with(self.base_world, snap.obstacles)
         # In the tick, not beside it: the tick at which the new world applies is then the same
         # in `xrdt replay`. The signed-distance grid samples only the new polygons
         # (geometry._grid_values); the tick that rebuilds may still miss its deadline, and the
         # watchdog holds the robot for it.
-        self.planner = self._make_planner(world)
         self.world = world
+        self.planner = self._make_planner(world)
+        self._set_policy()
         self._last_goal = None
         self._env_version = snap.env_version
         self.world_rebuild_ms = 1e3 * (time.perf_counter() - t0)
@@ -106,6 +135,9 @@ class TickEngine:
         t0 = time.perf_counter()
         if snap.env_version != self._env_version:
             self._sync_world(snap)
+        current = None if self.strategy is None else self.strategy.name
+        if snap.strategy != current and snap.strategy is not None:
+            self._use_strategy(snap.strategy)
         N = self.horizon
         if snap.people:
             ego = {k: v for k, v in snap.ego.items() if k in snap.people}
@@ -127,7 +159,8 @@ class TickEngine:
             if self._last_goal is None or not np.array_equal(self._last_goal, snap.goal):
                 self.planner.reset()  # a new goal: no warm start towards the old one
                 self._last_goal = snap.goal.copy()
-            out = self.planner.step(snap.robot[:3], snap.goal, pred)
+            goal, local = self._goal(snap, mean)
+            out = self.planner.step(snap.robot[:3], goal, pred, local_goal=local)
             planned = clamp(out.control.detach().cpu().double().numpy(), self.robot.limits)
             plan = out.trajectory.detach().cpu().double().numpy()
             risk = [float(r) for r in out.info.get("risk", risk)]
