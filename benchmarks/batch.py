@@ -6,7 +6,8 @@ oncoming people predicted by the Kalman filter) with the robot and the people mo
 0.3 m, so the B problems differ. For K in {1024, 256} and B in {1, 4, 16, 64}: the median and
 p90 wall time of one batched step over >= 20 steps after warm-up, its time per problem, and the
 speed-up over B unbatched steps (the unbatched planner's median step × B), measured interleaved
-in one process.
+in one process; and one social-force crowd step of B worlds at once (`sim/crowd_batch.py`)
+against B separate crowds.
 
 `--baseline REV` also times the unbatched `step()` of the code at git revision REV (its `src/`
 extracted to a temporary folder) against this checkout's, in alternating subprocesses (`--rounds`
@@ -102,6 +103,31 @@ def against_baseline(rev: str, samples: list[int], rounds: int, steps: int, thre
     return rows
 
 
+def crowd_step_times(B: int, steps: int, joint: bool) -> np.ndarray:
+    """ms of one step of B corridor worlds' crowds (two people each, each world's robot
+    driving): at once (`CrowdBatch`), or as B separate crowds."""
+    from xrdt.sim.crowd_batch import CrowdBatch
+    from xrdt.sim.crowds import CROWDS
+    from xrdt.sim.scenario import load_scenario
+
+    spec = load_scenario("corridor")
+    trials = [spec.sample(b, peds=2) for b in range(B)]
+    world = trials[0].world
+    robot = np.column_stack((np.linspace(0.0, 3.0, B), np.zeros(B)))
+    vel = np.tile([0.8, 0.0], (B, 1))
+    if joint:
+        crowd = CrowdBatch([t.walkers for t in trials], world, "social_force")
+        fn = lambda: crowd.step(0.1, robot, vel)  # noqa: E731
+    else:
+        crowds = [CROWDS.get("social_force")(t.walkers, world) for t in trials]
+
+        def fn() -> None:
+            for b, c in enumerate(crowds):
+                c.step(0.1, robot[b], vel[b])
+
+    return time_steps(fn, steps, 3)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("out/bench"))
@@ -139,6 +165,18 @@ def main() -> None:
         table.add_row(str(r["K"]), str(r["B"]), r["api"], f"{r['median_ms']:.2f}",
                       f"{r['p90_ms']:.2f}", per, vs)  # fmt: skip
     console.print(table)
+    crowd_rows = []
+    for B in args.batches:
+        joint = float(np.median(crowd_step_times(B, args.steps, True)))
+        apart = float(np.median(crowd_step_times(B, args.steps, False)))
+        crowd_rows.append({"B": B, "joint_ms": joint, "separate_ms": apart})
+    ct = Table(title="social-force crowd step for B worlds (2 people each)")
+    for col in ("B", "at once ms", "B separate crowds ms", "speed-up"):
+        ct.add_column(col, justify="right")
+    for r in crowd_rows:
+        ct.add_row(str(r["B"]), f"{r['joint_ms']:.2f}", f"{r['separate_ms']:.2f}",
+                   f"{r['separate_ms'] / r['joint_ms']:.1f}x")  # fmt: skip
+    console.print(ct)
     baseline = []
     if args.baseline:
         baseline = against_baseline(args.baseline, args.samples, args.rounds, 60, args.threads)
@@ -154,7 +192,11 @@ def main() -> None:
     meta = {"cpu": cpu_name(), "threads": args.threads, "torch": torch.__version__,
             "python": platform.python_version()}  # fmt: skip
     path = args.out / "batch.json"
-    path.write_text(json.dumps({"machine": meta, "rows": rows, "baseline": baseline}, indent=2))
+    path.write_text(
+        json.dumps(
+            {"machine": meta, "rows": rows, "crowd": crowd_rows, "baseline": baseline}, indent=2
+        )
+    )
     console.print(f"wrote {path}")
 
 

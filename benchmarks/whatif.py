@@ -79,7 +79,8 @@ def main() -> None:
     rows = []
     for S in args.strategies:
         for M in args.rollouts:
-            cfg = WhatIfConfig(rollouts=M, samples=args.samples, replan_every=args.replan_every)
+            cfg = WhatIfConfig(rollouts=M, samples=args.samples, replan_every=args.replan_every,
+                               threads=args.threads)  # fmt: skip
             strategies = list(DEFAULT_STRATEGIES[:S])
             run_whatif(view, strategies, cfg, MPPIConfig())  # warm-up: fields, tables
             walls = [run_whatif(view, strategies, cfg, MPPIConfig()).wall_ms

@@ -874,6 +874,56 @@ def foxglove_render(
 
 @app.command()
 @clean_errors
+def whatif(
+    record: Path = typer.Option(..., "--record", help="A hub recording (xrdt serve --record)."),
+    at: float = typer.Option(..., "--at", help="Seconds after the recording's first tick."),
+    strategies: Path | None = typer.Option(
+        None, help="Strategy file (default: the hub's, else the shipped four)."
+    ),
+    duration: float | None = typer.Option(None, help="Simulated seconds [default: the hub's]."),
+    rollouts: int | None = typer.Option(None, min=2, help="Rollouts per strategy."),
+    out: Path | None = typer.Option(None, help="Write the result as JSON here."),
+) -> None:
+    """The what-if service offline: every strategy simulated from a recorded twin, ranked."""
+    import json
+
+    from rich.table import Table
+
+    from xrdt.robot import ROBOTS, Unicycle
+    from xrdt.twin.strategies import load_strategies
+    from xrdt.twin.whatif import run_whatif
+    from xrdt.twin.whatif_record import view_from_recording
+
+    view, cfg = view_from_recording(record, at)
+    chosen = load_strategies(str(strategies) if strategies else cfg.strategies)
+    wcfg = cfg.whatif.model_copy(
+        update={k: v for k, v in (("duration", duration), ("rollouts", rollouts)) if v is not None}
+    )
+    res = run_whatif(view, chosen, wcfg, cfg.mppi_config(), cfg.method,
+                     Unicycle(ROBOTS.get(cfg.robot)), cfg.device)  # fmt: skip
+    title = (
+        f"what-if at t = {at:g} s of {record.name}: {len(chosen)} strategies × "
+        f"{wcfg.rollouts} rollouts of {wcfg.duration:g} s, {res.wall_ms / 1e3:.2f} s"
+    )
+    table = Table(title=title)
+    for col in ("rank", "strategy", "goal (s), 95% CI", "reached", "min dist (m)",
+                "contact", "people delay (s)", "score"):  # fmt: skip
+        table.add_column(col, justify="right")
+    for o in res.outcomes:
+        t = o.time_to_goal
+        table.add_row(str(o.rank), o.strategy.name, f"{t.mean:.2f} [{t.lo:.2f}, {t.hi:.2f}]",
+                      f"{o.reached:.0%}", f"{o.min_distance.mean:.2f}",
+                      f"{o.contact.mean:.2f} [{o.contact.lo:.2f}, {o.contact.hi:.2f}]",
+                      f"{o.people_delay.mean:.2f}", f"{o.score:.2f}")  # fmt: skip
+    console.print(table)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(res.as_dict(), indent=2))
+        console.print(f"wrote {out}")
+
+
+@app.command()
+@clean_errors
 def replay(
     file: Path = typer.Argument(..., help="A hub recording (xrdt serve --record)."),
     out: Path | None = typer.Option(None, help="Write the comparison as JSON here."),

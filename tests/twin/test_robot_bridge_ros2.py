@@ -142,25 +142,31 @@ def test_the_hub_drives_a_real_ros2_robot_through_the_bridge(tmp_path, ros_env, 
               f"{[round(s, 3) for s in after]}")  # fmt: skip
         # One zero, then nothing (a tick that fired while the hub stopped may precede it).
         assert after and after[-1] == 0.0 and 0.0 not in after[:-1] and len(after) <= 2, after
-        # The hub comes back on its port: the bridge reconnects and forwards odometry again.
-        with HubThread(cfg) as h:
-            wait_for(lambda: h.call(lambda: h.hub.state.snapshot(time.time(), commit=False).robot)
-                     is not None, 20, "odometry after the hub restarted")  # fmt: skip
-            r = h.call(lambda: h.hub.state.snapshot(time.time(), commit=False).robot)
-            p = odoms[-1]["pose"]["pose"]
-            want = compose(OFFSET, p["position"]["x"], p["position"]["y"], 0.0)
-            assert abs(r[0] - want[0]) < 1e-6 and abs(r[1] - want[1]) < 1e-6, (r, want)
-            assert r[0] > 3.0  # where the robot stopped, in map
-            print(f"[{cmd_type}] hub restarted: bridge reconnected, robot at x={r[0]:.2f} m")
-            if not stamped:
+        # The hub comes back on its port: the bridge reconnects and forwards odometry again
+        # (for one message type: the type does not change how the bridge reconnects).
+        if not stamped:
+            with HubThread(cfg) as h:
+                wait_for(lambda: h.call(lambda: h.hub.state.snapshot(time.time(),
+                                                                     commit=False).robot)
+                         is not None, 20, "odometry after the hub restarted")  # fmt: skip
+                r = h.call(lambda: h.hub.state.snapshot(time.time(), commit=False).robot)
+                p = odoms[-1]["pose"]["pose"]
+                want = compose(OFFSET, p["position"]["x"], p["position"]["y"], 0.0)
+                assert abs(r[0] - want[0]) < 1e-6 and abs(r[1] - want[1]) < 1e-6, (r, want)
+                assert r[0] > 3.0  # where the robot stopped, in map
+                print(f"[{cmd_type}] hub restarted: bridge reconnected, robot at x={r[0]:.2f} m")
                 # The robot's rosbridge restarts: roslibpy reconnects and re-subscribes, and the
                 # odometry reaches the hub again.
                 procs.stop("rosbridge")
                 time.sleep(1.0)
                 n = h.call(lambda: h.hub.topic_counts.get("/robot/odom", 0))
                 procs.start("rosbridge", *rosbridge)
-                wait_for(lambda: h.call(lambda: h.hub.topic_counts.get("/robot/odom", 0)) > n + 50,
-                         30, "odometry after the robot's rosbridge restarted")  # fmt: skip
+
+                def odom_count() -> int:
+                    return h.call(lambda: h.hub.topic_counts.get("/robot/odom", 0))
+
+                wait_for(lambda: odom_count() > n + 50, 30,
+                         "odometry after the robot's rosbridge restarted")  # fmt: skip
                 print(f"[{cmd_type}] robot's rosbridge restarted: odometry at the hub again")
         watch.close()
     finally:

@@ -151,3 +151,75 @@ def test_the_web_client_in_chromium_with_an_emulated_quest(tmp_path):
         share, std = _plan_drawn(tmp_path / f"{name}.png", res[f"{name}PlanPx"], plan, radius)
         print(f"{name}.png: plan drawn at {share:.0%} of its projected points, pixel std {std:.1f}")
         assert std > 10 and share >= 0.8, (name, share, std)
+
+
+WHATIF_DRIVER = ROOT / "web" / "tests" / "whatif_panel.mjs"
+
+
+def test_the_whatif_panel_and_the_decision_in_chromium(tmp_path):
+    """The panel's button asks /xrdt/whatif, the ranked strategies fill its table, a click
+    chooses one: the hub's planner follows it, the decision and its reasons show in the panel and
+    in place (the crossing label, the chosen path); in an emulated immersive-ar session the grip
+    chooses the next one."""
+    _needs()
+    tokens = tmp_path / "tokens.json"
+    tok = {r: auth.new_token(tokens, r) for r in ("robot", "operator", "tracker")}
+    cfg = HubConfig(port=0, tick_process=False, tokens=str(tokens), peds=0,
+                    whatif={"rollouts": 6, "duration": 6.0})  # fmt: skip
+    with HubThread(cfg) as h:
+        ros = roslibpy.Ros(host=f"ws://127.0.0.1:{h.port}/?token={tok['robot']}")
+        ros.run(timeout=20)
+        feeder = OdomFeeder(ros, 2.0, 0.0).start()
+        op = roslibpy.Ros(host=f"ws://127.0.0.1:{h.port}/?token={tok['operator']}")
+        op.run(timeout=20)
+        roslibpy.Topic(op, "/xrdt/goal", "geometry_msgs/msg/PoseStamped").publish(
+            roslibpy.Message(goal_msg(12.0, 0.0))
+        )
+        wait_for(lambda: h.call(lambda: h.hub.state.goal) is not None, 5, "the operator's goal")
+        tr = roslibpy.Ros(host=f"ws://127.0.0.1:{h.port}/?token={tok['tracker']}")
+        tr.run(timeout=20)
+        tracked = roslibpy.Topic(tr, "/people/tracked", "xrdt_msgs/msg/TrackedPersonArray")
+        tracked.advertise()
+        t_start = time.time()
+        url = f"http://127.0.0.1:{h.port}/?token={tok['operator']}&emulate=quest3"
+        proc = subprocess.Popen(["node", str(WHATIF_DRIVER), url, str(tmp_path), "yield"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                cwd=ROOT)  # fmt: skip
+        chosen: list[str | None] = []
+        t_end = time.monotonic() + 150
+        while proc.poll() is None and time.monotonic() < t_end:
+            t = time.time()
+            x = 10.0 - 0.8 * (t - t_start)  # walking towards the robot
+            tracked.publish(roslibpy.Message({"people": [
+                {"id": 1, "position": {"x": x, "y": 0.6, "z": 0.0}}]}))  # fmt: skip
+            chosen.append(h.call(lambda: h.hub.engine.strategy and h.hub.engine.strategy.name))
+            time.sleep(0.1)
+        if proc.poll() is None:
+            proc.kill()
+        out, err = proc.communicate(timeout=10)
+        feeder.stop()
+        for client in (ros, op, tr):
+            client.close()
+    res = json.loads(out.strip().splitlines()[-1]) if out.strip() else {"failure": err[-3000:]}
+    assert "failure" not in res, (res.get("failure"), res.get("console", [])[-15:], err[-1500:])
+    assert not res["pageErrors"], res["pageErrors"]
+    print(f"\npanel: {res['info']}")
+    for row in res["rows"]:
+        print("  " + "  ".join(row))
+    print(f"decision: {res['decision']}")
+    print(f"after the grip: {res['squeezed']}")
+    assert [r[1] for r in res["rows"]] == res["ranked"] and len(res["rows"]) == 4
+    assert [int(r[0]) for r in res["rows"]] == [1, 2, 3, 4]
+    assert res["decision"].startswith("chosen: yield (rank") and "σ = 0.05" in res["decision"]
+    assert res["chosenRow"] == "yield"
+    assert "yield" in chosen  # the hub's planner followed the choice
+    assert {"decision/crossing", "whatif/yield", "whatif/pass_left"} <= set(res["overlayIds"])
+    # The grip chose the next-ranked strategy after yield.
+    ranked = res["ranked"]
+    assert res["squeezed"] == ranked[(ranked.index("yield") + 1) % len(ranked)]
+    # The picture: non-blank, with the label's white text where the crossing projects.
+    a = np.asarray(Image.open(tmp_path / "whatif.png").convert("RGB")).astype(int)
+    x, y, _ = res["labelPx"]
+    patch = a[max(0, int(y) - 12) : int(y) + 12, max(0, int(x) - 60) : int(x) + 60]
+    assert a.std() > 10 and (patch.min(-1) > 200).any(), "no label text at the crossing"
+    shutil.copy(tmp_path / "whatif.png", tmp_path / "whatif_kept.png")

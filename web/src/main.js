@@ -53,9 +53,57 @@ async function main() {
     window.xrdt.overlayIds = msg.overlays.map((o) => o.id);
     const plan = msg.overlays.find((o) => o.id === "robot/plan");
     window.xrdt.plan = plan ? plan.points.map((p) => [p.x, p.y]) : null;
-    const label = msg.overlays.find((o) => o.kind === "label");
+    const label = msg.overlays.find((o) => o.id === "status");
     if (label) $("status").textContent = label.text;
   });
+  // VR-DT: the what-if strategies, ranked, each chosen by a click (or, in AR, the squeeze
+  // button cycling through them); MR-DT: the decision and its reasons.
+  let ranked = [];
+  let chosen = null;
+  const choose = (name) => {
+    twin.publish("/xrdt/strategy", "xrdt_msgs/msg/StrategyChoice", { name });
+    window.xrdt.strategiesChosen = (window.xrdt.strategiesChosen || 0) + 1;
+    log(`strategy: ${name}`);
+  };
+  const showWhatIf = (res) => {
+    window.xrdt.whatif = res;
+    ranked = res.strategies.map((s) => s.name);
+    $("whatif-info").textContent = `${res.strategies.length} × ${res.rollouts} runs of ${res.duration} s, ${(res.wall_ms / 1000).toFixed(1)} s`;
+    const body = $("strategies").querySelector("tbody");
+    body.innerHTML = "";
+    for (const st of res.strategies) {
+      const tr = document.createElement("tr");
+      tr.className = "strategy" + (st.name === chosen ? " chosen" : "");
+      tr.dataset.name = st.name;
+      const t = st.time_to_goal;
+      tr.innerHTML = `<td>${st.rank}</td><td title="${st.description}">${st.name}</td>` +
+        `<td title="95% CI ${t.lo.toFixed(1)}–${t.hi.toFixed(1)}">${t.mean.toFixed(1)}±${((t.hi - t.lo) / 2).toFixed(1)}</td>` +
+        `<td>${st.contact.mean.toFixed(2)}</td><td>${st.people_delay.mean.toFixed(1)}</td>`;
+      tr.addEventListener("click", () => choose(st.name));
+      body.appendChild(tr);
+    }
+  };
+  twin.subscribe("/xrdt/whatif", "xrdt_msgs/msg/WhatIfResult", showWhatIf);
+  twin.subscribe("/xrdt/decision", "xrdt_msgs/msg/Decision", (d) => {
+    window.xrdt.decision = d;
+    chosen = d.strategy;
+    $("decision").textContent = `${d.auto ? "hub chose" : "chosen"}: ${d.reasons.text}`;
+    for (const tr of $("strategies").querySelectorAll("tr.strategy")) {
+      tr.classList.toggle("chosen", tr.dataset.name === chosen);
+    }
+  });
+  $("ask-whatif").addEventListener("click", () => {
+    $("whatif-info").textContent = "simulating…";
+    twin.call("/xrdt/whatif", "xrdt_msgs/srv/WhatIf", {}).then(showWhatIf, (e) => {
+      $("whatif-info").textContent = "–";
+      log(`what-if: ${e}`);
+    });
+  });
+  window.xrdtNextStrategy = () => {
+    if (!ranked.length) return log("what-if: no strategies yet");
+    const i = chosen === null ? 0 : (ranked.indexOf(chosen) + 1) % ranked.length;
+    choose(ranked[i]);
+  };
   // The hub's `status` ops without an id (roslib emits those with an id as `status:<id>`):
   // an auth failure or a refused op names why.
   twin.ros.on("status", (op) => {

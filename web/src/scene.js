@@ -76,18 +76,19 @@ export class SceneView {
   }
 
   label(text) {
+    const long = text.length > 14; // the decision's sentence, not a one-word status
     const c = document.createElement("canvas");
-    c.width = 256;
+    c.width = long ? 768 : 256;
     c.height = 64;
     const g = c.getContext("2d");
     g.fillStyle = "rgba(20,22,28,0.75)";
-    g.fillRect(0, 0, 256, 64);
+    g.fillRect(0, 0, c.width, 64);
     g.fillStyle = text === "HOLD" ? "#ff6b6b" : "#ffffff";
-    g.font = "bold 34px sans-serif";
+    g.font = long ? "bold 30px sans-serif" : "bold 34px sans-serif";
     g.textAlign = "center";
-    g.fillText(text, 128, 44);
+    g.fillText(text, c.width / 2, 44);
     const s = new THREE.Sprite(new THREE.SpriteMaterial({ map: new THREE.CanvasTexture(c) }));
-    s.scale.set(1.6, 0.4, 1);
+    s.scale.set(long ? 4.8 : 1.6, 0.4, 1);
     return s;
   }
 
@@ -116,9 +117,10 @@ export class SceneView {
         const pts = curve.getPoints(32).map((p) => ({ x: p.x + ov.points[0].x, y: p.y + ov.points[0].y }));
         obj = this.line(pts, ov.color, 2, 0.05);
       } else if (ov.kind === "label") {
+        // At its point (the decision's, at the predicted crossing), else above the robot.
         obj = this.label(ov.text);
-        const at = robot || { x: 0, y: 0 };
-        obj.position.set(at.x, at.y, 1.2);
+        const at = ov.points.length ? ov.points[0] : robot || { x: 0, y: 0 };
+        obj.position.set(at.x, at.y, ov.points.length ? at.z || 1.2 : 1.2);
       }
       if (obj) {
         obj.name = ov.id;

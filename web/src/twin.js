@@ -1,6 +1,6 @@
 // The hub connection: roslibjs (the `roslib` npm package, a stock rosbridge client) on the page's
 // own origin, the token from the page's URL. Messages are the protocol's (docs/protocol.md).
-import { Ros, Topic } from "roslib";
+import { Ros, Service, Topic } from "roslib";
 
 export function stamp(ms = Date.now()) {
   const sec = Math.floor(ms / 1000);
@@ -34,6 +34,12 @@ export class Twin {
     t.publish(msg);
   }
 }
+
+// A service call as a promise (the hub answers `service_response`; a refusal rejects).
+Twin.prototype.call = function (name, serviceType, request = {}) {
+  const srv = new Service({ ros: this.ros, name, serviceType });
+  return new Promise((resolve, reject) => srv.callService(request, resolve, reject));
+};
 
 export async function fetchWorld() {
   const r = await fetch("./world");

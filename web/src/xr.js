@@ -52,6 +52,8 @@ export class XRClient {
       );
       c.add(ray);
       c.addEventListener("select", () => this.onSelect(c));
+      // The grip chooses the next strategy of the what-if list (main.js).
+      c.addEventListener("squeeze", () => window.xrdtNextStrategy && window.xrdtNextStrategy());
     }
   }
 

@@ -29,7 +29,7 @@ This file is generated from the code: `python -m xrdt.twin.protocol_doc > docs/p
 | `advertise` / `unadvertise` | declares a topic a client publishes; the type must match the table below |
 | `publish` | validates `msg` against the topic's type (unknown fields, wrong types and NaN are errors), feeds the twin, forwards to subscribers, records |
 | `subscribe` / `unsubscribe` | `throttle_rate` (ms between messages), `queue_length` (0: the hub's default of 100), `fragment_size` (bytes), `compression` `none`, `png` or `cbor` |
-| `call_service` | `/xrdt/estop` only; answered with `service_response` |
+| `call_service` | `/xrdt/estop` and `/xrdt/whatif`; answered with `service_response` |
 | `fragment` | reassembled (bounded by the message size limit) and handled as one message |
 | `png` | decoded and handled as the message it carries |
 | `auth` | `{"op": "auth", "token": "..."}`, the first message (or `?token=` in the URL): binds the connection to the token's role |
@@ -44,8 +44,8 @@ subscribe; beyond that:
 | role | may publish / call |
 |---|---|
 | `viewer` | nothing |
-| `headset` | its own `/headset/<id>/*` (the token's `--headset-id`, else the first id it publishes as); `/xrdt/goal` if the config sets `headset_goals` |
-| `operator` | `/xrdt/goal`, `/xrdt/strategy`, `/xrdt/estop`, topics outside this contract |
+| `headset` | its own `/headset/<id>/*` (the token's `--headset-id`, else the first id it publishes as); `/xrdt/goal` and `/xrdt/strategy` if the config sets `headset_goals`; calls `/xrdt/whatif` |
+| `operator` | `/xrdt/goal`, `/xrdt/strategy`, `/xrdt/estop`, `/xrdt/whatif`, topics outside this contract |
 | `robot` | `/robot/odom` |
 | `tracker` | `/people/tracked` |
 
@@ -67,6 +67,20 @@ The twin's world follows the robot's sensing (`twin/environment.py`): the newest
 (cells >= 65 occupied) and `/scan` returns accumulated on a 0.1 m grid (3 hits make an
 obstacle) become obstacle polygons that join the scenario's world in the planner's
 signed-distance field at the next tick (kept within the scenario world's bounds).
+
+VR-DT and MR-DT (`twin/whatif.py`, `twin/strategies.py`, `twin/decision.py`): a call to
+`/xrdt/whatif` (args `duration`, `rollouts`; 0 keeps the hub's `whatif` settings) clones the
+twin (the robot, each person's predicted distribution, the world with its sensed obstacles) and
+simulates every strategy (`pass_right`, `pass_left`, `yield`, `follow`, and those of the
+`strategies` file) with reactive simulated people; the answer, also published on
+`/xrdt/whatif`, ranks them with the time to the goal, the closest distance, the probability of
+coming within the collision distance and the delay caused to people, each with a 95 %
+confidence interval. A name on `/xrdt/strategy` (an unknown one is refused, naming the known
+ones), or the best-ranked strategy when the config sets `auto_strategy`, becomes the planner's
+configuration from the next tick; `/xrdt/decision` then says which, why (the person, where and
+when the robot meets them, the risk against σ, the expected delay) and the alternatives' scores,
+and `/xrdt/overlays` shows it in place (the chosen path highlighted, the others faded, a label
+at the crossing).
 
 The hub's tick (10 Hz) samples every stream at the tick time (per-client clock offsets
 estimated from sender vs receive stamps), predicts every person (headset wearers from their
@@ -162,8 +176,33 @@ def _examples() -> dict[str, Any]:
         "/xrdt/predictions": predictions_msg(out, 0.1),
         "/xrdt/overlays": overlays_msg(out, snap, 0.5, False),
         "/xrdt/state": state_msg(out, snap, out.planned, [], 18.2, 0),
+        "/xrdt/strategy": m.StrategyChoice(name="yield").model_dump(),
+        **_whatif_examples(t),
     }
     return {k: json.loads(json.dumps(v, default=float)) for k, v in ex.items()}
+
+
+def _whatif_examples(t: float) -> dict[str, Any]:
+    """A what-if result with two strategies (made up, not simulated) and the decision for one."""
+    from xrdt.twin.decision import decision_msg, whatif_msg
+    from xrdt.twin.strategies import DEFAULT_STRATEGIES
+    from xrdt.twin.whatif import Interval, StrategyOutcome, WhatIfConfig, WhatIfResult
+
+    def outcome(i: int, ttg: float, contact: float) -> StrategyOutcome:
+        return StrategyOutcome(
+            strategy=DEFAULT_STRATEGIES[i], time_to_goal=Interval(ttg, ttg - 0.8, ttg + 0.8),
+            reached=1.0, spread=(ttg - 2.0, ttg + 2.5), min_distance=Interval(1.1, 1.0, 1.2),
+            contact=Interval(contact, 0.0, contact + 0.2), people_delay=Interval(0.4, 0.2, 0.6),
+            score=ttg + 30 * contact + 0.4, rank=1 + (i > 0), person=0,
+            crossing=(3.2, 4.1, -0.6), path=np.array([[0.0, 0.0], [0.5, -0.2], [1.0, -0.5]]),
+        )  # fmt: skip
+
+    res = WhatIfResult(t, WhatIfConfig(rollouts=16), [outcome(0, 18.4, 0.0), outcome(2, 21.0, 0.0)],
+                       812.0, 0.05)  # fmt: skip
+    return {
+        "/xrdt/whatif": whatif_msg(res),
+        "/xrdt/decision": decision_msg(res, "yield", False, t),
+    }
 
 
 def _pretty(v: Any, indent: int = 0) -> str:
@@ -182,7 +221,13 @@ def render() -> str:
     example = Path(__file__).parents[3] / "examples" / "roslibpy_headset.py"
     code = example.read_text().split('"""', 2)[2].strip() if example.exists() else ""
     rows = [f"| `{p}` | `{t}` | {who} |" for p, t, who in TOPICS]
-    rows += [f"| `{s}` (service) | `{t}` | operator |" for s, t in SERVICES.items()]
+    from xrdt.twin.auth import SERVICE_ROLES
+
+    rows += [
+        f"| `{s}` (service) | `{t}` | called by "
+        f"{', '.join(sorted(r for r in SERVICE_ROLES[s] if r != 'local'))} |"
+        for s, t in SERVICES.items()
+    ]
     out = [INTRO.replace("{example}", code).replace("{table}", "\n".join(rows))]
     ex = _examples()
     for p, t, _ in TOPICS:
@@ -198,6 +243,13 @@ def render() -> str:
     out.append(
         f"### `/xrdt/estop` — `std_srvs/srv/SetBool`\n\n```json\n{_pretty(call)}\n```\n\n"
         f"answered by\n\n```json\n{_pretty(answer)}\n```\n"
+    )
+    ask = {"op": "call_service", "service": "/xrdt/whatif", "args": {"rollouts": 16}, "id": "w:1"}
+    out.append(
+        f"### `/xrdt/whatif` — `xrdt_msgs/srv/WhatIf`\n\n```json\n{_pretty(ask)}\n```\n\n"
+        "answered by a `service_response` whose `values` are the `xrdt_msgs/msg/WhatIfResult` "
+        "above (or `result: false` and why: no odometry or goal yet, a what-if already "
+        "running).\n"
     )
     out.append("## JSON schemas (as served at `/schemas`)\n")
     for name, schema in m.json_schemas().items():

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import time
+import zlib
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -61,6 +62,12 @@ class WhatIfConfig(BaseModel):
         30.0, ge=0, description="score: seconds per unit of contact probability"
     )
     delay_weight: float = Field(1.0, ge=0, description="score: seconds per person-second delay")
+    threads: int | None = Field(
+        1,
+        ge=1,
+        description="torch threads of the simulation (None: torch's default); the hub runs "
+        "it beside its tick, so one by default",
+    )
     actuation_noise: tuple[float, float] = Field(
         (0.02, 0.05), description="std of the applied (v, ω) per step, m/s and rad/s"
     )
@@ -232,6 +239,24 @@ def run_whatif(
     device: str = "cpu",
 ) -> WhatIfResult:
     """Simulate every strategy `cfg.rollouts` times from the twin `view` (module docstring)."""
+    threads = torch.get_num_threads()
+    if cfg.threads is not None:
+        torch.set_num_threads(cfg.threads)
+    try:
+        return _run(view, strategies, cfg, planner_config, method, robot, device)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run(
+    view: TwinView,
+    strategies: list[Strategy],
+    cfg: WhatIfConfig,
+    planner_config: MPPIConfig,
+    method: str,
+    robot: Unicycle | None,
+    device: str,
+) -> WhatIfResult:
     from xrdt.planning import PLANNERS
 
     t0 = time.perf_counter()
@@ -253,9 +278,12 @@ def run_whatif(
         configs[key] = c
         groups.setdefault(key, []).append(i)
     planners = []
-    for g, (key, idx) in enumerate(groups.items()):
+    # Each rollout's streams follow from the seed and its strategy's name, not from which other
+    # strategies share the call (their results still differ in the last bits of a batch).
+    streams = [_stream(cfg.seed, s.name) for s in strategies]
+    for key, idx in groups.items():
         rows = np.concatenate([np.arange(i * M, (i + 1) * M) for i in idx])
-        seeds = [cfg.seed * 7919 + g * 1000 + k for k in range(len(rows))]
+        seeds = [streams[i] * 1000 + k for i in idx for k in range(M)]
         p = PLANNERS.get(method)(configs[key], world=view.world, seed=seeds, robot=robot,
                                  device=device, batch=len(rows))  # fmt: skip
         planners.append((p, rows))
@@ -268,6 +296,7 @@ def run_whatif(
         vel0 = _start_velocities(walkers)
         crowd.set_state(np.tile(start, (S, 1, 1)), np.tile(vel0, (S, 1, 1)))
     policies = [GoalPolicy(s, M, view.world, robot.radius) for s in strategies]
+    noise_rngs = [np.random.default_rng(x) for x in streams]
     goal = np.asarray(view.goal, dtype=np.float64)
     state = np.tile(view.robot[:3], (B, 1)).astype(np.float64)
     steps = max(1, round(cfg.duration / dt))
@@ -302,7 +331,8 @@ def run_whatif(
         u[~moving] = 0.0
         if cfg.actuation_noise[0] or cfg.actuation_noise[1]:
             scale = np.maximum(np.abs(u[:, 0]) / lim.v_max, np.abs(u[:, 1]) / lim.omega_max)
-            u += rng.normal(0.0, 1.0, (B, 2)) * np.asarray(cfg.actuation_noise) * scale[:, None]
+            z = np.concatenate([r.normal(0.0, 1.0, (M, 2)) for r in noise_rngs])
+            u += z * np.asarray(cfg.actuation_noise) * scale[:, None]
         heading = np.stack((np.cos(state[:, 2]), np.sin(state[:, 2])), -1)
         crowd.step(dt, state[:, :2], u[:, :1] * heading, robot.radius,
                    traj[:, k % cfg.replan_every:], dt)  # fmt: skip
@@ -355,6 +385,11 @@ def run_whatif(
         o.rank = rank
     return WhatIfResult(view.t, cfg, outcomes, 1e3 * (time.perf_counter() - t0),
                         planner_config.risk.sigma)  # fmt: skip
+
+
+def _stream(seed: int, name: str) -> int:
+    """A strategy's random stream: from the what-if's seed and the strategy's name."""
+    return (int(seed) * 1_000_003 + zlib.crc32(name.encode())) % (2**31)
 
 
 def _start_velocities(walkers: list[list[Walker]]) -> np.ndarray:

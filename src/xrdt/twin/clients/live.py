@@ -170,12 +170,24 @@ def live_episode(
     port: int = 0,
     history: float = 2.0,
     console: Console | None = None,
+    strategy: str | None = None,
+    whatif: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """One networked episode; its metrics row (as `xrdt bench` rows, plus the hub's counts)."""
+    """One networked episode; its metrics row (as `xrdt bench` rows, plus the hub's counts).
+
+    strategy: the hub's planner follows it (twin/strategies.py); whatif: the what-if settings
+    (`WhatIfConfig` fields) of a what-if asked for as the goal goes out, whose prediction for
+    the strategy the row holds beside the executed time to the goal (from the what-if's
+    snapshot, hub clock)."""
     out.mkdir(parents=True, exist_ok=True)
     spec = load_scenario(scenario)
     trial = spec.sample(seed, peds, plan_aware=plan_aware)
-    hub_cfg = {"scenario": scenario, "seed": seed, "peds": peds, "method": "ha-mppi", "port": port}
+    hub_cfg: dict[str, Any] = {"scenario": scenario, "seed": seed, "peds": peds,
+                               "method": "ha-mppi", "port": port}  # fmt: skip
+    if strategy is not None:
+        hub_cfg["strategy"] = strategy
+    if whatif is not None:
+        hub_cfg["whatif"] = whatif
     t_wall = time.perf_counter()
     robot_args = ["--scenario", scenario, "--seed", str(seed)]
     head_args = [*robot_args, "--people", str(peds), *(["--plan-aware"] if plan_aware else [])]
@@ -203,6 +215,10 @@ def live_episode(
                 pose=m.Pose(position=m.Vector3(x=float(goal[0]), y=float(goal[1])), orientation=q),
             ).model_dump(exclude_none=True),
         )
+        results: list[dict[str, Any]] = []
+        if whatif is not None:
+            op.subscribe("/xrdt/whatif", results.append)
+            op.call("/xrdt/whatif", {})
         r_robot, r_human = 0.5, float(max(w.radius for w in trial.walkers)) if peds else 0.3
         outcome, k = "timeout", 0
         while outcome == "timeout" and time.time() - t0 < spec.max_time:
@@ -213,10 +229,50 @@ def live_episode(
                     outcome = _decided(st, goal, r_robot + r_human)
                     if outcome != "timeout":
                         break
+        if whatif is not None:  # its answer may come after the episode's end
+            t_wait = time.monotonic()
+            while not results and time.monotonic() - t_wait < 120:
+                tw.check()
+                time.sleep(0.05)
         status = hub_status(tw.port)
         op.close()
-    return _row(states, t0, trial, goal, outcome, r_robot, r_human, seed, scenario, peds,
-                plan_aware, status, time.perf_counter() - t_wall, out)  # fmt: skip
+    row = _row(states, t0, trial, goal, outcome, r_robot, r_human, seed, scenario, peds,
+               plan_aware, status, time.perf_counter() - t_wall, out)  # fmt: skip
+    if strategy is not None:
+        row["strategy"] = strategy
+    if whatif is not None:
+        row.update(_prediction(results, states, goal, strategy or "", r_robot + r_human, t0))
+    return row
+
+
+def _prediction(
+    results: list[dict[str, Any]],
+    states: list[dict[str, Any]],
+    goal: np.ndarray,
+    strategy: str,
+    contact: float,
+    t0: float,
+) -> dict[str, Any]:
+    """The what-if's prediction for the strategy and the executed time to the goal from the
+    what-if's snapshot (NaN when the robot did not reach it)."""
+    if not results:
+        return {"whatif": "no answer"}
+    res = m.WhatIfResult.model_validate(results[-1])
+    t_w = res.header.stamp.to_sec()
+    reached = next((m.stamp_of(st) for st in states if m.stamp_of(st) >= t0
+                    and st["robot"] is not None and _decided(st, goal, contact) == "goal"),
+                   float("nan"))  # fmt: skip
+    pick = next((s for s in res.strategies if s.name == strategy), res.strategies[0])
+    return {
+        "whatif_wall_ms": res.wall_ms,
+        "whatif_lag_s": t_w - t0,
+        "predicted_ttg_s": pick.time_to_goal.mean,
+        "predicted_ttg_ci": [pick.time_to_goal.lo, pick.time_to_goal.hi],
+        "predicted_ttg_spread": list(pick.spread),
+        "predicted_reached": pick.reached,
+        "executed_ttg_s": reached - t_w,
+        "ranking": [s.name for s in res.strategies],
+    }
 
 
 def _decided(st: dict[str, Any], goal: np.ndarray, contact: float) -> str:
