@@ -792,6 +792,16 @@ def serve(
         False, help="Also serve the Foxglove live view (foxglove-sdk) on --foxglove-port."
     ),
     foxglove_port: int = typer.Option(8765, min=0, max=65535, help="Port of the Foxglove view."),
+    strategies: Path | None = typer.Option(
+        None, help="Strategy file (twin/strategies.py) beside the shipped four."
+    ),
+    strategy: str | None = typer.Option(None, help="The strategy the planner follows at start."),
+    auto_strategy: bool = typer.Option(
+        False, "--auto-strategy", help="After each what-if the best-ranked strategy is followed."
+    ),
+    whatif_every: float | None = typer.Option(
+        None, min=0.1, help="Run a what-if every this many seconds (default: on call only)."
+    ),
 ) -> None:
     """The digital-twin hub: rosbridge v2 over WebSocket, HA-MPPI at 10 Hz, watchdog, recording."""
     import asyncio
@@ -827,6 +837,14 @@ def serve(
         over["tls_cert"], over["tls_key"] = str(tls_cert or ""), str(tls_key or "")
     if foxglove:
         over["foxglove_port"] = foxglove_port
+    if strategies is not None:
+        over["strategies"] = str(strategies)
+    if strategy is not None:
+        over["strategy"] = strategy
+    if auto_strategy:
+        over["auto_strategy"] = True
+    if whatif_every is not None:
+        over["whatif_every"] = whatif_every
     cfg = HubConfig.model_validate({**cfg.model_dump(), **over})
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     logging.getLogger("websockets").setLevel(logging.WARNING)

@@ -10,7 +10,7 @@ import time
 import urllib.request
 
 import pytest
-from twin_helpers import OdomFeeder, connect, roslibpy, wait_for
+from twin_helpers import OdomFeeder, connect, recv_until, roslibpy, wait_for
 from websockets.sync.client import connect as ws_connect
 
 from xrdt.twin.config import HubConfig
@@ -58,16 +58,6 @@ def small_hub():
     )
     with HubThread(cfg) as h:
         yield h
-
-
-def recv_until(ws, pred, timeout: float = 5.0):
-    """The first frame for which pred(frame) is true (bounded in time)."""
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        raw = ws.recv(timeout=max(0.01, t_end - time.monotonic()))
-        if pred(raw):
-            return raw
-    raise AssertionError("no such frame in time")
 
 
 def _status(ws) -> str:

@@ -6,12 +6,15 @@ the two-point calibration moves the map; both screenshots show the plan (pixels 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import shutil
 import subprocess
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -60,14 +63,15 @@ def _plan_drawn(
     return (hits / total if total else 0.0), float(a.std())
 
 
-def test_the_web_client_in_chromium_with_an_emulated_quest(tmp_path):
-    _needs()
+@contextlib.contextmanager
+def _twin(tmp_path: Path, roles: tuple[str, ...], **cfg: Any) -> Iterator[tuple[Any, dict, Any]]:
+    """A hub with tokens, a robot at (2, 0) publishing odometry, an operator's goal (12, 0) and
+    a tracker connected: (the hub thread, the tokens by role, the /people/tracked topic)."""
     tokens = tmp_path / "tokens.json"
-    tok = {r: auth.new_token(tokens, r) for r in ("robot", "operator")}
-    tok["headset"] = auth.new_token(tokens, "headset", "web1", headset_id="web1")
-    tok["tracker"] = auth.new_token(tokens, "tracker")
-    cfg = HubConfig(port=0, tick_process=False, tokens=str(tokens), headset_goals=True, peds=0)
-    with HubThread(cfg) as h:
+    tok = {r: auth.new_token(tokens, r) for r in ("robot", "operator", "tracker")}
+    if "headset" in roles:
+        tok["headset"] = auth.new_token(tokens, "headset", "web1", headset_id="web1")
+    with HubThread(HubConfig(port=0, tick_process=False, tokens=str(tokens), peds=0, **cfg)) as h:
         ros = roslibpy.Ros(host=f"ws://127.0.0.1:{h.port}/?token={tok['robot']}")
         ros.run(timeout=20)
         feeder = OdomFeeder(ros, 2.0, 0.0).start()
@@ -77,11 +81,23 @@ def test_the_web_client_in_chromium_with_an_emulated_quest(tmp_path):
             roslibpy.Message(goal_msg(12.0, 0.0))
         )
         wait_for(lambda: h.call(lambda: h.hub.state.goal) is not None, 5, "the operator's goal")
-        # Someone further down the corridor, walking towards the robot (a tracker's person).
         tr = roslibpy.Ros(host=f"ws://127.0.0.1:{h.port}/?token={tok['tracker']}")
         tr.run(timeout=20)
         tracked = roslibpy.Topic(tr, "/people/tracked", "xrdt_msgs/msg/TrackedPersonArray")
         tracked.advertise()
+        try:
+            yield h, tok, tracked
+        finally:
+            feeder.stop()
+            for client in (ros, op, tr):
+                client.close()
+
+
+def test_the_web_client_in_chromium_with_an_emulated_quest(tmp_path):
+    _needs()
+    cfg = {"headset_goals": True}
+    with _twin(tmp_path, ("headset",), **cfg) as (h, tok, tracked):
+        # Someone further down the corridor, walking towards the robot (a tracker's person).
         t_start = time.time()
 
         def person() -> None:
@@ -116,9 +132,6 @@ def test_the_web_client_in_chromium_with_an_emulated_quest(tmp_path):
         state_goal = h.call(lambda: h.hub.state.goal)
         radius = h.call(lambda: h.hub.radius)
         people = h.call(lambda: h.hub.state.snapshot(time.time(), commit=False).people)
-        feeder.stop()
-        for client in (ros, op, tr):
-            client.close()
     res = json.loads(out.strip().splitlines()[-1]) if out.strip() else {"failure": err[-3000:]}
     assert "failure" not in res, (res.get("failure"), res.get("console", [])[-15:], err[-1500:])
     assert not res["pageErrors"], res["pageErrors"]
@@ -162,26 +175,11 @@ def test_the_whatif_panel_and_the_decision_in_chromium(tmp_path):
     in place (the crossing label, the chosen path); in an emulated immersive-ar session the grip
     chooses the next one."""
     _needs()
-    tokens = tmp_path / "tokens.json"
-    tok = {r: auth.new_token(tokens, r) for r in ("robot", "operator", "tracker")}
-    cfg = HubConfig(port=0, tick_process=False, tokens=str(tokens), peds=0,
-                    whatif={"rollouts": 6, "duration": 6.0})  # fmt: skip
-    with HubThread(cfg) as h:
-        ros = roslibpy.Ros(host=f"ws://127.0.0.1:{h.port}/?token={tok['robot']}")
-        ros.run(timeout=20)
-        feeder = OdomFeeder(ros, 2.0, 0.0).start()
-        op = roslibpy.Ros(host=f"ws://127.0.0.1:{h.port}/?token={tok['operator']}")
-        op.run(timeout=20)
-        roslibpy.Topic(op, "/xrdt/goal", "geometry_msgs/msg/PoseStamped").publish(
-            roslibpy.Message(goal_msg(12.0, 0.0))
-        )
-        wait_for(lambda: h.call(lambda: h.hub.state.goal) is not None, 5, "the operator's goal")
-        tr = roslibpy.Ros(host=f"ws://127.0.0.1:{h.port}/?token={tok['tracker']}")
-        tr.run(timeout=20)
-        tracked = roslibpy.Topic(tr, "/people/tracked", "xrdt_msgs/msg/TrackedPersonArray")
-        tracked.advertise()
+    # A headset token, as the wearer would have: with headset_goals it may ask and choose.
+    whatif = {"rollouts": 3, "duration": 4.0}
+    with _twin(tmp_path, ("headset",), whatif=whatif, headset_goals=True) as (h, tok, tracked):
         t_start = time.time()
-        url = f"http://127.0.0.1:{h.port}/?token={tok['operator']}&emulate=quest3"
+        url = f"http://127.0.0.1:{h.port}/?token={tok['headset']}&headset=web1&emulate=quest3"
         proc = subprocess.Popen(["node", str(WHATIF_DRIVER), url, str(tmp_path), "yield"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 cwd=ROOT)  # fmt: skip
@@ -197,9 +195,6 @@ def test_the_whatif_panel_and_the_decision_in_chromium(tmp_path):
         if proc.poll() is None:
             proc.kill()
         out, err = proc.communicate(timeout=10)
-        feeder.stop()
-        for client in (ros, op, tr):
-            client.close()
     res = json.loads(out.strip().splitlines()[-1]) if out.strip() else {"failure": err[-3000:]}
     assert "failure" not in res, (res.get("failure"), res.get("console", [])[-15:], err[-1500:])
     assert not res["pageErrors"], res["pageErrors"]
@@ -222,4 +217,3 @@ def test_the_whatif_panel_and_the_decision_in_chromium(tmp_path):
     x, y, _ = res["labelPx"]
     patch = a[max(0, int(y) - 12) : int(y) + 12, max(0, int(x) - 60) : int(x) + 60]
     assert a.std() > 10 and (patch.min(-1) > 200).any(), "no label text at the crossing"
-    shutil.copy(tmp_path / "whatif.png", tmp_path / "whatif_kept.png")

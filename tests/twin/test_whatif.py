@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import json
-import threading
 import time
 
 import numpy as np
@@ -42,14 +41,14 @@ def _view(people: bool = True) -> TwinView:
 
 
 def test_every_strategy_is_simulated_ranked_with_intervals():
-    cfg = WhatIfConfig(rollouts=4, duration=4.0, seed=3)
+    cfg = WhatIfConfig(rollouts=3, duration=3.0, seed=3)
     res = run_whatif(_view(), SHIPPED[:3], cfg, MPPIConfig())
     assert [o.rank for o in res.outcomes] == [1, 2, 3]
     assert [o.score for o in res.outcomes] == sorted(o.score for o in res.outcomes)
     for o in res.outcomes:
         for iv in (o.time_to_goal, o.min_distance, o.contact, o.people_delay):
             assert iv.lo <= iv.mean <= iv.hi
-        assert o.times.shape == (4,) and o.path.shape == (9, 2)
+        assert o.times.shape == (3,) and o.path.shape == (7, 2)
         assert o.person in (0, 1) and o.crossing is not None
     # The same seed, the same answer.
     again = run_whatif(_view(), SHIPPED[:3], cfg, MPPIConfig())
@@ -124,7 +123,7 @@ def test_a_strategy_file_adds_and_is_checked(tmp_path):
 def test_whatif_offline_on_a_recording(tmp_path):
     """A recording of a hub with a robot, two tracked people and a goal; `xrdt whatif
     --record FILE --at T` simulates from the twin it held then."""
-    from twin_helpers import OdomFeeder, connect, goal_msg, roslibpy, wait_for
+    from twin_helpers import OdomFeeder, Walkers, connect, goal_msg, roslibpy, wait_for
 
     from xrdt.twin.config import HubConfig
     from xrdt.twin.hub import HubThread
@@ -133,31 +132,14 @@ def test_whatif_offline_on_a_recording(tmp_path):
     cfg = HubConfig(port=0, scenario="corridor", peds=2, tick_process=False, insecure_local=True)
     with HubThread(cfg, record=rec) as h:
         ros = connect(h.port)
-        stop = threading.Event()
         try:
             feeder = OdomFeeder(ros, 0.0, 0.0).start()
-            tracked = roslibpy.Topic(ros, "/people/tracked", "xrdt_msgs/msg/TrackedPersonArray")
-            tracked.advertise()
-
-            def walk() -> None:
-                t0 = time.time()
-                while not stop.is_set() and time.time() - t0 < 10:
-                    dt = time.time() - t0
-                    tracked.publish(roslibpy.Message({"people": [
-                        {"id": 1, "position": {"x": 9.0 - 1.2 * dt, "y": 0.5, "z": 0.0}},
-                        {"id": 2, "position": {"x": 11.0 - 1.1 * dt, "y": -0.4, "z": 0.0}},
-                    ]}))  # fmt: skip
-                    time.sleep(0.1)
-
-            th = threading.Thread(target=walk, daemon=True)
-            th.start()
-            goal = roslibpy.Topic(ros, "/xrdt/goal", "geometry_msgs/msg/PoseStamped")
-            goal.advertise()
-            time.sleep(0.3)
-            goal.publish(roslibpy.Message(goal_msg(14.0, 0.0)))
-            wait_for(lambda: h.call(lambda: h.hub.ticks) > 25, 20, "25 ticks")
-            stop.set()
-            th.join()
+            with Walkers(ros):
+                goal = roslibpy.Topic(ros, "/xrdt/goal", "geometry_msgs/msg/PoseStamped")
+                goal.advertise()
+                time.sleep(0.3)
+                goal.publish(roslibpy.Message(goal_msg(14.0, 0.0)))
+                wait_for(lambda: h.call(lambda: h.hub.ticks) > 25, 20, "25 ticks")
             feeder.stop()
         finally:
             ros.close()

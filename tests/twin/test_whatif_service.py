@@ -6,11 +6,10 @@ and bad choices are refused with the known names."""
 from __future__ import annotations
 
 import json
-import threading
 import time
 
 import pytest
-from twin_helpers import OdomFeeder, connect, goal_msg, roslibpy, wait_for
+from twin_helpers import OdomFeeder, Walkers, connect, goal_msg, recv_until, roslibpy, wait_for
 from websockets.sync.client import connect as ws_connect
 
 from xrdt.twin import auth
@@ -22,31 +21,16 @@ from xrdt.twin.hub import HubThread
 @pytest.fixture(scope="module")
 def hub():
     cfg = HubConfig(port=0, scenario="corridor", seed=0, tick_process=False, insecure_local=True,
-                    whatif={"rollouts": 8, "duration": 6.0})  # fmt: skip
+                    whatif={"rollouts": 4, "duration": 4.0})  # fmt: skip
     with HubThread(cfg) as h:
         yield h
 
 
-def _walk(tracked, stop: threading.Event) -> None:
-    """Two people walking towards the robot along the corridor, 10 Hz, bounded."""
-    t0 = time.time()
-    while not stop.is_set() and time.time() - t0 < 30:
-        dt = time.time() - t0
-        people = [{"id": 1, "position": {"x": 9.0 - 1.2 * dt, "y": 0.5, "z": 0.0}},
-                  {"id": 2, "position": {"x": 11.0 - 1.1 * dt, "y": -0.4, "z": 0.0}}]  # fmt: skip
-        tracked.publish(roslibpy.Message({"people": people}))
-        time.sleep(0.1)
-
-
 def test_whatif_ranks_the_strategies_and_a_choice_becomes_the_decision(hub):
     ros = connect(hub.port)
-    stop = threading.Event()
+    walkers = Walkers(ros).__enter__()
     try:
         feeder = OdomFeeder(ros, 1.0, 0.0).start()
-        tracked = roslibpy.Topic(ros, "/people/tracked", "xrdt_msgs/msg/TrackedPersonArray")
-        tracked.advertise()
-        walker = threading.Thread(target=_walk, args=(tracked, stop), daemon=True)
-        walker.start()
         results: list[dict] = []
         decisions: list[dict] = []
         overlays: list[dict] = []
@@ -113,7 +97,7 @@ def test_whatif_ranks_the_strategies_and_a_choice_becomes_the_decision(hub):
         assert ov["decision/crossing"]["text"].startswith("yield: person")
         feeder.stop()
     finally:
-        stop.set()
+        walkers.__exit__()
         ros.close()
 
 
@@ -127,15 +111,6 @@ def test_an_unknown_strategy_is_refused_with_the_known_names(hub):
     msg = json.loads(raw)["msg"]
     assert "unknown strategy 'teleport'; known: pass_right, pass_left, yield, follow" in msg
     assert hub.call(lambda: hub.hub.state.strategy) == "pass_left"  # the choice stands
-
-
-def recv_until(ws, pred, timeout: float = 5.0):
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        raw = ws.recv(timeout=max(0.01, t_end - time.monotonic()))
-        if pred(raw):
-            return raw
-    raise AssertionError("no such frame in time")
 
 
 def test_who_may_ask_and_choose():

@@ -93,3 +93,43 @@ def drive(ros: Any, goal: tuple[float, float] = (12.0, 0.0)) -> tuple[OdomFeeder
     topic.publish(roslibpy.Message(goal_msg(*goal)))
     wait_for(lambda: cmds and cmds[-1][1] > 0.2, 5, "the robot to be driven")
     return feeder, cmds
+
+
+def recv_until(ws: Any, pred: Any, timeout: float = 5.0) -> Any:
+    """The first frame of a raw websocket for which pred(frame) is true (bounded in time)."""
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        raw = ws.recv(timeout=max(0.01, t_end - time.monotonic()))
+        if pred(raw):
+            return raw
+    raise AssertionError("no such frame in time")
+
+
+class Walkers:
+    """Two people on /people/tracked walking towards a robot at the corridor's start (from
+    x = 9 and 11 m at 1.2 and 1.1 m/s), 10 Hz, until stopped or `limit` s (bounded)."""
+
+    def __init__(self, ros: Any, limit: float = 30.0) -> None:
+        self.topic = roslibpy.Topic(ros, "/people/tracked", "xrdt_msgs/msg/TrackedPersonArray")
+        self.topic.advertise()
+        self.limit, self.stop = limit, threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+
+    def _loop(self) -> None:
+        t0 = time.time()
+        while not self.stop.is_set() and time.time() - t0 < self.limit:
+            dt = time.time() - t0
+            people = [
+                {"id": 1, "position": {"x": 9.0 - 1.2 * dt, "y": 0.5, "z": 0.0}},
+                {"id": 2, "position": {"x": 11.0 - 1.1 * dt, "y": -0.4, "z": 0.0}},
+            ]
+            self.topic.publish(roslibpy.Message({"people": people}))
+            time.sleep(0.1)
+
+    def __enter__(self) -> Walkers:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop.set()
+        self._thread.join()

@@ -3,25 +3,14 @@
 // Run by tests/twin/test_web_browser.py, which starts the hub and reads what reached it:
 //   node web/tests/ar_session.mjs URL OUTDIR GOAL_X GOAL_Y
 // Prints one JSON line of what the page saw; screenshots go to OUTDIR.
-import { chromium } from "playwright-core";
+import { launch, openPage } from "./browser.mjs";
 
 const [url, out, gx, gy] = process.argv.slice(2);
 const goal = [Number(gx), Number(gy)];
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
-  headless: true,
-  args: [
-    "--use-gl=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    "--disable-quic",
-  ],
-});
+const browser = await launch();
 const result = { console: [], pageErrors: [] };
 try {
-  // 1024x576: swiftshader renders every frame on the CPU, which the CI machine shares with tests.
-  const page = await browser.newPage({ viewport: { width: 1024, height: 576 } });
-  page.on("console", (m) => result.console.push(`${m.type()}: ${m.text()}`.slice(0, 300)));
-  page.on("pageerror", (e) => result.pageErrors.push(String(e).slice(0, 300)));
+  const page = await openPage(browser, result);
   await page.goto(url);
   // The desktop view: the twin with the operator's plan.
   await page.waitForFunction(() => window.xrdt && window.xrdt.overlays > 3 && window.xrdt.plan, null, { timeout: 30000 });

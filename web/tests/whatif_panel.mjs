@@ -5,23 +5,13 @@
 // grip chooses the next strategy of the list. Run by tests/twin/test_web_browser.py:
 //   node web/tests/whatif_panel.mjs URL OUTDIR CHOICE
 // Prints one JSON line of what the page saw; the screenshot goes to OUTDIR/whatif.png.
-import { chromium } from "playwright-core";
+import { launch, openPage } from "./browser.mjs";
 
 const [url, out, choice] = process.argv.slice(2);
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
-  headless: true,
-  args: [
-    "--use-gl=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    "--disable-quic",
-  ],
-});
+const browser = await launch();
 const result = { console: [], pageErrors: [] };
 try {
-  const page = await browser.newPage({ viewport: { width: 1024, height: 576 } });
-  page.on("console", (m) => result.console.push(`${m.type()}: ${m.text()}`.slice(0, 300)));
-  page.on("pageerror", (e) => result.pageErrors.push(String(e).slice(0, 300)));
+  const page = await openPage(browser, result);
   await page.goto(url);
   await page.waitForFunction(() => window.xrdt && window.xrdt.plan && window.xrdt.overlayIds
     && window.xrdt.overlayIds.some((i) => i.endsWith("/2sigma")), null, { timeout: 30000 });

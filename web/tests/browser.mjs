@@ -1,0 +1,23 @@
+// What the browser drivers share: Debian's chromium launched headless by playwright-core with
+// swiftshader (three.js renders on the CPU), and a page that records its console and errors.
+import { chromium } from "playwright-core";
+
+export async function launch() {
+  return chromium.launch({
+    executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+    headless: true,
+    args: [
+      "--use-gl=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox", "--no-first-run",
+      "--disable-background-networking", "--disable-component-update", "--disable-sync",
+      "--disable-quic",
+    ],
+  });
+}
+
+// 1024x576: swiftshader renders every frame on the CPU, which the CI machine shares with tests.
+export async function openPage(browser, result) {
+  const page = await browser.newPage({ viewport: { width: 1024, height: 576 } });
+  page.on("console", (m) => result.console.push(`${m.type()}: ${m.text()}`.slice(0, 300)));
+  page.on("pageerror", (e) => result.pageErrors.push(String(e).slice(0, 300)));
+  return page;
+}
