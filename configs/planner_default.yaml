@@ -79,6 +79,7 @@ planner:
       along: 45.0
       width: 5.5
       span: 2.0
+      side: right
       fade: 3.0
   risk:
     evaluator: analytic

@@ -119,3 +119,18 @@ def test_a_new_obstacle_on_map_reaches_the_planner_within_a_second(hub):
         wait_for(lambda: hub.call(lambda: len(hub.hub.engine.world.polygons)) == base, 5, "clear")
         feeder.stop()
         ros.close()
+
+
+def test_the_whatif_world_is_the_scenarios_with_the_sensed_obstacles():
+    """What the what-if service simulates in (twin/environment.world_with, as the tick's
+    planner gets it): the scenario's walls, plus the sensed polygons clipped to its bounds."""
+    from xrdt.sim.scenario import load_scenario
+    from xrdt.twin.environment import world_with
+
+    base = load_scenario("corridor").sample(0, peds=0).world
+    assert world_with(base, ()) is base
+    block = np.array([[5.0, -0.3], [5.6, -0.3], [5.6, 0.3], [5.0, 0.3]])
+    beyond = np.array([[100.0, 0.0], [101.0, 0.0], [101.0, 1.0]])  # outside the corridor
+    w = world_with(base, (block, beyond))
+    assert len(w.polygons) == len(base.polygons) + 1
+    assert float(w.sdf(np.array([[5.3, 0.0]]))[0]) < 0 < float(base.sdf(np.array([[5.3, 0.0]]))[0])

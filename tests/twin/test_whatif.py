@@ -151,10 +151,11 @@ def test_whatif_offline_on_a_recording(tmp_path):
     out = tmp_path / "whatif.json"
     args = ["whatif", "--record", str(rec), "--at", "2.0", "--rollouts", "2", "--duration", "4",
             "--out", str(out)]  # fmt: skip
-    done = runner.invoke(app, args, env={"COLUMNS": "200"})  # the table's names unabridged
+    done = runner.invoke(app, args)
     assert done.exit_code == 0, done.output
-    assert "what-if at t = 2 s" in done.output and "pass_right" in done.output
+    assert "what-if at t = 2 s" in done.output
     res = json.loads(out.read_text())
+    assert {s["name"] for s in res["strategies"]} == {"pass_right", "pass_left", "yield", "follow"}
     assert len(res["strategies"]) == 4 and res["rollouts"] == 2
     assert {s["person"] for s in res["strategies"]} <= {0, 1}
     late = runner.invoke(app, [*args[:4], "999", *args[5:]])

@@ -207,6 +207,23 @@ class SocialForceCrowd:
         detour = self.params.detour
         self.detours = None if detour is None else Detours(H, self.world, detour)
 
+    def _neighbours(self) -> np.ndarray:
+        """(H, G) indices of each person's possible neighbours: all H people, or, when the
+        groups are equal-sized contiguous runs (a crowd batch), the G people of their own."""
+        H = self.size
+        if getattr(self, "_nbr", None) is not None and self._nbr.shape[0] == H:
+            return self._nbr
+        g = self.groups
+        nbr = np.broadcast_to(np.arange(H), (H, H))
+        if g is not None and H:
+            sizes = np.bincount(g)
+            G = int(sizes[0])
+            runs = np.repeat(np.arange(len(sizes)), G)
+            if (sizes == G).all() and np.array_equal(g, runs):
+                nbr = (np.arange(H) // G * G)[:, None] + np.arange(G)[None]
+        self._nbr: np.ndarray | None = np.ascontiguousarray(nbr)
+        return self._nbr
+
     def stats(self) -> dict[str, float]:
         """The negotiation's counts (side switches, decisions, time stopped) and the number of
         detours round a blocking robot (`detours`, when enabled)."""
@@ -331,14 +348,16 @@ class SocialForceCrowd:
             return
         e, active, v0 = self.intended(dt, robot_pos, robot_vel, robot_radius, robot_plan, plan_dt)
         acc = (v0[:, None] * e * active[:, None] - self.vel) / p.tau
-        # People.
-        x = self.pos[:, None, :] - self.pos[None, :, :]  # (H, H, 2) x_i − x_j
+        # People: each with the G others that may be their neighbours (everyone, or their own
+        # world's people when one crowd steps several worlds: (H, G) index rows, not (H, H)).
+        nbr = self._neighbours()
+        x = self.pos[:, None, :] - self.pos[nbr]  # (H, G, 2) x_i − x_j
         d = np.linalg.norm(x, axis=-1)
-        np.fill_diagonal(d, np.inf)
+        d[nbr == np.arange(H)[:, None]] = np.inf  # not one's own neighbour
         n = x / np.maximum(d, 1e-9)[..., None]
-        rr = self.radius[:, None] + self.radius[None, :]
+        rr = self.radius[:, None] + self.radius[nbr]
         near = d < p.neighbour_range
-        if self.groups is not None:
+        if self.groups is not None and nbr.shape[1] == H:  # worlds of unequal size: all pairs
             near &= self.groups[:, None] == self.groups[None, :]
         speed = np.linalg.norm(self.vel, axis=-1, keepdims=True)
         heading = np.where(speed > 1e-6, self.vel / np.maximum(speed, 1e-9), e)
@@ -349,7 +368,7 @@ class SocialForceCrowd:
         overlap = np.clip(rr - d, 0, None)
         body = body + p.contact_k * overlap
         acc += (np.where(near, body, 0.0)[..., None] * n).sum(1)
-        v_rel = self.vel[:, None, :] - self.vel[None, :, :]
+        v_rel = self.vel[:, None, :] - self.vel[nbr]
         f_ttc = ttc_force(x, v_rel, rr, p)
         acc += (np.where(near, 1.0, 0.0)[..., None] * f_ttc).sum(1)
         # Robot (people react; it does not react to the forces).

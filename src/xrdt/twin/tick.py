@@ -124,12 +124,12 @@ class TickEngine:
         # in `xrdt replay`. The signed-distance grid samples only the new polygons
         # (geometry._grid_values); the tick that rebuilds may still miss its deadline, and the
         # watchdog holds the robot for it.
-        self.world = world
         self.planner = self._make_planner(world)
+        self.world_rebuild_ms = 1e3 * (time.perf_counter() - t0)
+        self.world = world  # last: a reader that sees the new world sees its rebuild done
         self._set_policy()
         self._last_goal = None
         self._env_version = snap.env_version
-        self.world_rebuild_ms = 1e3 * (time.perf_counter() - t0)
 
     def step(self, snap: Snapshot) -> TickOutput:
         t0 = time.perf_counter()
