@@ -211,8 +211,9 @@ class SocialForceCrowd:
         """(H, G) indices of each person's possible neighbours: all H people, or, when the
         groups are equal-sized contiguous runs (a crowd batch), the G people of their own."""
         H = self.size
-        if getattr(self, "_nbr", None) is not None and self._nbr.shape[0] == H:
-            return self._nbr
+        cached: np.ndarray | None = getattr(self, "_nbr", None)
+        if cached is not None and cached.shape[0] == H:
+            return cached
         g = self.groups
         nbr = np.broadcast_to(np.arange(H), (H, H))
         if g is not None and H:
@@ -221,7 +222,7 @@ class SocialForceCrowd:
             runs = np.repeat(np.arange(len(sizes)), G)
             if (sizes == G).all() and np.array_equal(g, runs):
                 nbr = (np.arange(H) // G * G)[:, None] + np.arange(G)[None]
-        self._nbr: np.ndarray | None = np.ascontiguousarray(nbr)
+        self._nbr = np.ascontiguousarray(nbr)
         return self._nbr
 
     def stats(self) -> dict[str, float]:
