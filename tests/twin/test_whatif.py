@@ -159,6 +159,7 @@ def test_whatif_offline_on_a_recording(tmp_path):
     assert len(res["strategies"]) == 4 and res["rollouts"] == 2
     assert {s["person"] for s in res["strategies"]} <= {0, 1}
     late = runner.invoke(app, [*args[:4], "999", *args[5:]])
-    assert late.exit_code != 0 and "outside the recording" in late.output
+    assert late.exit_code != 0 and "outside the recording" in late.output.replace("\n", " ")
     missing = runner.invoke(app, ["whatif", "--record", str(tmp_path / "none.mcap"), "--at", "1"])
-    assert missing.exit_code != 0 and "none.mcap" in missing.output
+    # (rich wraps the message at the runner's width)
+    assert missing.exit_code != 0 and "none.mcap" in missing.output.replace("\n", "")
