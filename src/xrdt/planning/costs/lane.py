@@ -197,9 +197,11 @@ class KeepRightCost(CostTerm):
         groups: list[tuple[torch.Tensor, list[int]]]
         if len(far) == P and bool((goal == goal[:1]).all()):
             groups = [(goal[0], far)]  # one goal (always so unbatched): no grouping
-        else:
-            groups = [(goal[i], [j for j in far if bool((goal[j] == goal[i]).all())]) for i in far]
-            groups = [(gl, rows) for k, (gl, rows) in enumerate(groups) if rows[0] == far[k]]
+        else:  # grouped on the host: one pass over the far rows, not a comparison per pair
+            by_goal: dict[tuple[float, ...], list[int]] = {}
+            for i, key in zip(far, map(tuple, goal[far].tolist()), strict=True):
+                by_goal.setdefault(key, []).append(i)
+            groups = [(goal[rows[0]], rows) for rows in by_goal.values()]
         for gl, rows in groups:
             field = geodesic_field(
                 self.world,
