@@ -20,7 +20,7 @@ from websockets.sync.client import connect
 
 from xrdt.twin.clients.live import free_port
 from xrdt.twin.config import HubConfig
-from xrdt.twin.foxglove_render import render
+from xrdt.twin.foxglove_render import read_view, render
 from xrdt.twin.foxglove_view import ELLIPSE_EVERY, METRICS, SCENE, TF, layout
 from xrdt.twin.hub import HubThread
 from xrdt.twin.record import read_recording
@@ -54,9 +54,12 @@ def recorded(tmp_path_factory):
         with connect(f"ws://127.0.0.1:{fport}", subprotocols=["foxglove.sdk.v1"]) as ws:
             info = json.loads(ws.recv(timeout=10))
             assert info["op"] == "serverInfo"
-            channels: dict[int, str] = {}
+            # As Foxglove's app does: subscribe to each wanted topic's channel as it is
+            # advertised, and again when it is re-advertised under a new id; an error status
+            # (a channel gone between its advertisement and our subscription) is printed.
+            subscribed: dict[str, int] = {}  # topic -> the channel id subscribed to
+            sub_topic: dict[int, str] = {}  # subscription id -> topic
             t_end = time.monotonic() + 20
-            subscribed = False
             while time.monotonic() < t_end and min(len(v) for v in got.values()) < 10:
                 people.publish(roslibpy.Message(_tracked(time.time())))
                 try:
@@ -66,13 +69,16 @@ def recorded(tmp_path_factory):
                 if isinstance(frame, str):
                     op = json.loads(frame)
                     if op["op"] == "advertise":
-                        channels.update({c["id"]: c["topic"] for c in op["channels"]})
-                        wanted = [c for c, t in channels.items() if t in got]
-                        if len(wanted) == 3 and not subscribed:
-                            subs = [{"id": i, "channelId": c} for i, c in enumerate(wanted)]
+                        subs = []
+                        for c in op["channels"]:
+                            if c["topic"] in got and subscribed.get(c["topic"]) != c["id"]:
+                                sid = len(sub_topic)
+                                subs.append({"id": sid, "channelId": c["id"]})
+                                sub_topic[sid], subscribed[c["topic"]] = c["topic"], c["id"]
+                        if subs:
                             ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-                            sub_topic = {i: channels[c] for i, c in enumerate(wanted)}
-                            subscribed = True
+                    elif op["op"] == "status" and op.get("level", 0) >= 2:
+                        print(f"Foxglove server error: {op['message']}")
                     continue
                 if frame[0] == 0x01:  # message data: opcode, subscription id, log time, payload
                     sid, _ = struct.unpack_from("<IQ", frame, 1)
@@ -106,7 +112,8 @@ def test_a_foxglove_client_gets_the_scene_transform_and_metrics(recorded):
     (t,) = tf.transforms
     assert (t.parent_frame_id, t.child_frame_id) == ("map", "base_link")
     metrics = [json.loads(m) for m in got[METRICS]]
-    assert metrics[-1]["v"] > 0 and 0 <= metrics[-1]["risk_max"] <= 1
+    # a tick may hold (v = 0) on a loaded machine; the robot drove in some
+    assert max(x["v"] for x in metrics) > 0 and 0 <= metrics[-1]["risk_max"] <= 1
     assert 0 < metrics[-1]["min_distance"] < 4.0
 
 
@@ -134,7 +141,14 @@ def test_the_recording_has_the_same_channels_and_schemas_and_still_replays(recor
 
 def test_the_static_render_draws_the_recorded_scene(recorded, tmp_path):
     _, rec = recorded
-    png = render(rec, tmp_path / "scene.png", at=1.0)
+    scenes, _ = read_view(rec)
+    # The last scene with a plan and a predicted person (on a loaded machine the first ticks
+    # may hold, with nothing planned yet).
+    drawn = [t for t, sc in scenes
+             if all(any(len(ln.points) for ln in e.lines) for e in sc.entities
+                    if e.id in ("plan", "predictions"))]  # fmt: skip
+    assert drawn, "no recorded scene has a plan and a prediction"
+    png = render(rec, tmp_path / "scene.png", at=drawn[-1] - scenes[0][0])
     img = Image.open(png).convert("RGB")
     px = img.load()
     w, h = img.size

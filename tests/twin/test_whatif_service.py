@@ -75,8 +75,10 @@ def test_whatif_ranks_the_strategies_and_a_choice_becomes_the_decision(hub):
         choice.advertise()
         time.sleep(0.2)
         choice.publish(roslibpy.Message({"name": "yield"}))
-        wait_for(lambda: decisions, 5, "a decision")
-        d = m.Decision.model_validate(decisions[-1])
+        # The what-if's own decision (for the strategy in force before) may arrive late: wait
+        # for the one about the choice.
+        wait_for(lambda: any(x["strategy"] == "yield" for x in decisions), 5, "the decision")
+        d = m.Decision.model_validate([x for x in decisions if x["strategy"] == "yield"][-1])
         print(f"decision: {d.reasons.text}")
         assert d.strategy == "yield" and not d.auto
         assert d.reasons.person in ids and d.reasons.sigma == pytest.approx(0.05)
@@ -86,9 +88,12 @@ def test_whatif_ranks_the_strategies_and_a_choice_becomes_the_decision(hub):
                                   and hub.hub.engine.strategy.name == "yield"), 5,
                  "the planner to follow yield")  # fmt: skip
 
-        def shown() -> bool:
+        def shown() -> bool:  # the overlays of a tick after the choice
             ids = {o["id"]: o for o in overlays[-1]["overlays"]} if overlays else {}
-            return "decision/crossing" in ids and "whatif/yield" in ids
+            return (
+                "decision/crossing" in ids
+                and ids.get("whatif/yield", {}).get("color", {}).get("a") == 1.0
+            )
 
         wait_for(shown, 5, "the decision in the overlays")
         ov = {o["id"]: o for o in overlays[-1]["overlays"]}
@@ -128,10 +133,26 @@ def test_who_may_ask_and_choose():
 
 def test_whatif_without_a_goal_says_so(hub):
     ros = connect(hub.port)
+    feeder = OdomFeeder(ros, 1.0, 0.0).start()  # a robot, so that the goal is what is missing
     try:
+        wait_for(lambda: hub.call(lambda: bool(hub.hub.state.odom)), 10,
+                 "the robot's odometry at the hub")  # fmt: skip
         hub.call(lambda: setattr(hub.hub.state, "goal", None))
         service = roslibpy.Service(ros, "/xrdt/whatif", "xrdt_msgs/srv/WhatIf")
         with pytest.raises(Exception, match="no goal"):
             service.call(roslibpy.ServiceRequest({}), timeout=10)
     finally:
+        feeder.stop()
         ros.close()
+
+
+def test_whatif_without_odometry_says_so():
+    cfg = HubConfig(port=0, scenario="corridor", seed=0, tick_process=False, insecure_local=True)
+    with HubThread(cfg) as h:
+        ros = connect(h.port)
+        try:
+            service = roslibpy.Service(ros, "/xrdt/whatif", "xrdt_msgs/srv/WhatIf")
+            with pytest.raises(Exception, match="no odometry yet"):
+                service.call(roslibpy.ServiceRequest({}), timeout=10)
+        finally:
+            ros.close()
