@@ -277,7 +277,8 @@ def _bilinear(
     if points.shape[-1:] != (2,):
         raise ValueError(f"points must have shape (..., 2), got {tuple(points.shape)}")
     shape = points.shape[:-1]
-    g = (points.reshape(1, 1, -1, 2) - offset) * scale - 1.0
+    # (p − offset)·scale − 1 as one fused op: this runs for every cost term's lookup
+    g = torch.addcmul(-1.0 - offset * scale, points.reshape(1, 1, -1, 2), scale)
     out = F.grid_sample(
         values, g.to(values.dtype), mode="bilinear", padding_mode="border", align_corners=True
     )  # (1, C, 1, P)
@@ -438,6 +439,8 @@ class GeodesicField:
         gy = np.where(seen, g[1] - cy, gy)
         descent = np.stack((gx.T, gy.T))  # (2, Y, X)
         self._descent = torch.as_tensor(descent, dtype=dtype, device=device)[None]
+        # Path length and descent in one grid, for the terms that need both at the same points.
+        self._both = torch.cat((self.values, self._descent), dim=1)  # (1, 3, Y, X)
         # A host copy for the few sequential lookups of `direction_at` (planning/guide.py).
         self._descent_host = descent / np.maximum(np.linalg.norm(descent, axis=0), 1e-6)
         self._seen_host = seen.T  # (Y, X)
@@ -458,6 +461,21 @@ class GeodesicField:
         bearing to the goal round obstacles (zero where the field is flat, at the goal)."""
         d = _bilinear(self._descent, self._offset, self._scale, points).to(points.dtype)
         return d / planar_norm(d).clamp_min(1e-6)[..., None]
+
+    def lookup(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(path length (...,), `direction` as (2, ...): its x and y components, each
+        contiguous) at points (..., 2), in one grid lookup: elementwise operations on strided
+        components were several times slower on CPU."""
+        if points.shape[-1:] != (2,):
+            raise ValueError(f"points must have shape (..., 2), got {tuple(points.shape)}")
+        g = torch.addcmul(-1.0 - self._offset * self._scale, points.reshape(1, 1, -1, 2),
+                          self._scale)  # fmt: skip
+        out = F.grid_sample(self._both, g.to(self._both.dtype), mode="bilinear",
+                            padding_mode="border", align_corners=True)  # fmt: skip
+        out = out.reshape(3, *points.shape[:-1]).to(points.dtype)  # (3, ...), channel-major
+        dx, dy = out[1], out[2]
+        n = torch.sqrt(dx * dx + dy * dy).clamp_min(1e-6)
+        return out[0], torch.stack((dx / n, dy / n))
 
     def _cells(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Row and column (P,) of the nearest cell to points (P, 2), clipped to the grid."""

@@ -112,6 +112,38 @@ def test_batch_inputs_are_checked_and_named():
         p.step_batch(np.zeros((2, 3)), np.ones((2, 2)), mixed)
 
 
+def test_per_problem_sides_plan_as_planners_configured_with_each_side():
+    """`sides` (+1 right, −1 left) gives each problem the lane term of a planner configured with
+    that side, so strategies that differ only in it share one batched call."""
+    world, states, goals, _ = _problems("corridor")
+    base = MPPIConfig(num_samples=128, dtype="float64")
+    left = base.model_copy(update={"cost_params": {**base.cost_params, "lane": base.cost_params[
+        "lane"].model_copy(update={"side": "left"})}})  # fmt: skip
+    sides = [1.0, -1.0, -1.0, 1.0]
+    seeds = [3 + b for b in range(4)]
+    single = [HAMPPI(left if sd < 0 else base, world=world, seed=seeds[b])
+              for b, sd in enumerate(sides)]  # fmt: skip
+    batch = HAMPPI(base, world=world, seed=seeds, batch=4)
+    right_1 = HAMPPI(base, world=world, seed=seeds[1])  # problem 1 keeping right instead
+    t = 0.1 * np.arange(1, 41)
+    x = states.copy()
+    differs = 0.0
+    for _ in range(4):
+        # someone 7 m ahead of each robot on its line, walking towards it at 1 m/s
+        preds = [Prediction(mean=(x[b, :2] + [7.0, 0.0])[None, None] + np.stack(
+            (-t, 0 * t), -1)[None]) for b in range(4)]  # fmt: skip
+        got = batch.step_batch(x, np.stack(goals), preds, sides=sides)
+        for b in range(4):
+            want = single[b].step(x[b], goals[b], preds[b])
+            torch.testing.assert_close(got.controls[b], want.controls, rtol=0, atol=1e-9)
+        plain = right_1.step(x[1], goals[1], preds[1])
+        differs = max(differs, float((plain.trajectory[-1, 1] - got.trajectory[1, -1, 1]).abs()))
+        x = got.trajectory[:, 1].numpy()
+    assert differs > 0.1, "keeping left hardly changed the plan: the test shows nothing"
+    with pytest.raises(ValueError, match=r"sides must be \(4,\) values of \+1"):
+        batch.step_batch(x, np.stack(goals), sides=[1, 0, 1, 1])
+
+
 def test_an_int_seed_gives_problem_b_the_seed_plus_b():
     cfg = MPPIConfig(num_samples=64, dtype="float64")
     batch = HAMPPI(cfg, world=CORRIDOR, seed=5, batch=3)

@@ -555,13 +555,16 @@ class MPPIPlanner:
         goals: Any,
         predictions: Sequence[Prediction | None] | Prediction | None = None,
         local_goals: Any = None,
+        sides: Any = None,
     ) -> PlanBatch:
         """One control cycle of each of the batch's B problems: states (B, 3), goals (B, 2) or
         (B, 3) (a NaN yaw: none), predictions one per problem (None: nobody), or stacked as one
         Prediction with mean (B, H, T, 2) and cov (B, H, T, 2, 2) or None. Costs a few tensor
         operations more than one `step`, not B times as many. Returns a PlanBatch; the
         per-problem diagnostics of `step` (risk, cost terms, rollouts) are not computed.
-        local_goals: (B,) bool, the problems whose goal is a local target (see `step`)."""
+        local_goals: (B,) bool, the problems whose goal is a local target (see `step`).
+        sides: (B,) the side each problem's lane term keeps to, +1 right and −1 left (None:
+        the configured `lane.side` for all), so strategies that differ only in it share a call."""
         if self.batch is None:
             raise ValueError("this planner plans one problem: call step, or build it with batch=B")
         t0 = time.perf_counter()
@@ -573,7 +576,16 @@ class MPPIPlanner:
                 raise ValueError(
                     f"local_goals must have shape ({self.batch},), got {tuple(local.shape)}"
                 )
-        out = self._plan(s, g, mean, cov, people, t0, local)
+        side = None
+        if sides is not None:
+            side = torch.as_tensor(np.asarray(sides, dtype=np.float64), device=self.device)
+            if side.shape != (self.batch,) or not bool((side.abs() == 1).all()):
+                raise ValueError(
+                    f"sides must be ({self.batch},) values of +1 (right) or -1 (left), got "
+                    f"{np.asarray(sides).tolist()}"
+                )
+            side = side.to(self.dtype)
+        out = self._plan(s, g, mean, cov, people, t0, local, side)
         plan = out["plan"]
         plan.info["timings"].pop("_diag_ms")
         plan.info["timings"]["total_ms"] = 1e3 * (time.perf_counter() - t0)
@@ -600,9 +612,11 @@ class MPPIPlanner:
         people: list[int] | None,
         t0: float,
         local: torch.Tensor,
+        sides: torch.Tensor | None = None,
     ) -> dict[str, Any]:
         """The step of B problems: s (B, 3), g (B, 3) (NaN yaw: none), mean (B, H, N, 2), cov
-        (B, H, N, 2, 2) or None, people per problem (None: B = 1, all H)."""
+        (B, H, N, 2, 2) or None, people per problem (None: B = 1, all H), sides (B,) ±1 or
+        None (`step_batch`)."""
         cfg = self.config
         B = s.shape[0]
         U, last, history = self._state()
@@ -671,7 +685,9 @@ class MPPIPlanner:
             applied = self.robot.clamp_controls(
                 perturbed.reshape(B * K, N, 2), cfg.dt, previous=prev
             )
-            batch = self._batch(start, applied, prev, g, mean, cov, has_yaw, waiting, people, local)
+            batch = self._batch(
+                start, applied, prev, g, mean, cov, has_yaw, waiting, people, local, sides
+            )
             tb = time.perf_counter()
             breakdown = total_cost(self.terms, batch)
             costs = breakdown.total.reshape(B, K)
@@ -761,6 +777,7 @@ class MPPIPlanner:
         waiting: torch.Tensor,
         people: list[int] | None,
         local: torch.Tensor,
+        sides: torch.Tensor | None = None,
     ) -> RolloutBatch:
         """The rollouts of controls (B K, N, 2) from start (3,) or (B K, 3) as the cost terms
         see them: unbatched when B = 1, else batched (`RolloutBatch.problems`)."""
@@ -778,6 +795,7 @@ class MPPIPlanner:
                 has_goal_yaw=bool(has_yaw[0]),
                 waiting=bool(waiting[0]),
                 local_goal=bool(local[0]),
+                lane_side=sides,
             )
         return RolloutBatch(
             states,
@@ -792,6 +810,7 @@ class MPPIPlanner:
             problems=B,
             people=None if people is None else tuple(people),
             local_goal=local,
+            lane_side=sides,
         )
 
     def _safest(

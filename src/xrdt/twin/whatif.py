@@ -9,7 +9,8 @@ the robot is the hub's planner with the strategy's configuration and goal, repla
 `replan_every` steps with `samples` sampled sequences and seeing constant-velocity predictions of
 the simulated people with the twin's predicted covariances. All rollouts of all strategies run as
 one batch (`MPPIPlanner.step_batch`, `sim/crowd_batch.py`): one planner call per planner
-configuration per replan and one crowd step per step, whatever the number of rollouts.
+configuration (strategies differing only in the lane's side share one) per replan and one crowd
+step per step, whatever the number of rollouts.
 
 Per strategy it returns the time to the goal, the closest distance to anyone, the probability of
 coming within the collision distance (the chance constraint's event), and the delay caused to
@@ -269,11 +270,18 @@ def _run(
     dt = view.dt
     rng = np.random.default_rng(cfg.seed)
     base = planner_config.model_copy(update={"num_samples": cfg.samples})
-    # One batched planner per distinct configuration, over the rollouts of its strategies.
+    # One batched planner per distinct configuration, over the rollouts of its strategies;
+    # the lane's side is given per problem (`step_batch`'s sides), so pass left and pass right
+    # share one.
     groups: dict[str, list[int]] = {}
     configs: dict[str, MPPIConfig] = {}
+    sides = np.ones(B)
     for i, s in enumerate(strategies):
         c = s.planner_config(base)
+        lane = c.cost_params["lane"]
+        sides[i * M : (i + 1) * M] = -1.0 if lane.side == "left" else 1.0
+        c = c.model_copy(update={"cost_params": {**c.cost_params, "lane": lane.model_copy(
+            update={"side": "right"})}})  # fmt: skip
         key = c.model_dump_json()
         configs[key] = c
         groups.setdefault(key, []).append(i)
@@ -323,7 +331,8 @@ def _run(
             for p, rows in planners:
                 cov = None if cov_t is None else cov_t.expand(len(rows), *cov_t.shape)
                 pred = Prediction(mean=mean[rows], cov=cov)
-                out = p.step_batch(state[rows], goals[rows], pred, local_goals=local[rows])
+                out = p.step_batch(state[rows], goals[rows], pred, local_goals=local[rows],
+                                   sides=sides[rows])  # fmt: skip
                 controls[rows] = out.controls.double().cpu().numpy()
                 traj[rows] = out.trajectory.double().cpu().numpy()
         u = controls[:, k % cfg.replan_every].copy()

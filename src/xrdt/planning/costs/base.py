@@ -10,7 +10,7 @@ from typing import Any, ClassVar
 import torch
 from pydantic import BaseModel, ConfigDict
 
-from xrdt.geometry import SDFGrid, World
+from xrdt.geometry import SDFGrid, World, geodesic_field
 from xrdt.planning.risk import RiskResult
 
 
@@ -50,11 +50,16 @@ class RolloutBatch:
     # person, twin/strategies.py): terms measure straight lines to it rather than building a
     # shortest-path field for every such target. (B,) bool for a batch.
     local_goal: bool | torch.Tensor = False
+    # (B,) the side each problem keeps to, +1 right, −1 left (`MPPIPlanner.step_batch`'s
+    # sides); None: the lane term's configured side.
+    lane_side: torch.Tensor | None = None
 
-    @property
+    @cached_property
     def positions(self) -> torch.Tensor:
-        """(K, T, 2) positions after each control."""
-        return self.states[:, 1:, :2]
+        """(K, T, 2) positions after each control, contiguous: on CPU, elementwise operations on
+        the strided view of the states ran ~10× slower (0.79 vs 0.07 ms for a (4096, 40, 2)
+        product, torch 2.13.0+cpu), and every term and grid lookup reads them."""
+        return self.states[:, 1:, :2].contiguous()
 
     # ---------------------------------------------------------------- batched views
     @property
@@ -154,7 +159,43 @@ class RolloutBatch:
             local_goal=bool(self.local_goal[b])
             if isinstance(self.local_goal, torch.Tensor)
             else self.local_goal,
+            lane_side=None if self.lane_side is None else self.lane_side[b : b + 1],
         )
+
+    def along_free_space(self, world: Any, clearance: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """(distance (K, T) m, unit direction (2, K, T): x and y components, each contiguous)
+        from each position to its goal along
+        the free space of `world` for a disc of `clearance` (the goal's `GeodesicField`, one
+        lookup per goal group), straight lines towards local goals; computed once per batch
+        for the terms that need them (the goal distance, the bearing to the goal)."""
+        key = (id(world), float(clearance))
+        memo = self.__dict__.setdefault("_free_space", {})
+        if key in memo:
+            return memo[key]
+        pos = self.positions
+        dist: torch.Tensor | None = None
+        unit: torch.Tensor | None = None
+        for goal, rows in self.goal_groups():
+            if goal is None:  # local goals: straight lines
+                d = self.goal_distance
+                u = self.to_goal / d.clamp_min(1e-6)[..., None]
+                u = torch.stack((u[..., 0].contiguous(), u[..., 1].contiguous()))
+                if rows is not None:
+                    d, u = d[rows], u[:, rows]
+            else:
+                field = geodesic_field(world, goal.detach().cpu().numpy(), clearance,
+                                       device=pos.device, dtype=pos.dtype)  # fmt: skip
+                d, u = field.lookup(pos if rows is None else pos[rows])
+            if rows is None:
+                dist, unit = d, u
+                break
+            if dist is None or unit is None:
+                dist = pos.new_empty(pos.shape[:-1])
+                unit = pos.new_empty(2, *pos.shape[:-1])
+            dist[rows], unit[:, rows] = d, u
+        assert dist is not None and unit is not None
+        memo[key] = (dist, unit)
+        return dist, unit
 
     # Quantities several terms need are computed once per batch.
     @cached_property
@@ -168,13 +209,19 @@ class RolloutBatch:
     def goal_distance(self) -> torch.Tensor:
         """(K, T) distance to the goal, m."""
         v = self.to_goal
-        return torch.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1])
+        vx, vy = v[..., 0].contiguous(), v[..., 1].contiguous()  # contiguous: see `positions`
+        return torch.sqrt(vx * vx + vy * vy)
 
     @cached_property
     def heading(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(cos, sin) of the yaw at every state, each (K, T+1): several terms need them."""
-        yaw = self.states[..., 2]
+        yaw = self.states[..., 2].contiguous()
         return torch.cos(yaw), torch.sin(yaw)
+
+    @cached_property
+    def speed_turn(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(v, ω) (K, T) of the controls, each contiguous (see `positions`)."""
+        return self.controls[..., 0].contiguous(), self.controls[..., 1].contiguous()
 
     @cached_property
     def ped_distance(self) -> torch.Tensor:
@@ -182,6 +229,9 @@ class RolloutBatch:
         if self.problems > 1:
             pos = self.split(self.positions)  # (B, K, T, 2)
             m = self.ped_mean.transpose(1, 2)  # (B, T, H, 2)
+            # (B, K, T, H) laid out K, H, T in memory (T innermost, as the means' transposed
+            # view leads the result to): the elementwise work on it runs along T, not along H
+            # of size 1-3, which was slower in both the pedestrian and the chance terms.
             dx = pos[..., 0:1] - m[:, None, :, :, 0]
             dy = pos[..., 1:2] - m[:, None, :, :, 1]
             return self.merge(torch.sqrt(dx * dx + dy * dy))

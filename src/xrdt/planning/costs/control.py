@@ -26,7 +26,8 @@ class ControlCost(CostTerm):
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor:
         u, p = batch.controls, self.p
-        cost = p.effort_v * u[..., 0] ** 2 + p.effort_omega * u[..., 1] ** 2
+        v, w = batch.speed_turn
+        cost = p.effort_v * v * v + p.effort_omega * w * w
         if p.smoothness > 0:
             first = batch.previous.reshape(-1, 1, 2).expand(u.shape[0], 1, 2)
             prev = torch.cat((first, u[:, :-1]), dim=1)

@@ -76,7 +76,7 @@ class GoalCost(CostTerm):
     def stage(self, batch: RolloutBatch) -> torch.Tensor:
         if self.world is None or not self.world.polygons or batch.local_goal is True:
             return self.p.weight * batch.goal_distance
-        return self.p.weight * self._distance(batch, batch.positions)
+        return self.p.weight * batch.along_free_space(self.world, self.clearance)[0]
 
     def terminal(self, batch: RolloutBatch) -> torch.Tensor:
         end = batch.states[:, -1]

@@ -156,7 +156,10 @@ class KeepRightCost(CostTerm):
                 return None
         cos, sin = batch.heading
         right = torch.stack((sin[:, 1:], -cos[:, 1:]), dim=-1)  # (K, T, 2)
-        if self.p.side == "left":
+        if batch.lane_side is not None:  # per problem (B,), ±1: the side kept to
+            sign = batch.lane_side if batch.problems == 1 else batch.per_sample(batch.lane_side)
+            right = right * sign.to(right.dtype)[:, None, None]
+        elif self.p.side == "left":
             right = -right  # the side kept to
         free = self.sdf(batch.positions + self.offset * right)
         fade = (batch.goal_distance / self.p.fade).clamp(max=1.0)

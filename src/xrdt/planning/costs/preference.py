@@ -5,7 +5,6 @@ from __future__ import annotations
 import torch
 from pydantic import Field
 
-from xrdt.geometry import geodesic_field
 from xrdt.planning.costs.base import CostContext, CostTerm, RolloutBatch, TermParams
 
 
@@ -75,55 +74,35 @@ class PreferenceCost(CostTerm):
         self.clearance = ctx.robot_radius if ctx is not None else 0.0
 
     def _bearing(self, batch: RolloutBatch) -> torch.Tensor:
-        """(K, T, 2) unit vectors towards the goal: along free space, or the straight line."""
+        """(2, K, T) unit vectors towards the goal (x and y components): along free space, or
+        the straight line."""
         if self.world is None:
-            return batch.to_goal / batch.goal_distance.clamp_min(1e-6)[..., None]
-        pos = batch.positions
-        out: torch.Tensor | None = None
-        for goal, rows in batch.goal_groups():
-            if goal is None:  # local goals: the straight line
-                straight = batch.to_goal / batch.goal_distance.clamp_min(1e-6)[..., None]
-                if rows is None:
-                    return straight
-                d = straight[rows]
-            else:
-                field = geodesic_field(
-                    self.world,
-                    goal.detach().cpu().numpy(),
-                    self.clearance,
-                    device=pos.device,
-                    dtype=pos.dtype,
-                )
-                if rows is None:
-                    return field.direction(pos)
-                d = field.direction(pos[rows])
-            if out is None:
-                out = torch.empty_like(pos)
-            out[rows] = d
-        assert out is not None
-        return out
+            u = batch.to_goal / batch.goal_distance.clamp_min(1e-6)[..., None]
+            return torch.stack((u[..., 0], u[..., 1]))
+        return batch.along_free_space(self.world, self.clearance)[1]
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor:
         dist = batch.goal_distance
         fade = dist.clamp(max=1.0)
         cost = torch.zeros_like(dist)
+        speed, omega = batch.speed_turn
         if self.p.speed > 0:
-            short = (self.p.preferred_speed * fade - batch.controls[..., 0]).clamp_min(0)
+            short = (self.p.preferred_speed * fade - speed).clamp_min(0)
             cost = cost + self.p.speed * short**2
         cos, sin = batch.heading
         turns = self.p.spin > 0 or self.p.waiting_spin > 0
-        v = self._bearing(batch) if self.p.heading > 0 or turns else batch.to_goal
+        if self.p.heading > 0 or turns:
+            vx, vy = self._bearing(batch)
         if self.p.heading > 0:
             # (1 − cos(yaw − bearing)) · fade with the fade min(1, dist), with no atan2.
-            dot = cos[:, 1:] * v[..., 0] + sin[:, 1:] * v[..., 1]
+            dot = cos[:, 1:] * vx + sin[:, 1:] * vy
             cost = cost + self.p.heading * fade * (1.0 - dot)
         if turns:
             # sin(bearing − yaw) > 0: the goal is to the left, so ω < 0 turns away from it. The
             # heading before the step decides (yaw at step t is after control t).
-            left = cos[:, :-1] * v[..., 1] - sin[:, :-1] * v[..., 0]
-            omega = batch.controls[..., 1]
+            left = cos[:, :-1] * vy - sin[:, :-1] * vx
             away = (omega * left < 0).to(cost.dtype)
-            slow = (1.0 - batch.controls[..., 0].abs() / self.p.spin_speed).clamp_min(0)
+            slow = (1.0 - speed.abs() / self.p.spin_speed).clamp_min(0)
             spin: float | torch.Tensor
             if batch.problems > 1:  # per problem: (B K, 1)
                 w = batch.per_sample(batch.waiting_b)[:, None]
@@ -132,5 +111,5 @@ class PreferenceCost(CostTerm):
                 spin = self.p.waiting_spin if batch.waiting else self.p.spin
             cost = cost + spin * away * (omega * slow) ** 2 * fade
         if self.p.reverse > 0:
-            cost = cost + self.p.reverse * (-batch.controls[..., 0]).clamp_min(0) * fade
+            cost = cost + self.p.reverse * (-speed).clamp_min(0) * fade
         return cost
