@@ -415,11 +415,14 @@ class GeodesicField:
         res: float = 0.1,
         device: torch.device | str = "cpu",
         dtype: torch.dtype = torch.float32,
+        grid: FreeGrid | None = None,
     ) -> None:
+        """grid: the world's `FreeGrid` for `clearance` at `res` when the caller has built it
+        (it must contain the goal), else built here."""
         from scipy import ndimage
 
         g = np.asarray(goal, dtype=np.float64)[:2]
-        grid = FreeGrid.build(world, clearance, res, (g,))
+        grid = grid if grid is not None else FreeGrid.build(world, clearance, res, (g,))
         dist = grid.distances_from(g)
         reachable = np.isfinite(dist)
         if not reachable.any():

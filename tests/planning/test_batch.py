@@ -144,6 +144,28 @@ def test_per_problem_sides_plan_as_planners_configured_with_each_side():
         batch.step_batch(x, np.stack(goals), sides=[1, 0, 1, 1])
 
 
+def test_local_goals_in_a_batch_plan_as_unbatched_local_goals():
+    """Problems with local targets (straight lines, `local_goals`) beside ones with the robot's
+    own goal (geodesic) plan as unbatched planners told `local_goal` do."""
+    world, states, _, _ = _problems("corridor")
+    goals = [np.array([16.0, 0.0]), np.array([3.0, -0.8]), np.array([16.0, 0.0]),
+             np.array([2.5, 0.9])]  # fmt: skip
+    local = [False, True, False, True]
+    cfg = MPPIConfig(num_samples=128, dtype="float64")
+    seeds = [21 + b for b in range(4)]
+    single = [HAMPPI(cfg, world=world, seed=sd) for sd in seeds]
+    batch = HAMPPI(cfg, world=world, seed=seeds, batch=4)
+    rng = np.random.default_rng(2)
+    x = states.copy()
+    for _ in range(4):
+        preds = [_people(rng, 1, x[b]) for b in range(4)]
+        got = batch.step_batch(x, np.stack(goals), preds, local_goals=local)
+        for b in range(4):
+            want = single[b].step(x[b], goals[b], preds[b], local_goal=local[b])
+            torch.testing.assert_close(got.controls[b], want.controls, rtol=0, atol=1e-9)
+        x = got.trajectory[:, 1].numpy()
+
+
 def test_an_int_seed_gives_problem_b_the_seed_plus_b():
     cfg = MPPIConfig(num_samples=64, dtype="float64")
     batch = HAMPPI(cfg, world=CORRIDOR, seed=5, batch=3)

@@ -206,6 +206,18 @@ class SocialForceCrowd:
         )
         detour = self.params.detour
         self.detours = None if detour is None else Detours(H, self.world, detour)
+        # The walkers' intents as arrays, for the vectorised waypoint logic of every step.
+        W = max([len(w.waypoints) for w in self.walkers], default=1)
+        self._wp = np.zeros((H, max(W, 1), 2))
+        for i, w in enumerate(self.walkers):
+            wp = np.asarray(w.waypoints, dtype=np.float64).reshape(-1, 2)
+            self._wp[i, : len(wp)] = wp
+        self._n_wp = np.array([len(w.waypoints) for w in self.walkers], dtype=int)
+        self._start_t = np.array([w.start_time for w in self.walkers], dtype=np.float64)
+        stop = [np.inf if w.stop_time is None else w.stop_time for w in self.walkers]
+        self._stop_t = np.array(stop, dtype=np.float64)
+        self._stop_end = self._stop_t + np.array([w.stop_duration for w in self.walkers])
+        self._aware = np.array([w.plan_aware for w in self.walkers], dtype=bool)
 
     def _neighbours(self) -> np.ndarray:
         """(H, G) indices of each person's possible neighbours: all H people, or, when the
@@ -246,30 +258,28 @@ class SocialForceCrowd:
         """Unit direction (H, 2) to the current waypoint and the active mask (H,)."""
         H = self.size
         e = np.zeros((H, 2))
-        active = np.zeros(H, dtype=bool)
-        for i, w in enumerate(self.walkers):
-            if self.done[i] or self.time < w.start_time:
-                continue
-            if w.stop_time is not None and w.stop_time <= self.time < w.stop_time + w.stop_duration:
-                continue
-            target = w.waypoints[self.wp_index[i]]
-            d = target - self.pos[i]
-            dist = float(np.linalg.norm(d))
-            last = self.wp_index[i] + 1 >= len(w.waypoints)
-            if dist < 0.3 or (
-                not last
-                and dist < self.params.via_reach
-                and self._leg_clear(self.pos[i], w.waypoints[self.wp_index[i] + 1], w.radius)
-            ):
-                if self.wp_index[i] + 1 < len(w.waypoints):
-                    self.wp_index[i] += 1
-                    d = w.waypoints[self.wp_index[i]] - self.pos[i]
-                    dist = float(np.linalg.norm(d))
-                else:
-                    self.done[i] = True
-                    continue
-            e[i] = d / max(dist, 1e-9)
-            active[i] = True
+        t = self.time
+        stopped = (self._stop_t <= t) & (t < self._stop_end)
+        active = ~self.done & (t >= self._start_t) & ~stopped
+        rows = np.arange(H)
+        d = self._wp[rows, self.wp_index] - self.pos
+        dist = np.hypot(d[:, 0], d[:, 1])
+        last = self.wp_index + 1 >= self._n_wp
+        # Reached (0.3 m), or near a via point with the leg after it clear: on to the next.
+        # The leg check is per person, for the few near a via point.
+        advance = active & (dist < 0.3)
+        for i in np.nonzero(active & ~advance & ~last & (dist < self.params.via_reach))[0]:
+            nxt = self._wp[i, self.wp_index[i] + 1]
+            advance[i] = self._leg_clear(self.pos[i], nxt, self.walkers[i].radius)
+        finished = advance & last
+        self.done |= finished
+        active &= ~finished
+        step = advance & ~last
+        if step.any():
+            self.wp_index[step] += 1
+            d[step] = self._wp[step, self.wp_index[step]] - self.pos[step]
+            dist[step] = np.hypot(d[step, 0], d[step, 1])
+        e[active] = d[active] / np.maximum(dist[active], 1e-9)[:, None]
         return e, active
 
     def _leg_clear(self, a: np.ndarray, b: np.ndarray, radius: float) -> bool:
@@ -328,7 +338,7 @@ class SocialForceCrowd:
 
     @property
     def aware(self) -> np.ndarray:
-        return np.array([w.plan_aware for w in self.walkers], dtype=bool)
+        return self._aware
 
     def step(
         self,

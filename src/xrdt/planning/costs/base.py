@@ -164,10 +164,10 @@ class RolloutBatch:
 
     def along_free_space(self, world: Any, clearance: float) -> tuple[torch.Tensor, torch.Tensor]:
         """(distance (K, T) m, unit direction (2, K, T): x and y components, each contiguous)
-        from each position to its goal along
-        the free space of `world` for a disc of `clearance` (the goal's `GeodesicField`, one
-        lookup per goal group), straight lines towards local goals; computed once per batch
-        for the terms that need them (the goal distance, the bearing to the goal)."""
+        from each position to its goal along the free space of `world` for a disc of
+        `clearance` (the goal's `GeodesicField`, one lookup per goal group), straight lines
+        towards local goals; computed once per batch for the terms that need them (the goal
+        distance, the bearing to the goal)."""
         key = (id(world), float(clearance))
         memo = self.__dict__.setdefault("_free_space", {})
         if key in memo:
@@ -175,11 +175,28 @@ class RolloutBatch:
         pos = self.positions
         dist: torch.Tensor | None = None
         unit: torch.Tensor | None = None
-        for goal, rows in self.goal_groups():
+        groups = self.goal_groups()
+
+        def straight() -> tuple[torch.Tensor, torch.Tensor]:
+            d = self.goal_distance
+            u = self.to_goal / d.clamp_min(1e-6)[..., None]
+            return d, torch.stack((u[..., 0].contiguous(), u[..., 1].contiguous()))
+
+        if len(groups) == 2 and groups[0][0] is None and groups[1][0] is not None:
+            # Local goals and one other goal (a what-if's strategies): both on every row, then
+            # chosen per row, cheaper than gathering and scattering the two sets of rows.
+            field = geodesic_field(world, groups[1][0].detach().cpu().numpy(), clearance,
+                                   device=pos.device, dtype=pos.dtype)  # fmt: skip
+            d_geo, u_geo = field.lookup(pos)
+            d_line, u_line = straight()
+            local = torch.zeros(pos.shape[0], dtype=torch.bool, device=pos.device)
+            local[groups[0][1]] = True
+            local = local[:, None]
+            memo[key] = (torch.where(local, d_line, d_geo), torch.where(local, u_line, u_geo))
+            return memo[key]
+        for goal, rows in groups:
             if goal is None:  # local goals: straight lines
-                d = self.goal_distance
-                u = self.to_goal / d.clamp_min(1e-6)[..., None]
-                u = torch.stack((u[..., 0].contiguous(), u[..., 1].contiguous()))
+                d, u = straight()
                 if rows is not None:
                     d, u = d[rows], u[:, rows]
             else:

@@ -77,11 +77,15 @@ class ChanceConstraintCost(CostTerm):
         holding keeps): it moves (speed > `rest_speed`) and its velocity has no component
         towards their predicted mean."""
         cos, sin = batch.heading
-        v = batch.controls[:, :M, 0]
-        vel = torch.stack((v * cos[:, 1 : M + 1], v * sin[:, 1 : M + 1]), -1)  # (K, M, 2)
-        mean = batch.ped_mean_b[:, :, :M].permute(0, 2, 1, 3)  # (B, M, H, 2)
-        offset = batch.merge(mean[:, None] - batch.split(batch.positions[:, :M])[..., None, :])
-        away = (offset * vel[:, :, None]).sum(-1) <= 0  # (K, M, H)
+        v = batch.speed_turn[0][:, :M]
+        # By component, (B, K, M, H): products over a last dimension of 2 are slow on CPU.
+        vx = batch.split(v * cos[:, 1 : M + 1])[..., None]
+        vy = batch.split(v * sin[:, 1 : M + 1])[..., None]
+        mean = batch.ped_mean_b[:, :, :M]  # (B, H, M, 2)
+        mx, my = mean[..., 0].transpose(1, 2)[:, None], mean[..., 1].transpose(1, 2)[:, None]
+        pos = batch.positions[:, :M]
+        px, py = batch.split(pos[..., 0])[..., None], batch.split(pos[..., 1])[..., None]
+        away = batch.merge((mx - px) * vx + (my - py) * vy) <= 0  # (K, M, H)
         return away & (v.abs() > rest_speed)[..., None] & batch.per_sample(close)[:, None]
 
     def violations(self, result: RiskResult) -> torch.Tensor:

@@ -29,7 +29,9 @@ class ControlCost(CostTerm):
         v, w = batch.speed_turn
         cost = p.effort_v * v * v + p.effort_omega * w * w
         if p.smoothness > 0:
-            first = batch.previous.reshape(-1, 1, 2).expand(u.shape[0], 1, 2)
-            prev = torch.cat((first, u[:, :-1]), dim=1)
-            cost = cost + p.smoothness * ((u - prev) ** 2).sum(-1)
+            # by component: a sum over a last dimension of 2 is slow on CPU (`positions`)
+            first = batch.previous.reshape(-1, 2).expand(u.shape[0], 2)
+            dv = v - torch.cat((first[:, :1], v[:, :-1]), dim=1)
+            dw = w - torch.cat((first[:, 1:], w[:, :-1]), dim=1)
+            cost = cost + p.smoothness * (dv * dv + dw * dw)
         return cost
