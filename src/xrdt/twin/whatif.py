@@ -53,7 +53,13 @@ class WhatIfConfig(BaseModel):
         "than the live planner's 1024 keep 4 strategies × 16 rollouts within a second",
     )
     replan_every: int = Field(
-        3, ge=1, le=10, description="the simulated robot replans every this many 0.1 s steps"
+        5,
+        ge=1,
+        le=10,
+        description="the simulated robot replans every this many 0.1 s steps, following its "
+        "plan in between (the live one replans every step): every 5 (2 Hz) keeps 4 strategies "
+        "× 16 rollouts of 10 s near a second on 2 CPU cores (benchmarks/whatif_agreement.py "
+        "measures how well the rollouts then predict the live robot)",
     )
     human_model: str = Field("social_force", description="a name of sim.CROWDS")
     plan_aware: bool = Field(False, description="the simulated people see the robot's plan")
