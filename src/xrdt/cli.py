@@ -900,6 +900,9 @@ def whatif(
     ),
     duration: float | None = typer.Option(None, help="Simulated seconds [default: the hub's]."),
     rollouts: int | None = typer.Option(None, min=2, help="Rollouts per strategy."),
+    threads: int | None = typer.Option(
+        None, min=1, help="Torch threads [default: all; the hub uses one, beside its tick]."
+    ),
     out: Path | None = typer.Option(None, help="Write the result as JSON here."),
 ) -> None:
     """The what-if service offline: every strategy simulated from a recorded twin, ranked."""
@@ -916,6 +919,7 @@ def whatif(
     chosen = load_strategies(str(strategies) if strategies else cfg.strategies)
     wcfg = cfg.whatif.model_copy(
         update={k: v for k, v in (("duration", duration), ("rollouts", rollouts)) if v is not None}
+        | {"threads": threads}  # None: torch's default, every core (nothing else runs here)
     )
     res = run_whatif(view, chosen, wcfg, cfg.mppi_config(), cfg.method,
                      Unicycle(ROBOTS.get(cfg.robot)), cfg.device)  # fmt: skip

@@ -68,6 +68,31 @@ def test_an_empty_corridor_is_driven_at_speed_by_every_strategy():
         assert o.contact.mean == 0.0 and o.person is None
 
 
+def test_a_moving_robot_is_cloned_moving():
+    """The clone starts at the robot's velocity (`MPPIPlanner.warm_start`), not from rest: a
+    robot driving at 1 m/s covers its first half second at speed."""
+    rest, moving = _view(people=False), _view(people=False)
+    moving.robot = np.array([0.0, 0.0, 0.0, 1.0, 0.0])
+    cfg = WhatIfConfig(rollouts=2, duration=2.0)
+    first = {}
+    for name, view in (("rest", rest), ("moving", moving)):
+        res = run_whatif(view, SHIPPED[:1], cfg, MPPIConfig())
+        first[name] = float(res.outcomes[0].path[1, 0])  # x after 0.5 s
+    print(f"\nx after 0.5 s: from rest {first['rest']:.2f} m, at 1 m/s {first['moving']:.2f} m")
+    assert first["moving"] > 0.4 and first["moving"] > first["rest"] + 0.1
+
+
+def test_warm_start_checks_its_shape():
+    from xrdt.planning import HAMPPI
+
+    p = HAMPPI(MPPIConfig(num_samples=32), batch=3)
+    p.warm_start([2.0, 0.1])  # every problem, clamped to v_max
+    assert p.last_control[:, 0].tolist() == [1.0, 1.0, 1.0]
+    assert p.U.shape == (3, MPPIConfig().horizon, 2) and float(p.U[1, -1, 1]) == pytest.approx(0.1)
+    with pytest.raises(ValueError, match=r"control must have shape \(2,\) or \(3, 2\)"):
+        p.warm_start(np.zeros((2, 2)))
+
+
 def test_the_intervals():
     iv = mean_ci(np.array([1.0, 2.0, 3.0, 4.0]))
     assert iv.mean == 2.5 and iv.lo == pytest.approx(2.5 - 2.0540, abs=1e-3)  # t(0.975, 3)

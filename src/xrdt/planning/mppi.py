@@ -378,6 +378,22 @@ class MPPIPlanner:
         for ps in self._passages:
             ps.reset()
 
+    def warm_start(self, control: Any) -> None:
+        """Start from robots already moving: control (2,), or (B, 2) one per problem, the (v, ω)
+        each robot drives now (m/s, rad/s, clamped to the limits) becomes its previous control,
+        its smoothing history and its nominal sequence (holding it). A twin's clone starts so
+        (twin/whatif.py); from rest (`reset`) a moving robot's plan would first brake."""
+        lead = () if self.batch is None else (self.batch,)
+        u = torch.as_tensor(np.asarray(control, dtype=np.float64), dtype=self.dtype,
+                            device=self.device)  # fmt: skip
+        if u.shape not in ((2,), (*lead, 2)):
+            raise ValueError(f"control must have shape (2,) or {(*lead, 2)}, got {tuple(u.shape)}")
+        lo, hi = self.robot.control_bounds(self.device, self.dtype)
+        u = torch.clamp(u.expand(*lead, 2), lo, hi)
+        self.last_control = u.clone()
+        self.U = u[..., None, :].expand(*lead, self.config.horizon, 2).clone()
+        self.history = u[..., None, :].expand_as(self.history).clone()
+
     @property
     def safety_radius(self) -> float:
         return self.robot.radius + self.config.human_radius
@@ -556,6 +572,7 @@ class MPPIPlanner:
         predictions: Sequence[Prediction | None] | Prediction | None = None,
         local_goals: Any = None,
         sides: Any = None,
+        advance: int = 1,
     ) -> PlanBatch:
         """One control cycle of each of the batch's B problems: states (B, 3), goals (B, 2) or
         (B, 3) (a NaN yaw: none), predictions one per problem (None: nobody), or stacked as one
@@ -564,7 +581,11 @@ class MPPIPlanner:
         per-problem diagnostics of `step` (risk, cost terms, rollouts) are not computed.
         local_goals: (B,) bool, the problems whose goal is a local target (see `step`).
         sides: (B,) the side each problem's lane term keeps to, +1 right and −1 left (None:
-        the configured `lane.side` for all), so strategies that differ only in it share a call."""
+        the configured `lane.side` for all), so strategies that differ only in it share a call.
+        advance: how many of the plan's controls the robots execute before the next call (a
+        simulation that replans every few steps): the nominal sequences are shifted by that
+        many and the last of them becomes the previous control, so the next plan starts where
+        the robots are (1: a call every `dt`)."""
         if self.batch is None:
             raise ValueError("this planner plans one problem: call step, or build it with batch=B")
         t0 = time.perf_counter()
@@ -585,7 +606,11 @@ class MPPIPlanner:
                     f"{np.asarray(sides).tolist()}"
                 )
             side = side.to(self.dtype)
-        out = self._plan(s, g, mean, cov, people, t0, local, side)
+        if not isinstance(advance, int) or not 1 <= advance <= self.config.horizon:
+            raise ValueError(
+                f"advance must be a number of steps in [1, {self.config.horizon}], got {advance!r}"
+            )
+        out = self._plan(s, g, mean, cov, people, t0, local, side, advance)
         plan = out["plan"]
         plan.info["timings"].pop("_diag_ms")
         plan.info["timings"]["total_ms"] = 1e3 * (time.perf_counter() - t0)
@@ -613,10 +638,11 @@ class MPPIPlanner:
         t0: float,
         local: torch.Tensor,
         sides: torch.Tensor | None = None,
+        advance: int = 1,
     ) -> dict[str, Any]:
         """The step of B problems: s (B, 3), g (B, 3) (NaN yaw: none), mean (B, H, N, 2), cov
         (B, H, N, 2, 2) or None, people per problem (None: B = 1, all H), sides (B,) ±1 or
-        None (`step_batch`)."""
+        None and advance the steps executed before the next call (`step_batch`)."""
         cfg = self.config
         B = s.shape[0]
         U, last, history = self._state()
@@ -747,11 +773,13 @@ class MPPIPlanner:
         control = controls[:, 0].clone()
         tf = time.perf_counter()
         timings["smooth_ms"] = 1e3 * (tf - te)
-        # Receding-horizon shift.
-        U = torch.cat((U[:, 1:], self._u_init.expand(B, 1, 2)), dim=1)
+        # Receding-horizon shift, by the steps executed before the next call.
+        a = advance
+        U = torch.cat((U[:, a:], self._u_init.expand(B, a, 2)), dim=1)
         if history.shape[1] > 0:
-            history = torch.cat((history[:, 1:], control[:, None]), dim=1)
-        self._set_state(U, control, history)
+            half = history.shape[1]
+            history = torch.cat((history, controls[:, :a]), dim=1)[:, -half:]
+        self._set_state(U, controls[:, a - 1].clone(), history)
         timings["_diag_ms"] = 1e3 * (time.perf_counter() - tf)
         info = {
             "all_unsafe": all_unsafe,

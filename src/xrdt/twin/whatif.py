@@ -300,6 +300,7 @@ def _run(
         seeds = [streams[i] * 1000 + k for i in idx for k in range(M)]
         p = PLANNERS.get(method)(configs[key], world=view.world, seed=seeds, robot=robot,
                                  device=device, batch=len(rows))  # fmt: skip
+        p.warm_start(view.robot[3:5])  # the clone drives on as the robot does now
         planners.append((p, rows))
     N = base.horizon
     H = view.mean.shape[0]
@@ -338,7 +339,7 @@ def _run(
                 cov = None if cov_t is None else cov_t.expand(len(rows), *cov_t.shape)
                 pred = Prediction(mean=mean[rows], cov=cov)
                 out = p.step_batch(state[rows], goals[rows], pred, local_goals=local[rows],
-                                   sides=sides[rows])  # fmt: skip
+                                   sides=sides[rows], advance=cfg.replan_every)  # fmt: skip
                 controls[rows] = out.controls.double().cpu().numpy()
                 traj[rows] = out.trajectory.double().cpu().numpy()
         u = controls[:, k % cfg.replan_every].copy()
