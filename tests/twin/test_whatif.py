@@ -93,6 +93,21 @@ def test_warm_start_checks_its_shape():
         p.warm_start(np.zeros((2, 2)))
 
 
+def test_a_person_drawn_walking_towards_a_wall_walks_on_along_it():
+    """A drawn velocity 5° off the corridor's axis meets the wall's 0.4 m clearance after a few
+    metres; the person then walks on along the wall rather than standing there."""
+    from xrdt.twin.whatif import _route
+
+    a = np.radians(175.0)  # towards the upper wall (y = 1.25)
+    route = _route(WORLD, np.array([8.0, 0.5]), np.array([np.cos(a), np.sin(a)]), 12.0)
+    assert route.shape == (2, 2)
+    assert route[0, 0] > 2.0 and route[1, 0] < -2.0  # on well past the wall's first contact
+    assert float(WORLD.sdf(route[:1]).numpy()[0]) >= 0.39  # kept clear of the wall
+    assert route[1, 1] == pytest.approx(route[0, 1], abs=0.01)  # along it
+    straight = _route(WORLD, np.array([8.0, 0.0]), np.array([-1.0, 0.0]), 6.0)
+    assert straight.shape == (1, 2) and straight[0] == pytest.approx([2.0, 0.0])
+
+
 def test_the_intervals():
     iv = mean_ci(np.array([1.0, 2.0, 3.0, 4.0]))
     assert iv.mean == 2.5 and iv.lo == pytest.approx(2.5 - 2.0540, abs=1e-3)  # t(0.975, 3)

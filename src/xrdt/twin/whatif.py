@@ -209,9 +209,9 @@ def _walkers(view: TwinView, rng: np.random.Generator, cfg: WhatIfConfig) -> lis
             if speed < 0.2:  # standing: stays where they are
                 ws.append(Walker(start=start, waypoints=start[None], speed=0.5))
                 continue
-            target = _free_along(view.world, start, vel / speed, speed * (cfg.duration + 5.0))
+            route = _route(view.world, start, vel / speed, speed * (cfg.duration + 5.0))
             ws.append(
-                Walker(start=start, waypoints=target[None], speed=min(speed, 2.5),
+                Walker(start=start, waypoints=route, speed=min(speed, 2.5),
                        plan_aware=cfg.plan_aware)
             )  # fmt: skip
         worlds.append(ws)
@@ -222,6 +222,28 @@ def _psd(c: np.ndarray) -> np.ndarray:
     c = 0.5 * (c + c.T)
     w, v = np.linalg.eigh(c)
     return (v * np.clip(w, 1e-8, None)) @ v.T
+
+
+def _route(world: World, start: np.ndarray, unit: np.ndarray, reach: float) -> np.ndarray:
+    """(W, 2) waypoints of a person walking on from start along unit for `reach` m: straight,
+    and where that line comes within 0.4 m of a wall, on along the wall (the direction's part
+    along it). A drawn velocity a few degrees off a corridor's axis otherwise ends the walk at
+    the wall after a few metres, and the person stood there for the rest of the rollout."""
+    first = _free_along(world, start, unit, reach)
+    left = reach - float(np.linalg.norm(first - start))
+    if left < 0.5 or not world.polygons:
+        return first[None]
+    h = 0.05  # the wall's normal at the stop, by central differences of the signed distance
+    probe = first[None] + h * np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    d = world.sdf(probe).numpy()
+    n = np.array([d[0] - d[1], d[2] - d[3]])
+    n /= max(float(np.linalg.norm(n)), 1e-9)
+    along = unit - float(unit @ n) * n
+    if float(np.linalg.norm(along)) < 0.3:  # walking into the wall head-on: they stop there
+        return first[None]
+    along /= float(np.linalg.norm(along))
+    second = _free_along(world, first, along, left)
+    return np.stack((first, second)) if float(np.linalg.norm(second - first)) > 0.3 else first[None]
 
 
 def _free_along(world: World, start: np.ndarray, unit: np.ndarray, reach: float) -> np.ndarray:
@@ -425,19 +447,28 @@ def _people_delay(
     walkers: list[list[Walker]], p0: np.ndarray, p1: np.ndarray, S: int, duration: float
 ) -> np.ndarray:
     """(B,) person-seconds each rollout's people lost against walking on freely at their speed
-    towards their target (what they would have covered, less what they did, over their speed;
-    standing people lose nothing)."""
+    along their route (what they would have covered, less how far along it they got, over
+    their speed; standing people lose nothing)."""
     M = len(walkers)
     B, H = p0.shape[:2]
     out = np.zeros(B)
     for b in range(B):
         for h in range(H):
             w = walkers[b % M][h]
-            d = w.waypoints[0] - w.start
-            full = float(np.linalg.norm(d))
-            if full < 0.05:
+            pts = np.vstack((p0[b, h][None], np.asarray(w.waypoints, dtype=np.float64)))
+            seg = np.diff(pts, axis=0)
+            lengths = np.linalg.norm(seg, axis=1)
+            if lengths.sum() < 0.05:
                 continue
-            free = min(full, w.speed * duration)
-            made = float((p1[b, h] - p0[b, h]) @ (d / full))
-            out[b] += max(0.0, free - made) / w.speed
+            free = min(float(lengths.sum()), w.speed * duration)
+            out[b] += max(0.0, free - _progress(pts, seg, lengths, p1[b, h])) / w.speed
     return out
+
+
+def _progress(pts: np.ndarray, seg: np.ndarray, lengths: np.ndarray, p: np.ndarray) -> float:
+    """How far along the polyline pts (W+1, 2) (segments seg, lengths) the point p (2,) is: its
+    projection on the nearest segment, m from the start."""
+    t = np.clip(((p - pts[:-1]) * seg).sum(1) / np.maximum(lengths**2, 1e-12), 0.0, 1.0)
+    near = pts[:-1] + t[:, None] * seg
+    k = int(np.linalg.norm(near - p, axis=1).argmin())
+    return float(lengths[:k].sum() + t[k] * lengths[k])
