@@ -168,14 +168,17 @@ def test_local_goals_in_a_batch_plan_as_unbatched_local_goals():
 
 def test_advance_shifts_the_nominal_by_the_steps_executed():
     """`advance=a`: the robots execute a controls before the next call, so the nominal is the
-    plan from step a on and the previous control is the a-th."""
+    plan from step a on (its last control held for the a − 1 steps beyond it, then u_init) and
+    the previous control is the a-th."""
     cfg = MPPIConfig(num_samples=64, dtype="float64")
     p = HAMPPI(cfg, world=CORRIDOR, seed=[1, 2], batch=2)
     x = np.array([[0.0, 0.0, 0.0], [1.0, 0.2, 0.0]])
     plan = p.step_batch(x, np.array([[16.0, 0.0]] * 2), advance=3)
     torch.testing.assert_close(p.U[:, :-3], plan.controls[:, 3:], rtol=0, atol=0)
     torch.testing.assert_close(p.last_control, plan.controls[:, 2], rtol=0, atol=0)
-    assert bool((p.U[:, -3:] == 0).all())  # u_init appended
+    # the plan's last control held, then u_init appended as in a one-step shift
+    torch.testing.assert_close(p.U[:, -3:-1], plan.controls[:, -1:].expand(2, 2, 2))
+    assert bool((p.U[:, -1] == 0).all())
     with pytest.raises(ValueError, match=r"advance must be a number of steps in \[1, 40\]"):
         p.step_batch(x, np.array([[16.0, 0.0]] * 2), advance=0)
 

@@ -773,9 +773,13 @@ class MPPIPlanner:
         control = controls[:, 0].clone()
         tf = time.perf_counter()
         timings["smooth_ms"] = 1e3 * (tf - te)
-        # Receding-horizon shift, by the steps executed before the next call.
+        # Receding-horizon shift, by the steps executed before the next call. One step appends
+        # u_init, as the live planner does every step; a longer shift repeats the plan's last
+        # control before it, since the a − 1 planner updates that would have reworked the
+        # appended steps do not happen.
         a = advance
-        U = torch.cat((U[:, a:], self._u_init.expand(B, a, 2)), dim=1)
+        tail = [U[:, -1:].expand(B, a - 1, 2)] if a > 1 else []
+        U = torch.cat((U[:, a:], *tail, self._u_init.expand(B, 1, 2)), dim=1)
         if history.shape[1] > 0:
             half = history.shape[1]
             history = torch.cat((history, controls[:, :a]), dim=1)[:, -half:]
