@@ -141,6 +141,29 @@ def test_cells_in_sight_of_the_goal():
     assert not seen[~grid.free].any()  # occupied cells are never in sight
 
 
+def test_a_host_only_field_answers_as_the_full_one():
+    """`GeodesicField(host_only=True)` (a person's detour) traces the line of sight only for
+    the cells looked up, and gives the same host lookups as the field built with every cell,
+    round a box and in the open; `lookup` (the planner's) gives the path length with it."""
+    from xrdt.geometry import GeodesicField
+
+    world = World([World.box((4.0, 0.0), (1.0, 1.0)), *World.corridor(length=10.0).polygons])
+    full = GeodesicField(world, [8.0, 0.0], 0.3)
+    lazy = GeodesicField(world, [8.0, 0.0], 0.3, host_only=True)
+    rng = np.random.default_rng(0)
+    pts = np.column_stack((rng.uniform(0.0, 9.5, 200), rng.uniform(-1.0, 1.0, 200)))
+    for chunk in np.array_split(pts, 7):  # a few points at a time, as the detours ask
+        assert np.array_equal(lazy.in_sight_at(chunk), full.in_sight_at(chunk))
+        np.testing.assert_allclose(lazy.direction_at(chunk), full.direction_at(chunk), atol=1e-12)
+    assert (
+        lazy.in_sight_at(np.array([[7.0, 0.0]]))[0]
+        and not lazy.in_sight_at(np.array([[2.0, 0.0]]))[0]
+    )  # behind the box
+    dist, unit = full.lookup(torch.tensor([[2.0, 0.0], [7.0, 0.0]]))
+    assert torch.allclose(dist, full(torch.tensor([[2.0, 0.0], [7.0, 0.0]])))
+    assert unit.shape == (2, 2) and torch.allclose(unit[:, 1], torch.tensor([1.0, 0.0]), atol=0.05)
+
+
 def test_field_lookups_name_a_bad_point_shape():
     from xrdt.geometry import GeodesicField
 

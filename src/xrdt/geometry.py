@@ -416,9 +416,13 @@ class GeodesicField:
         device: torch.device | str = "cpu",
         dtype: torch.dtype = torch.float32,
         grid: FreeGrid | None = None,
+        host_only: bool = False,
     ) -> None:
         """grid: the world's `FreeGrid` for `clearance` at `res` when the caller has built it
-        (it must contain the goal), else built here."""
+        (it must contain the goal), else built here. host_only: for the few host lookups of
+        `direction_at` and `in_sight_at` alone (a person's detour, sim/detours.py): no tensors,
+        and the line of sight traced only for the cells looked up, when first looked up (the
+        whole grid's took half the time of building a field)."""
         from scipy import ndimage
 
         g = np.asarray(goal, dtype=np.float64)[:2]
@@ -431,11 +435,21 @@ class GeodesicField:
         edt, (ix, iy) = ndimage.distance_transform_edt(~reachable, return_indices=True)
         filled = np.where(reachable, dist, dist[ix, iy] + 2.0 * edt * res)
         self.goal = g
-        self.values = torch.as_tensor(filled.T, dtype=dtype, device=device)[None, None]
+        self.host_only = host_only
+        x0, y0 = float(grid.xs[0]), float(grid.ys[0])
+        self._origin, self._res = (x0, y0), float(res)
         # The direction of the shortest free path at every cell: the straight line where the
         # goal is in sight, else −∇D by central differences (the graph's 16 move directions bias
         # −∇D by up to ~10° even in the open).
         gx, gy = np.gradient(-filled, res)
+        if host_only:
+            self._grid = grid
+            descent = np.stack((gx.T, gy.T))
+            self._descent_host = descent / np.maximum(np.linalg.norm(descent, axis=0), 1e-6)
+            self._seen_host = np.zeros(grid.free.shape[::-1], bool)  # (Y, X)
+            self._traced = np.zeros(grid.free.shape[::-1], bool)
+            return
+        self.values = torch.as_tensor(filled.T, dtype=dtype, device=device)[None, None]
         seen = _in_sight(grid, g, res)
         cx, cy = np.meshgrid(grid.xs, grid.ys, indexing="ij")  # (X, Y)
         gx = np.where(seen, g[0] - cx, gx)
@@ -447,8 +461,6 @@ class GeodesicField:
         # A host copy for the few sequential lookups of `direction_at` (planning/guide.py).
         self._descent_host = descent / np.maximum(np.linalg.norm(descent, axis=0), 1e-6)
         self._seen_host = seen.T  # (Y, X)
-        x0, y0 = float(grid.xs[0]), float(grid.ys[0])
-        self._origin, self._res = (x0, y0), float(res)
         x1, y1 = float(grid.xs[-1]), float(grid.ys[-1])
         self._offset = torch.tensor([x0, y0], dtype=dtype, device=device)
         self._scale = torch.tensor(
@@ -487,21 +499,48 @@ class GeodesicField:
         j = np.clip(np.rint((points[:, 1] - self._origin[1]) / self._res), 0, y - 1)
         return j.astype(np.intp), i.astype(np.intp)
 
+    def _trace(self, j: np.ndarray, i: np.ndarray) -> None:
+        """host_only: trace the line of sight of cells (j, i) not traced yet, and point their
+        descent straight at the goal where it is in sight."""
+        new = ~self._traced[j, i]
+        if not new.any():
+            return
+        jn, inn = j[new], i[new]
+        mask = np.zeros(self._grid.free.shape, bool)  # (X, Y)
+        mask[inn, jn] = True
+        seen = _in_sight(self._grid, self.goal, self._res, cells=mask).T  # (Y, X)
+        self._traced[jn, inn] = True
+        hit = seen[jn, inn]
+        self._seen_host[jn[hit], inn[hit]] = True
+        if hit.any():
+            d = self.goal[:, None] - np.stack((self._grid.xs[inn[hit]], self._grid.ys[jn[hit]]))
+            self._descent_host[:, jn[hit], inn[hit]] = d / np.maximum(
+                np.linalg.norm(d, axis=0), 1e-6
+            )
+
     def direction_at(self, points: np.ndarray) -> np.ndarray:
         """Unit vectors (P, 2) along the shortest free path at points (P, 2) m, on the host: the
         descent of the nearest cell (no interpolation), for a handful of points at a time."""
         j, i = self._cells(points)
+        if self.host_only:
+            self._trace(j, i)
         return self._descent_host[:, j, i].T
 
     def in_sight_at(self, points: np.ndarray) -> np.ndarray:
         """(P,) bool: whether the straight line from the nearest cell to the goal is free for
         the field's clearance (the shortest free path is then that line)."""
         j, i = self._cells(points)
+        if self.host_only:
+            self._trace(j, i)
         return self._seen_host[j, i]
 
 
-def _in_sight(grid: FreeGrid, goal: np.ndarray, res: float) -> np.ndarray:
-    """(X, Y) bool: the straight segment from the cell's centre to `goal` stays in free cells.
+def _in_sight(
+    grid: FreeGrid, goal: np.ndarray, res: float, cells: np.ndarray | None = None
+) -> np.ndarray:
+    """(X, Y) bool: the straight segment from the cell's centre to `goal` stays in free cells
+    (only the free cells of the (X, Y) mask `cells` are traced when given; the others read
+    False).
 
     Sphere tracing on the free cells' distance transform: every ray steps by the free radius
     around it (at least half a cell), so a ray in the open takes a few steps."""
@@ -510,7 +549,8 @@ def _in_sight(grid: FreeGrid, goal: np.ndarray, res: float) -> np.ndarray:
     clear = ndimage.distance_transform_edt(grid.free) * res  # m to the nearest occupied cell
     X, Y = grid.free.shape
     cx, cy = np.meshgrid(grid.xs, grid.ys, indexing="ij")
-    px, py = cx[grid.free], cy[grid.free]
+    traced = grid.free if cells is None else grid.free & cells
+    px, py = cx[traced], cy[traced]
     dx, dy = goal[0] - px, goal[1] - py
     left = np.hypot(dx, dy)
     ux, uy = dx / np.maximum(left, 1e-12), dy / np.maximum(left, 1e-12)
@@ -530,7 +570,7 @@ def _in_sight(grid: FreeGrid, goal: np.ndarray, res: float) -> np.ndarray:
         active[a[blocked | arrived]] = False
         t[a] += np.maximum(r - res, 0.5 * res)
     out = np.zeros(grid.free.shape, bool)
-    out[grid.free] = seen
+    out[traced] = seen
     return out
 
 

@@ -173,5 +173,5 @@ class Detours:
                 return None
             if not np.isfinite(grid.distances_from(goal)[grid.idx == cell][0]):
                 return None
-            return GeodesicField(world, goal, radius, res=p.res, grid=grid), k
+            return GeodesicField(world, goal, radius, res=p.res, grid=grid, host_only=True), k
         return None
