@@ -446,8 +446,9 @@ class GeodesicField:
             self._grid = grid
             descent = np.stack((gx.T, gy.T))
             self._descent_host = descent / np.maximum(np.linalg.norm(descent, axis=0), 1e-6)
-            self._seen_host = np.zeros(grid.free.shape[::-1], bool)  # (Y, X)
-            self._traced = np.zeros(grid.free.shape[::-1], bool)
+            X, Y = grid.free.shape
+            self._seen_host: np.ndarray = np.zeros((Y, X), bool)
+            self._traced: np.ndarray = np.zeros((Y, X), bool)
             return
         self.values = torch.as_tensor(filled.T, dtype=dtype, device=device)[None, None]
         seen = _in_sight(grid, g, res)
