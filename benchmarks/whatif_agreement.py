@@ -38,6 +38,9 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=25.0, help="what-if rollout length, s")
     ap.add_argument("--rollouts", type=int, default=16)
     ap.add_argument(
+        "--threads", type=int, default=1, help="torch threads of the hub's what-if (its default: 1)"
+    )
+    ap.add_argument(
         "--history",
         type=float,
         default=3.5,
@@ -46,7 +49,7 @@ def main() -> None:
     )
     args = ap.parse_args()
     rows = []
-    whatif = {"duration": args.duration, "rollouts": args.rollouts}
+    whatif = {"duration": args.duration, "rollouts": args.rollouts, "threads": args.threads}
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         for s in args.strategies:
             row = live_episode("corridor", args.peds, seed, False, args.out / f"{s}/seed{seed}",
