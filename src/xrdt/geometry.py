@@ -269,11 +269,16 @@ def planar_norm(v: torch.Tensor) -> torch.Tensor:
 
 
 def _bilinear(
-    values: torch.Tensor, offset: torch.Tensor, scale: torch.Tensor, points: torch.Tensor
+    values: torch.Tensor,
+    offset: torch.Tensor,
+    scale: torch.Tensor,
+    points: torch.Tensor,
+    channels_first: bool = False,
 ) -> torch.Tensor:
     """Bilinear lookup at points (..., 2) in a (1, C, Y, X) grid whose first cell centre is
     `offset` and whose extent maps to [−1, 1] by `scale`; the border value outside. Returns
-    (...,) for C = 1, else (..., C)."""
+    (...,) for C = 1, else (..., C), or (C, ...) with each channel contiguous when
+    `channels_first`."""
     if points.shape[-1:] != (2,):
         raise ValueError(f"points must have shape (..., 2), got {tuple(points.shape)}")
     shape = points.shape[:-1]
@@ -283,6 +288,8 @@ def _bilinear(
         values, g.to(values.dtype), mode="bilinear", padding_mode="border", align_corners=True
     )  # (1, C, 1, P)
     c = values.shape[1]
+    if channels_first:
+        return out.reshape(c, *shape)
     return out.reshape(shape) if c == 1 else out[0, :, 0].T.reshape(*shape, c)
 
 
@@ -482,13 +489,8 @@ class GeodesicField:
         """(path length (...,), `direction` as (2, ...): its x and y components, each
         contiguous) at points (..., 2), in one grid lookup: elementwise operations on strided
         components were several times slower on CPU."""
-        if points.shape[-1:] != (2,):
-            raise ValueError(f"points must have shape (..., 2), got {tuple(points.shape)}")
-        g = torch.addcmul(-1.0 - self._offset * self._scale, points.reshape(1, 1, -1, 2),
-                          self._scale)  # fmt: skip
-        out = F.grid_sample(self._both, g.to(self._both.dtype), mode="bilinear",
-                            padding_mode="border", align_corners=True)  # fmt: skip
-        out = out.reshape(3, *points.shape[:-1]).to(points.dtype)  # (3, ...), channel-major
+        out = _bilinear(self._both, self._offset, self._scale, points, channels_first=True)
+        out = out.to(points.dtype)  # (3, ...)
         dx, dy = out[1], out[2]
         n = torch.sqrt(dx * dx + dy * dy).clamp_min(1e-6)
         return out[0], torch.stack((dx / n, dy / n))

@@ -3,14 +3,11 @@
 // Run by tests/twin/test_web_browser.py, which starts the hub and reads what reached it:
 //   node web/tests/ar_session.mjs URL OUTDIR GOAL_X GOAL_Y
 // Prints one JSON line of what the page saw; screenshots go to OUTDIR.
-import { launch, openPage } from "./browser.mjs";
+import { drive } from "./browser.mjs";
 
 const [url, out, gx, gy] = process.argv.slice(2);
 const goal = [Number(gx), Number(gy)];
-const browser = await launch();
-const result = { console: [], pageErrors: [] };
-try {
-  const page = await openPage(browser, result);
+await drive(async (page, result) => {
   await page.goto(url);
   // The desktop view: the twin with the operator's plan.
   await page.waitForFunction(() => window.xrdt && window.xrdt.overlays > 3 && window.xrdt.plan, null, { timeout: 30000 });
@@ -108,9 +105,4 @@ try {
   result.stored = await page.evaluate(() => Object.keys(localStorage));
   result.messages = await page.evaluate(() => window.xrdt.messages);
   result.errors = await page.evaluate(() => window.xrdt.errors);
-} catch (e) {
-  result.failure = String(e).slice(0, 2000);
-} finally {
-  await browser.close();
-}
-console.log(JSON.stringify(result));
+});

@@ -21,3 +21,19 @@ export async function openPage(browser, result) {
   page.on("pageerror", (e) => result.pageErrors.push(String(e).slice(0, 300)));
   return page;
 }
+
+// Launch, open the page, run `steps(page, result)`, and print `result` as one JSON line whatever
+// happens (a failure as result.failure); the browser is closed in every case.
+export async function drive(steps) {
+  const browser = await launch();
+  const result = { console: [], pageErrors: [] };
+  try {
+    const page = await openPage(browser, result);
+    await steps(page, result);
+  } catch (e) {
+    result.failure = String(e).slice(0, 2000);
+  } finally {
+    await browser.close();
+  }
+  console.log(JSON.stringify(result));
+}

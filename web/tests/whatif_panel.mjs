@@ -5,13 +5,10 @@
 // grip chooses the next strategy of the list. Run by tests/twin/test_web_browser.py:
 //   node web/tests/whatif_panel.mjs URL OUTDIR CHOICE
 // Prints one JSON line of what the page saw; the screenshot goes to OUTDIR/whatif.png.
-import { launch, openPage } from "./browser.mjs";
+import { drive } from "./browser.mjs";
 
 const [url, out, choice] = process.argv.slice(2);
-const browser = await launch();
-const result = { console: [], pageErrors: [] };
-try {
-  const page = await openPage(browser, result);
+await drive(async (page, result) => {
   await page.goto(url);
   await page.waitForFunction(() => window.xrdt && window.xrdt.plan && window.xrdt.overlayIds
     && window.xrdt.overlayIds.some((i) => i.endsWith("/2sigma")), null, { timeout: 30000 });
@@ -50,9 +47,4 @@ try {
   result.squeezed = await page.evaluate(() => window.xrdt.decision.strategy);
   result.ranked = await page.evaluate(() => window.xrdt.whatif.strategies.map((s) => s.name));
   result.errors = await page.evaluate(() => window.xrdt.errors);
-} catch (e) {
-  result.failure = String(e).slice(0, 2000);
-} finally {
-  await browser.close();
-}
-console.log(JSON.stringify(result));
+});
