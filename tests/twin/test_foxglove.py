@@ -167,3 +167,35 @@ def test_the_layout_in_docs_is_the_one_the_code_makes():
     assert doc == json.loads(layout().to_json()), "run `xrdt foxglove-layout` to update docs/"
     text = json.dumps(doc)
     assert SCENE in text and f"{METRICS}.risk_max" in text
+
+
+def test_the_view_channels_are_advertised_before_the_first_tick_and_subscribable_at_once():
+    """The channels exist before the server starts, so a client that connects before any tick
+    gets all three advertised on connecting and its subscription is never refused (foxglove-sdk
+    records a channel advertised while a client is connected only after sending it)."""
+    from xrdt.twin.foxglove_view import FoxgloveServer, ViewMessage, view_channels
+
+    server = FoxgloveServer("127.0.0.1", 0)
+    try:
+        with connect(f"ws://127.0.0.1:{server.port}", subprotocols=["foxglove.sdk.v1"]) as ws:
+            assert json.loads(ws.recv(timeout=10))["op"] == "serverInfo"
+            adv = json.loads(ws.recv(timeout=10))
+            assert adv["op"] == "advertise"
+            ids = {c["topic"]: c["id"] for c in adv["channels"]}
+            assert set(ids) == {SCENE, TF, METRICS}
+            subs = [{"id": i, "channelId": ids[t]} for i, t in enumerate((SCENE, TF, METRICS))]
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+            got: set[int] = set()
+            t_end = time.monotonic() + 10
+            while time.monotonic() < t_end and len(got) < 3:
+                server.log([ViewMessage(*spec, b"{}") for spec in view_channels()], time.time())
+                try:
+                    frame = ws.recv(timeout=0.1)
+                except TimeoutError:
+                    continue
+                assert not isinstance(frame, str) or json.loads(frame)["op"] != "status", frame
+                if isinstance(frame, bytes) and frame[0] == 0x01:
+                    got.add(struct.unpack_from("<I", frame, 1)[0])
+            assert got == {0, 1, 2}
+    finally:
+        server.close()

@@ -41,6 +41,15 @@ METRICS_SCHEMA: dict[str, Any] = {
     },
 }
 
+# the metrics channel: topic, schema name, schema encoding, schema, message encoding
+_METRICS_CHANNEL = (
+    METRICS,
+    "xrdt.Metrics",
+    "jsonschema",
+    json.dumps(METRICS_SCHEMA).encode(),
+    "json",
+)
+
 
 @dataclass
 class ViewMessage:
@@ -226,14 +235,7 @@ class SceneBuilder:
             )
             msgs.append(_proto(TF, FrameTransforms(transforms=[tf])))
         msgs.append(
-            ViewMessage(
-                METRICS,
-                "xrdt.Metrics",
-                "jsonschema",
-                json.dumps(METRICS_SCHEMA).encode(),
-                "json",
-                json.dumps(metrics(out, snap, command, held)).encode(),
-            )
+            ViewMessage(*_METRICS_CHANNEL, json.dumps(metrics(out, snap, command, held)).encode())
         )
         return msgs
 
@@ -255,33 +257,57 @@ def metrics(out: TickOutput, snap: Snapshot, command: np.ndarray, held: bool) ->
     }
 
 
+def view_channels() -> list[tuple[str, str, str, bytes, str]]:
+    """The view's channels: (topic, schema name, schema encoding, schema, message encoding)."""
+    from foxglove.messages import FrameTransforms, SceneUpdate
+
+    out = []
+    for topic, cls in ((SCENE, SceneUpdate), (TF, FrameTransforms)):
+        s = cls.get_schema()
+        out.append((topic, s.name, s.encoding, bytes(s.data), "protobuf"))
+    out.append(_METRICS_CHANNEL)
+    return out
+
+
 def _proto(topic: str, msg: Any) -> ViewMessage:
     s = type(msg).get_schema()
     return ViewMessage(topic, s.name, s.encoding, bytes(s.data), "protobuf", bytes(msg.encode()))
 
 
 class FoxgloveServer:
-    """A foxglove-sdk WebSocket server with the view's channels (loopback unless told)."""
+    """A foxglove-sdk WebSocket server with the view's channels (loopback unless told).
+
+    The channels are made before the server starts: foxglove-sdk (0.30) sends a channel's
+    advertisement to a connected client before it records the channel as advertised to it, so a
+    client that subscribes at once to a channel made while it is connected can be told "unknown
+    channel" (`connected_client.rs`, `advertise_channels`). A client that connects to existing
+    channels is sent them before its messages are read, which has no such race."""
 
     def __init__(self, host: str, port: int, name: str = "xrdt twin") -> None:
         import foxglove
 
         self._fg = foxglove
         self.context = foxglove.Context()
+        self._channels: dict[str, Any] = {}
+        for topic, schema_name, schema_encoding, schema, encoding in view_channels():
+            self._channel(topic, schema_name, schema_encoding, schema, encoding)
         self.server = foxglove.start_server(name=name, host=host, port=port, context=self.context)
         self.port = self.server.port
-        self._channels: dict[str, Any] = {}
+
+    def _channel(
+        self, topic: str, schema_name: str, schema_encoding: str, schema: bytes, encoding: str
+    ) -> Any:
+        s = self._fg.Schema(name=schema_name, encoding=schema_encoding, data=schema)
+        ch = self._channels[topic] = self._fg.Channel(
+            topic, schema=s, message_encoding=encoding, context=self.context
+        )
+        return ch
 
     def log(self, msgs: list[ViewMessage], t: float) -> None:
         for m in msgs:
-            ch = self._channels.get(m.topic)
-            if ch is None:
-                schema = self._fg.Schema(
-                    name=m.schema_name, encoding=m.schema_encoding, data=m.schema
-                )
-                ch = self._channels[m.topic] = self._fg.Channel(
-                    m.topic, schema=schema, message_encoding=m.encoding, context=self.context
-                )
+            ch = self._channels.get(m.topic) or self._channel(
+                m.topic, m.schema_name, m.schema_encoding, m.schema, m.encoding
+            )
             ch.log(m.data, log_time=int(t * 1e9))
 
     def close(self) -> None:
