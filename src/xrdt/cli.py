@@ -412,9 +412,23 @@ def synth(
     seed: int = typer.Option(0, help="Seed (sessions use seed, seed+1, ...)."),
     out: Path = typer.Option(Path("out/synth"), help="Output folder of .mcap sessions."),
     session_minutes: float = typer.Option(2.0, min=0.1, help="Length of each session."),
+    scenario: list[str] = typer.Option(
+        [], help="Floor plans to walk (repeatable; default: corridor, t_junction, dense, group)."
+    ),
+    robot_share: float = typer.Option(
+        0.0, min=0.0, max=1.0, help="Share of the walks with a robot among the walkers."
+    ),
+    robot_policy: list[str] = typer.Option(
+        [],
+        help="Robot policy NAME or NAME=WEIGHT (repeatable; default ha-mppi=0.5 scripted=0.5): "
+        "ha-mppi, scripted.",
+    ),
+    workers: int = typer.Option(1, min=1, help="Processes (sessions are independent)."),
 ) -> None:
-    """Synthetic egocentric sessions (pose, gaze, segmentation, keypoints) in the MCAP schema."""
-    info = _synthesise(out, hours, seed, session_minutes)
+    """Synthetic egocentric sessions (pose, gaze, segmentation, keypoints; with --robot-share,
+    a robot among the walkers and its /robot/odometry) in the MCAP schema."""
+    cfg = _synth_config(scenario, robot_share, robot_policy)
+    info = _synthesise(out, hours, seed, session_minutes, cfg, workers)
     console.print(
         f"{info['sessions']} sessions, {info['recorded_s'] / 3600:.2f} h recorded in "
         f"{info['wall_s']:.1f} s: {info['realtime_factor']:.0f}× real time; splits in "
@@ -422,7 +436,33 @@ def synth(
     )
 
 
-def _synthesise(out: Path, hours: float, seed: int, session_minutes: float) -> dict:
+def _synth_config(scenarios: list[str], robot_share: float, policies: list[str]) -> Any:
+    from xrdt.sim.synthetic import SessionRobotConfig, SynthConfig
+
+    robot: dict[str, Any] = {"share": robot_share}
+    if policies:
+        weights: dict[str, float] = {}
+        for p in policies:
+            name, _, w = p.partition("=")
+            try:
+                weights[name] = float(w) if w else 1.0
+            except ValueError:
+                raise ValueError(f"--robot-policy {p!r}: the weight must be a number") from None
+        robot["policies"] = weights
+    upd: dict[str, Any] = {"robot": SessionRobotConfig(**robot)}
+    if scenarios:
+        upd["scenarios"] = scenarios
+    return SynthConfig(**upd)
+
+
+def _synthesise(
+    out: Path,
+    hours: float,
+    seed: int,
+    session_minutes: float,
+    config: Any = None,
+    workers: int = 1,
+) -> dict:
     from rich.progress import Progress
 
     from xrdt.sim.synthetic import synthesise_sessions
@@ -435,6 +475,8 @@ def _synthesise(out: Path, hours: float, seed: int, session_minutes: float) -> d
             seed,
             session_minutes,
             progress=lambda i, n: prog.update(task, completed=i, total=n),
+            config=config,
+            workers=workers,
         )
 
 

@@ -16,7 +16,8 @@ from typing import Any
 from xrdt.registry import Registry
 from xrdt.sim.scenario import Trial
 
-Sensors = Callable[[Any], dict[int, Any]]  # crowd -> {person index: EgoObservation}
+# (crowd, the robot's body (x, y, radius) or None) -> {person index: EgoObservation}
+Sensors = Callable[[Any, Any], dict[int, Any]]
 
 
 @dataclass(frozen=True)

@@ -166,7 +166,7 @@ def run_episode(
     actuation_noise_model: Literal["velocity", "additive"] = "velocity",
     observation_noise: float = 0.0,
     seed: int = 0,
-    sensors: Callable[[Any], Mapping[int, Any]] | None = None,
+    sensors: Callable[[Any, np.ndarray], Mapping[int, Any]] | None = None,
     record_plans: bool = False,
 ) -> EpisodeResult:
     """Run the planner in closed loop until the goal, a collision or `max_time` (s).
@@ -178,8 +178,9 @@ def run_episode(
     applied control gets Gaussian noise per planner step: std `actuation_noise` (m/s, rad/s)
     scaled by how hard the robot is driven, max(|v|/v_max, |ω|/ω_max) (`actuation_noise_model`
     "velocity", the default), or that std whatever the command ("additive");
-    observed positions get std `observation_noise` (m). `sensors(crowd)`, when given, returns
-    each person's headset frame (e.g. `EgocentricRig.observe`), passed to the predictor as
+    observed positions get std `observation_noise` (m). `sensors(crowd, robot)`, when given,
+    returns each person's headset frame with the robot's body (x, y, radius) in view (e.g.
+    `EgocentricRig.observe`), passed to the predictor as
     `observe(t, positions, ego=...)` (ATLAS). A collision is a robot–person centre
     distance below the sum of radii, or the robot disc overlapping a static obstacle, checked at
     every world step; `collision_with` says which ("wall" or "person:<index>").
@@ -215,7 +216,8 @@ def run_episode(
         noisy = pos + rng.normal(0.0, observation_noise, pos.shape) if observation_noise else pos
         positions = {j: noisy[j] for j in range(len(noisy))}
         if sensors is not None:
-            predictor.observe(t, positions, ego=sensors(crowd))
+            robot = np.array([state[0], state[1], r_robot])
+            predictor.observe(t, positions, ego=sensors(crowd, robot))
         else:
             predictor.observe(t, positions)
 

@@ -8,17 +8,19 @@ rig needs only the `WalkerState` a crowd exposes, so the social force model, ORC
 crowd can wear headsets.
 
 * Camera: a pinhole camera at eye height, pitched down by `camera_pitch`; semantic segmentation
-  (floor 0, wall 1, obstacle 2, person 3, door 4, ceiling 5) by ray casting every pixel column
-  against the polygons and the people's cylinders; the other people's 17 COCO keypoints projected
-  from a standing skeleton, hidden when behind a wall, with pixel noise; the gaze point projected
-  to pixels (outside the image when the eyes lead the head; invalid during blinks); pose noise.
+  (`xrdt.data.segmentation`: floor 0, wall 1, obstacle 2, person 3, door 4, ceiling 5, robot 6) by
+  ray casting every pixel column against the polygons, the people's cylinders and the robot's
+  (`ROBOT_HEIGHT` tall); the other people's 17 COCO keypoints projected from a standing skeleton,
+  hidden when behind a wall or the robot, with pixel noise (the robot has none: keypoint streams
+  skip it); the gaze point projected to pixels (outside the image when the eyes lead the head;
+  invalid during blinks); pose noise.
 * The rig, driven causally: a recorded session can let gaze lead the walking direction by looking
   at the walker's *actual* future position, a live episode cannot. Here a fixation looks at where
   the person intends to be `gaze_lead` later — along the direction to their current waypoint at
   their preferred speed, 2 m beyond — or, with `distractor_prob`, at another person or a wall
   point; fixations last a gamma-distributed time, the head follows the gaze with the first-order
-  lag `head_lag`, and blinks drop the gaze. The robot is not drawn in the camera (the training
-  sessions have no robot either).
+  lag `head_lag`, and blinks drop the gaze. The robot, when given, is drawn in every camera and
+  is one of the things a distracted glance may fall on.
 """
 
 from __future__ import annotations
@@ -32,11 +34,12 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from xrdt.data.schema import PersonKeypoints
+from xrdt.data.segmentation import CEILING, DOOR, FLOOR, OBSTACLE, PERSON, ROBOT, WALL
 from xrdt.geometry import World
 from xrdt.sim.crowds import Bodies
 from xrdt.types import EgoObservation
 
-FLOOR, WALL, OBSTACLE, PERSON, DOOR, CEILING = range(6)
+ROBOT_HEIGHT = 1.0  # m: a mobile base with a mast or a torso (a TIAGo is 1.1-1.5 m)
 
 # Standing COCO skeleton in metres: (lateral, height) of nose, eyes, ears, shoulders, elbows,
 # wrists, hips, knees, ankles (left before right).
@@ -157,9 +160,12 @@ def render(
     people: np.ndarray,
     radii: np.ndarray,
     wall_height: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Segmentation (H, W) uint8 and the static-scene depth along each column (W,), by casting one
-    horizontal ray per pixel column; rows are resolved from the elevation of each pixel."""
+    robot: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Segmentation (H, W) uint8, the static scene's depth along each column (W,) and where each
+    column's ray enters and leaves the robot's cylinder (2, W) (inf where it misses it), by
+    casting one horizontal ray per pixel column; rows are resolved from the elevation of each
+    pixel. robot: (x, y, radius) m or None."""
     W, H = cam.width, cam.height
     u = np.arange(W)
     ang = yaw + np.arctan((cam.cx - u) / cam.fx)  # column azimuths (u grows to the right)
@@ -177,32 +183,39 @@ def render(
     k = t.argmin(1)
     static_d = t[u, k]
     static_cls = np.where(np.isfinite(static_d), cls[k], CEILING)
-    obj_d, obj_cls, obj_h = static_d.copy(), static_cls.copy(), np.full(W, wall_height)
-    for p, r in zip(people, radii, strict=True):  # people as vertical cylinders
-        oc = eye - p
-        bq = d @ oc
-        cq = float(oc @ oc) - r * r
-        disc = bq * bq - cq
-        tt = -bq - np.sqrt(np.maximum(disc, 0))
-        m = (disc > 0) & (tt > 1e-3) & (tt < obj_d)
-        obj_d[m], obj_cls[m], obj_h[m] = tt[m], PERSON, 1.75
     v = np.arange(H)
     elev = np.arctan((cam.cy - v) / cam.fx) - cam.pitch  # (H,) angle above horizontal
     tan_e = np.tan(elev)[:, None]
     with np.errstate(divide="ignore"):
         floor_d = np.where(tan_e < 0, cam.eye_height / -tan_e, np.inf)  # (H, 1)
-    z_at_obj = cam.eye_height + obj_d[None, :] * tan_e  # height where the ray meets the object
+    # The static scene: walls up to wall_height, the floor in front of them, ceiling above.
     seg = np.full((H, W), CEILING, dtype=np.uint8)
-    on_obj = np.isfinite(obj_d)[None, :] & (z_at_obj <= obj_h[None, :]) & (z_at_obj >= 0)
-    seg[on_obj] = np.broadcast_to(obj_cls[None, :], (H, W))[on_obj]
-    floor = floor_d < np.where(on_obj, obj_d[None, :], np.inf)
-    seg[floor & (np.broadcast_to(floor_d, (H, W)) < 60)] = FLOOR
-    # Behind a person the wall continues above their head.
-    above = (~on_obj) & (obj_cls[None, :] == PERSON) & np.isfinite(static_d)[None, :]
-    z_wall = cam.eye_height + static_d[None, :] * tan_e
-    wall_vis = above & (z_wall <= wall_height) & (z_wall >= 0)
-    seg[wall_vis] = np.broadcast_to(static_cls[None, :], (H, W))[wall_vis]
-    return seg, static_d
+    z_wall = cam.eye_height + static_d[None, :] * tan_e  # height where the ray meets the wall
+    wall = np.isfinite(static_d)[None, :] & (z_wall <= wall_height) & (z_wall >= 0)
+    seg[wall] = np.broadcast_to(static_cls[None, :], (H, W))[wall]
+    floor = (floor_d < np.where(wall, static_d[None, :], np.inf)) & (floor_d < 60)
+    seg[floor] = FLOOR
+    # Bodies as vertical cylinders, painted far to near: a nearer one covers a farther one
+    # where both are, and a person stands out above a robot in front of them.
+    bodies = [(p, r, PERSON, 1.75) for p, r in zip(people, radii, strict=True)]
+    if robot is not None:
+        bodies.append((np.asarray(robot[:2], float), float(robot[2]), ROBOT, ROBOT_HEIGHT))
+    bodies.sort(key=lambda b: -float(np.linalg.norm(b[0] - eye)))
+    robot_d = np.full((2, W), np.inf)
+    for p, r, c, height in bodies:
+        oc = eye - p
+        bq = d @ oc
+        cq = float(oc @ oc) - r * r
+        disc = bq * bq - cq
+        tt = -bq - np.sqrt(np.maximum(disc, 0))
+        hit = (disc > 0) & (tt > 1e-3) & (tt < static_d)
+        z = cam.eye_height + tt[None, :] * tan_e  # (H, W): height where the ray meets it
+        on = hit[None, :] & (z <= height) & (z >= 0)
+        seg[on] = c
+        if c == ROBOT:
+            robot_d[0, hit] = tt[hit]
+            robot_d[1, hit] = (-bq + np.sqrt(np.maximum(disc, 0)))[hit]
+    return seg, static_d, robot_d
 
 
 def sense(
@@ -217,10 +230,12 @@ def sense(
     cfg: HeadsetConfig,
     rng: np.random.Generator,
     gaze_valid: bool = True,
+    robot: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, list[PersonKeypoints]]:
     """One headset frame: gaze (u, v, valid) in pixels, segmentation (H, W) and the keypoints of
     the people in view. eye (2,) and yaw: the wearer's head; fixation (2,) the gazed floor point;
-    others (n, 2) people, others_motion (n, 2) their displacement (for their facing); radii (n,)."""
+    others (n, 2) people, others_motion (n, 2) their displacement (for their facing); radii (n,);
+    robot (x, y, radius) m or None (drawn, occludes, has no keypoints)."""
     # Gaze point: the fixation target projected to pixels (it may lie outside the image when the
     # eyes lead the head); invalid during blinks / tracking dropouts.
     rel = (fixation - eye)[None]
@@ -229,7 +244,7 @@ def sense(
     gaze = np.array(
         [gu[0] + rng.normal(0, cfg.gaze_noise_px), gv[0] + rng.normal(0, cfg.gaze_noise_px), valid]
     )
-    seg, static_d = render(cam, segs, eye, yaw, others, radii, cfg.wall_height)
+    seg, static_d, robot_d = render(cam, segs, eye, yaw, others, radii, cfg.wall_height, robot)
     people = []
     for j in range(len(others)):
         vel = others_motion[j]
@@ -239,6 +254,13 @@ def sense(
         u, v, dep = cam.project(pts - eye, _SKELETON[:, 1], yaw)
         col = np.clip(np.round(u).astype(int), 0, cfg.width - 1)
         dist = np.linalg.norm(pts - eye, axis=1)
+        # The robot hides a joint beyond it when the ray to the joint is below the robot's top
+        # where it enters or leaves the cylinder (the ray is straight, so one of the two is its
+        # lowest point inside it).
+        near, far = robot_d[:, col]
+        slope = (_SKELETON[:, 1] - cam.eye_height) / np.maximum(dist, 1e-6)
+        low = cam.eye_height + slope * np.where(slope < 0, np.minimum(far, dist), near)
+        behind_robot = (near < dist) & (low < ROBOT_HEIGHT)
         vis = (
             (dep > 0.2)
             & (u >= 0)
@@ -246,6 +268,7 @@ def sense(
             & (v >= 0)
             & (v < cfg.height)
             & (dist < static_d[col])
+            & ~behind_robot
         )
         if vis.sum() < 3:
             continue
@@ -286,9 +309,13 @@ class EgocentricRig:
             e = d / n
         return pos + e * (walker.speed * self.cfg.gaze_lead + 2.0)
 
-    def observe(self, crowd: WalkerState) -> dict[int, EgoObservation]:
-        """One frame (call at the headset rate, 1/cfg.hz) for every person."""
+    def observe(
+        self, crowd: WalkerState, robot: np.ndarray | None = None
+    ) -> dict[int, EgoObservation]:
+        """One frame (call at the headset rate, 1/cfg.hz) for every person; robot (x, y, radius)
+        m, when given, is drawn in every camera and may catch a distracted glance."""
         c, rng = self.cfg, self.rng
+        robot = None if robot is None else np.asarray(robot, dtype=np.float64)
         pos = np.asarray(crowd.pos, dtype=np.float64)
         vel = np.asarray(crowd.vel, dtype=np.float64)
         radii = np.asarray(crowd.radii, dtype=np.float64)
@@ -307,9 +334,11 @@ class EgocentricRig:
             if self.left[i] <= 0:
                 self.left[i] = max(1, round(rng.gamma(4.0, c.fixation_mean / 4.0) * c.hz))
                 if rng.random() < c.distractor_prob:
-                    if n > 1 and rng.random() < 0.5:
-                        j = int(rng.choice([k for k in range(n) if k != i]))
-                        self.fixation[i] = pos[j]
+                    seen = [pos[k] for k in range(n) if k != i]
+                    if robot is not None:
+                        seen.append(robot[:2])
+                    if seen and rng.random() < 0.5:
+                        self.fixation[i] = seen[int(rng.integers(len(seen)))]
                     else:
                         self.fixation[i] = self.wall_pts[rng.integers(len(self.wall_pts))]
                 else:
@@ -334,6 +363,7 @@ class EgocentricRig:
                 c,
                 rng,
                 gaze_valid=self.blink[i] <= 0,
+                robot=robot,
             )
             self.blink[i] -= 1
             pn, an = c.pose_noise

@@ -15,16 +15,25 @@ the social-force walkers, and DESIGN.md's dependency rule puts `data` below `sim
   lag (`head_lag`, 0.25 s).
 * Camera, renderer, keypoints and noise: `sim/sensing.py` (shared with the closed-loop headset
   rig).
+* A robot (`robot.share` of the walks, default none): the scenario's robot drives from its start
+  to its goal among the walkers, by a policy drawn per walk from `robot.policies`
+  (`sim/session_robots.py`: HA-MPPI with the Kalman filter, or a scripted path follower that
+  yields and pauses); the walkers react to it as in the bench (a `robot.plan_aware` share of the
+  walks with people who see its plan); it is drawn in the segmentation (class `robot`), hides
+  people behind it and has no keypoints; its pose and velocity are the session's
+  `/robot/odometry`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydantic import Field
+import torch
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from xrdt.data.recording import Frame, SessionWriter
 from xrdt.data.schema import (
@@ -32,38 +41,123 @@ from xrdt.data.schema import (
     EyeGaze,
     HeadsetPose,
     Keypoints2D,
+    RobotOdometry,
     SessionMetadata,
 )
+from xrdt.geometry import World
+from xrdt.robot import Unicycle
 from xrdt.sim.pedestrians import SocialForceCrowd, SocialForceParams
 from xrdt.sim.scenario import load_scenario
 from xrdt.sim.sensing import Camera, HeadsetConfig, sense, wall_segments
+from xrdt.sim.session_robots import SESSION_ROBOTS
+
+
+class SessionRobotConfig(BaseModel):
+    """The robot of the synthetic sessions (`sim/session_robots.py`)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    share: float = Field(0.0, ge=0, le=1, description="share of the walks with a robot")
+    policies: dict[str, float] = Field(
+        default_factory=lambda: {"ha-mppi": 0.5, "scripted": 0.5},
+        description="policy name -> weight of the draw per walk",
+    )
+    plan_aware: float = Field(
+        0.5, ge=0, le=1, description="share of the robot's walks whose people see its plan"
+    )
+
+    @field_validator("policies")
+    @classmethod
+    def _known(cls, v: dict[str, float]) -> dict[str, float]:
+        for name, w in v.items():
+            SESSION_ROBOTS.check(name)
+            if not (w >= 0 and np.isfinite(w)):
+                raise ValueError(f"weight of {name!r} must be finite and >= 0, got {w}")
+        if not v or sum(v.values()) <= 0:
+            raise ValueError("policies need at least one positive weight")
+        return v
 
 
 class SynthConfig(HeadsetConfig):
-    """Generator settings: the headset's (HeadsetConfig) plus the floor plans and session length."""
+    """Generator settings: the headset's (HeadsetConfig) plus the floor plans, session length and
+    the robot."""
 
     scenarios: list[str] = Field(
         default_factory=lambda: ["corridor", "t_junction", "dense", "group"]
     )
     session_minutes: float = Field(2.0, gt=0)
+    robot: SessionRobotConfig = Field(default_factory=SessionRobotConfig)
 
 
-def _walk(trial, cfg: SynthConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (T, H, 2) of every person at cfg.hz, simulated at 50 Hz until all arrive."""
+@dataclass
+class Walk:
+    """One simulated walk at cfg.hz in `world`: positions (T, H, 2) m of every person, their radii
+    (H,), and the robot's states (T, 3) and commands (T, 2), its radius and policy (None: no
+    robot)."""
+
+    world: World
+    pos: np.ndarray
+    radii: np.ndarray
+    robot: np.ndarray | None = None
+    commands: np.ndarray | None = None
+    robot_radius: float = 0.0
+    policy: str = ""
+
+
+def _walk(name: str, cfg: SynthConfig, rng: np.random.Generator) -> Walk:
+    """One walk of scenario `name`, simulated at 50 Hz until the wearer (person 0) arrives."""
+    rc = cfg.robot
+    with_robot = rc.share > 0 and rng.random() < rc.share
+    aware = with_robot and rng.random() < rc.plan_aware
+    trial = load_scenario(name).sample(int(rng.integers(1 << 31)), plan_aware=aware)
     # Turns exactly at the via points, as the sessions were first generated: the gaze lead is
-    # configured and measured against these turns (corner cutting would blur them; no robot
-    # stands on a via point here).
+    # configured and measured against these turns (corner cutting would blur them).
     crowd = SocialForceCrowd(trial.walkers, trial.world, params=SocialForceParams(via_reach=0.3))
+    robot, policy = None, ""
+    if with_robot:
+        names = list(rc.policies)
+        w = np.array([rc.policies[n] for n in names], float)
+        policy = names[int(rng.choice(len(names), p=w / w.sum()))]
+        robot = SESSION_ROBOTS.get(policy)(trial.world, trial.start, trial.goal, rng, name)
     dt = 1.0 / cfg.hz
     sub = max(1, round(dt / 0.02))
-    frames = []
-    for _ in range(round(trial.spec.max_time * cfg.hz)):
+    frames, states, commands = [], [], []
+    for k in range(round(trial.spec.max_time * cfg.hz)):
         frames.append(crowd.pos.copy())
-        for _ in range(sub):
-            crowd.step(dt / sub)
+        if robot is None:
+            for _ in range(sub):
+                crowd.step(dt / sub)
+        else:
+            u, plan = robot.act(k * dt, crowd)
+            states.append(robot.state.copy())
+            commands.append(u)
+            u_t = torch.as_tensor(u, dtype=torch.float64)
+            for _ in range(sub):
+                yaw = float(robot.state[2])
+                crowd.step(
+                    dt / sub,
+                    robot_pos=robot.state[:2].copy(),
+                    robot_vel=u[0] * np.array([math.cos(yaw), math.sin(yaw)]),
+                    robot_radius=robot.radius,
+                    robot_plan=plan,
+                    plan_dt=robot.plan_dt,
+                )
+                robot.state = Unicycle.step(
+                    torch.as_tensor(robot.state, dtype=torch.float64), u_t, dt / sub
+                ).numpy()
         if crowd.done[0]:
             break
-    return np.stack(frames), crowd.radius
+    if robot is None:
+        return Walk(trial.world, np.stack(frames), crowd.radius)
+    return Walk(
+        trial.world,
+        np.stack(frames),
+        crowd.radius,
+        np.array(states),
+        np.array(commands),
+        robot.radius,
+        policy,
+    )
 
 
 def _fixations(
@@ -108,9 +202,10 @@ def generate_session(
     dt = 1.0 / cfg.hz
     t0 = 0.0
     frames_written = 0
-    meta = SessionMetadata(
-        session_id=session_id, description="synthetic egocentric session", synthetic=True
-    )
+    what = "synthetic egocentric session"
+    if cfg.robot.share > 0:
+        what += f" (a robot in {cfg.robot.share:.0%} of the walks)"
+    meta = SessionMetadata(session_id=session_id, description=what, synthetic=True)
     with SessionWriter(path, meta) as w:
         w.write(
             "/headset/intrinsics",
@@ -127,13 +222,17 @@ def generate_session(
         )
         while t0 < cfg.session_minutes * 60:
             name = cfg.scenarios[rng.integers(len(cfg.scenarios))]
-            spec = load_scenario(name)
-            trial = spec.sample(int(rng.integers(1 << 31)))
-            pos, radii = _walk(trial, cfg, rng)
+            walk = _walk(name, cfg, rng)
+            pos, radii = walk.pos, walk.radii
             me, others = pos[:, 0], pos[:, 1:]
-            segs = wall_segments(trial.world)
+            segs = wall_segments(walk.world)
             wall_pts = np.concatenate([s.mean(0)[None] for s in segs[0]])
-            targets, _ = _fixations(me, others, wall_pts, cfg, rng)
+            seen = (
+                others
+                if walk.robot is None
+                else np.concatenate([others, walk.robot[:, None, :2]], 1)
+            )
+            targets, _ = _fixations(me, seen, wall_pts, cfg, rng)
             gaze_yaw = np.arctan2(targets[:, 1] - me[:, 1], targets[:, 0] - me[:, 0])
             head = np.empty(len(me))
             head[0] = gaze_yaw[0]
@@ -164,6 +263,22 @@ def generate_session(
                         roll=0.0,
                     ),
                 )
+                body = None
+                if walk.robot is not None and walk.commands is not None:
+                    r = walk.robot[k]
+                    body = np.array([r[0], r[1], walk.robot_radius])
+                    w.write(
+                        "/robot/odometry",
+                        RobotOdometry(
+                            stamp=t,
+                            receive_stamp=t + 0.01,
+                            x=float(r[0]),
+                            y=float(r[1]),
+                            yaw=float(r[2]),
+                            v=float(walk.commands[k, 0]),
+                            omega=float(walk.commands[k, 1]),
+                        ),
+                    )
                 gaze, seg, people = sense(
                     cam,
                     segs,
@@ -176,6 +291,7 @@ def generate_session(
                     cfg,
                     rng,
                     gaze_valid=blink_left <= 0,
+                    robot=body,
                 )
                 blink_left -= 1
                 w.write(
@@ -233,33 +349,61 @@ def gaze_lead_estimate(session_path: str | Path, max_lag: float = 3.0) -> float:
     return best_lag
 
 
+def _one_session(job: tuple[Path, str, SynthConfig, int]) -> float:
+    import torch
+
+    torch.set_num_threads(1)  # one per worker process: the workers share the cores
+    path, sid, cfg, seed = job
+    return generate_session(path, sid, cfg, seed)["duration_s"]
+
+
 def synthesise_sessions(
     out: str | Path,
     hours: float,
     seed: int = 0,
     session_minutes: float = 2.0,
     progress: Callable[[int, int], None] | None = None,
+    config: SynthConfig | None = None,
+    workers: int = 1,
 ) -> dict[str, float]:
     """`xrdt synth`: sessions synth_<seed + i>.mcap totalling `hours`, a session-level split
     manifest (splits.json) and synth.json (count, recorded seconds, wall time, real-time
-    factor). progress(i, n) is called after each session."""
+    factor, the generator's settings). `config` (default SynthConfig()) sets the floor plans and
+    the robot; `session_minutes` overrides its session length. Session i depends on seed + i
+    alone, so `workers` processes write the same files as one. progress(i, n) is called after
+    each session."""
     import json
     import time
+    from concurrent.futures import ProcessPoolExecutor
 
     from xrdt.data.splits import split_sessions, write_manifest
 
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
     out = Path(out)
-    cfg = SynthConfig(session_minutes=session_minutes)
+    cfg = (config or SynthConfig()).model_copy(update={"session_minutes": session_minutes})
+    for name in cfg.scenarios:
+        load_scenario(name)  # an unknown floor plan fails before any session is written
     n = max(1, round(hours * 60 / session_minutes))
     out.mkdir(parents=True, exist_ok=True)
     t0, total = time.perf_counter(), 0.0
     ids = [f"synth_{seed + i:05d}" for i in range(n)]
-    for i, sid in enumerate(ids):
-        total += generate_session(out / f"{sid}.mcap", sid, cfg, seed + i)["duration_s"]
-        if progress is not None:
-            progress(i + 1, n)
+    jobs = [(out / f"{sid}.mcap", sid, cfg, seed + i) for i, sid in enumerate(ids)]
+    if workers == 1:
+        for i, job in enumerate(jobs):
+            total += _one_session(job)
+            if progress is not None:
+                progress(i + 1, n)
+    else:
+        with ProcessPoolExecutor(workers) as pool:
+            for i, dur in enumerate(pool.map(_one_session, jobs)):
+                total += dur
+                if progress is not None:
+                    progress(i + 1, n)
     wall = time.perf_counter() - t0
     write_manifest(out / "splits.json", split_sessions(ids, seed=seed), seed)
     info = {"sessions": n, "recorded_s": total, "wall_s": wall, "realtime_factor": total / wall}
-    (out / "synth.json").write_text(json.dumps(info, indent=2))
+    (out / "synth.json").write_text(
+        json.dumps({**info, "seed": seed, "config": cfg.model_dump(mode="json")}, indent=2)
+    )
     return info

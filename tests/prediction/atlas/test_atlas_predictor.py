@@ -7,6 +7,7 @@ import pytest
 import torch
 from atlas_helpers import batch, tiny
 
+from xrdt.data.segmentation import ROBOT
 from xrdt.prediction.atlas.model import (
     ATLAS,
 )
@@ -112,8 +113,8 @@ def test_closed_loop_episode_with_atlas_and_simulated_headsets(trained):
     predictor = ATLASPredictor.load(trained[0])
     seen = []
 
-    def sensors(c):
-        frames = rig.observe(c)
+    def sensors(c, robot):
+        frames = rig.observe(c, robot)
         seen.append(frames)
         return frames
 
@@ -133,6 +134,8 @@ def test_closed_loop_episode_with_atlas_and_simulated_headsets(trained):
     f = seen[-1][0]
     assert f.segmentation.shape == (48, 64) and f.pose.shape == (3,)
     assert predictor.track_ids() == [0, 1]
+    # the people walk towards the robot, which their headsets draw
+    assert any((fr[i].segmentation == ROBOT).any() for fr in seen for i in fr)
 
 
 def test_untrained_model_stands_still():

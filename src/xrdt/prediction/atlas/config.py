@@ -9,6 +9,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from xrdt.config_files import load_config
+from xrdt.data.segmentation import CLASSES
 from xrdt.prediction.atlas.model import ATLASConfig
 
 
@@ -17,7 +18,9 @@ class AutoencoderConfig(BaseModel):
 
     height: int = Field(48, ge=8, description="input size (maps are resized to it)")
     width: int = Field(64, ge=8)
-    classes: int = Field(6, ge=2, description="segmentation classes (synthetic renderer: 6)")
+    classes: int = Field(
+        CLASSES, ge=2, description="segmentation classes (xrdt.data.segmentation: 7, robot last)"
+    )
     epochs: int = Field(6, ge=1)
     frames_per_session: int = Field(200, ge=1, description="training frames sampled per session")
     batch_size: int = Field(128, ge=1)

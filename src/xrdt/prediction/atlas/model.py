@@ -39,6 +39,8 @@ import torch.nn.functional as F
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor, nn
 
+from xrdt.data.segmentation import CLASSES, NAMES, OBSTACLE, ROBOT
+
 _NEG = -1e9  # finite "minus infinity": fully masked rows stay NaN-free (their output is zeroed)
 
 
@@ -589,7 +591,9 @@ class SceneAutoencoder(nn.Module):
     size are resized (nearest) to (height, width), which must be multiples of 8.
     """
 
-    def __init__(self, classes: int = 6, height: int = 48, width: int = 64, code: int = 32):
+    def __init__(
+        self, classes: int = CLASSES, height: int = 48, width: int = 64, code: int = 32
+    ) -> None:
         super().__init__()
         if height % 8 or width % 8:
             raise ValueError(f"height and width must be multiples of 8, got {height}×{width}")
@@ -616,12 +620,18 @@ class SceneAutoencoder(nn.Module):
         )
 
     def one_hot(self, seg: Tensor) -> Tensor:
-        """(N, H, W) integer class map → (N, classes, height, width) float."""
+        """(N, H, W) integer class map (`xrdt.data.segmentation`) → (N, classes, height, width)
+        float. An autoencoder trained before the robot class sees a robot as an obstacle."""
         seg = seg.long()
         if seg.ndim != 3:
             raise ValueError(f"segmentation must be (N, H, W), got {tuple(seg.shape)}")
+        if self.classes <= ROBOT:
+            seg = torch.where(seg == ROBOT, OBSTACLE, seg)
         if int(seg.max()) >= self.classes or int(seg.min()) < 0:
-            raise ValueError(f"segmentation classes must be in 0..{self.classes - 1}")
+            raise ValueError(
+                f"segmentation classes must be in 0..{self.classes - 1} "
+                f"({', '.join(NAMES[: self.classes])}), got {int(seg.min())}..{int(seg.max())}"
+            )
         x = F.one_hot(seg, self.classes).permute(0, 3, 1, 2).float()
         if x.shape[-2:] != (self.height, self.width):
             x = F.interpolate(x, size=(self.height, self.width), mode="nearest")

@@ -1,9 +1,10 @@
 """ATLAS's P and C inputs from real egocentric video (optional extra `vision`: `transformers`).
 
-* `SegmentationAdapter`: Mask2Former semantic segmentation, its labels mapped onto xrdt's six
-  classes (floor 0, wall 1, obstacle 2, person 3, door 4, ceiling 5) by name (ADE20K / COCO-stuff
-  style names: "floor", "road", "wall", "person", "door", "ceiling", "sky", ...; anything else is an
-  obstacle); person boxes from the connected person regions.
+* `SegmentationAdapter`: Mask2Former semantic segmentation, its labels mapped onto xrdt's seven
+  classes (`xrdt.data.segmentation`: floor 0, wall 1, obstacle 2, person 3, door 4, ceiling 5,
+  robot 6) by name (ADE20K / COCO-stuff style names: "floor", "road", "wall", "person", "door",
+  "ceiling", "sky", "robot", ...; anything else is an obstacle); person boxes from the connected
+  person regions.
 * `PoseAdapter`: ViTPose (top-down) 17 COCO keypoints of the people in those boxes.
 * `video_to_streams`: a recorded session's video topic → a copy of the session with
   `/headset/segmentation` and `/headset/keypoints` added (`xrdt features`).
@@ -22,13 +23,15 @@ from typing import Any
 import numpy as np
 import torch
 
-FLOOR, WALL, OBSTACLE, PERSON, DOOR, CEILING = range(6)
+from xrdt.data.segmentation import CEILING, DOOR, FLOOR, OBSTACLE, PERSON, ROBOT, WALL
+
 _NAMES = {
     FLOOR: ("floor", "road", "sidewalk", "ground", "rug", "carpet", "path", "grass", "pavement"),
     WALL: ("wall", "building", "fence", "column", "pillar", "railing"),
     PERSON: ("person", "people", "pedestrian"),
     DOOR: ("door", "gate"),
     CEILING: ("ceiling", "sky", "roof"),
+    ROBOT: ("robot",),
 }
 
 
