@@ -491,19 +491,39 @@ def train(
     ),
     overwrite: bool = typer.Option(False, help="Replace a run already in OUT."),
     seed: int | None = typer.Option(None, help="Override the config's seed."),
+    epochs: int | None = typer.Option(None, min=1, help="Override the config's epochs."),
+    d_model: int | None = typer.Option(
+        None, min=8, help="Override the model's size d (paper: 512; a laptop: 64)."
+    ),
+    max_windows: int | None = typer.Option(
+        None, min=1, help="Train on at most this many windows (a random subset)."
+    ),
+    threads: int | None = typer.Option(None, min=1, help="Torch CPU threads."),
 ) -> None:
     """Train ATLAS; writes the run artifact (weights, config, normalisation, Σ_h(t), logs,
     checksum manifest). An OUT that holds a run needs --resume or --overwrite."""
     import json
 
-    from xrdt.prediction.atlas.config import load_train_config
+    from xrdt.prediction.atlas.config import TrainConfig, load_train_config
     from xrdt.prediction.atlas.data import prepare
     from xrdt.prediction.atlas.train import check_output
     from xrdt.prediction.atlas.train import train as run_train
 
     cfg = load_train_config(config)
-    if seed is not None:
-        cfg = cfg.model_copy(update={"seed": seed})
+    over: dict[str, Any] = {
+        k: v
+        for k, v in {
+            "seed": seed,
+            "epochs": epochs,
+            "max_train_windows": max_windows,
+            "threads": threads,
+        }.items()
+        if v is not None
+    }
+    if d_model is not None:
+        over["model"] = {**cfg.model.model_dump(), "d_model": d_model}
+    if over:  # validated as a whole: e.g. d must stay a multiple of the heads
+        cfg = TrainConfig.model_validate({**cfg.model_dump(), **over})
     check_output(out, cfg, resume=resume, overwrite=overwrite)  # before preparing data
     prepared = prepare(data, cfg, log=console.print)
     console.print(f"windows: {prepared.info['windows_used']}")
@@ -513,9 +533,9 @@ def train(
     console.print(json.dumps({k: result["test"][k] for k in ("ade", "fde")}))
 
 
-def _print_errors(title: str, rows: dict[str, dict]) -> None:
+def _print_errors(title: str, rows: dict[str, dict], first: str = "split") -> None:
     table = Table(title=title)
-    table.add_column("split")
+    table.add_column(first)
     table.add_column("windows", justify="right")
     table.add_column("ADE (m)", justify="right")
     table.add_column("FDE (m)", justify="right")
@@ -693,7 +713,20 @@ def evaluate(
         from xrdt.prediction.atlas.evaluate import evaluate_run
 
         res = evaluate_run(run, data, split, int8=int8)
-        _print_errors(f"ATLAS {run}{' (int8)' if int8 else ''} on {res['data']}", {split: res})
+        name = f"ATLAS{' (int8)' if int8 else ''}"
+        _print_errors(
+            f"{run} on the {split} split of {res['data']}: the model and the baselines on the "
+            "same windows",
+            {name: res, **res["baselines"]},
+            first="predictor",
+        )
+        best = min(res["baselines"].items(), key=lambda kv: kv[1]["ade"])
+        if best[1]["ade"] <= res["ade"]:
+            console.print(
+                f"[yellow]the model is no better than {best[0]} on these windows "
+                f"(ADE {res['ade']:.3f} vs {best[1]['ade']:.3f} m)[/yellow]: more data or "
+                "epochs, or a model of the paper's size, see README 'ATLAS'"
+            )
         write(res)
         return
     predictor = check_predictors(predictor)

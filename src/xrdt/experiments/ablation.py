@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -21,36 +20,18 @@ import numpy as np
 from rich.console import Console
 
 from xrdt.prediction.atlas.config import TrainConfig
-from xrdt.prediction.atlas.data import Prepared, prepare_sessions
-from xrdt.prediction.atlas.evaluate import errors, predict, summary
+from xrdt.prediction.atlas.data import prepare_sessions
+from xrdt.prediction.atlas.evaluate import (
+    baselines,
+    errors,
+    observed_positions,
+    predict,
+    summary,
+)
 from xrdt.prediction.atlas.model import ABLATIONS, ablation_config
 from xrdt.prediction.atlas.run import load_run
 from xrdt.prediction.atlas.train import train
-from xrdt.prediction.base import Predictor
-from xrdt.prediction.constant_velocity import ConstantVelocityPredictor
-from xrdt.prediction.evaluation import predict_windows
-from xrdt.prediction.kalman import KalmanPredictor
 from xrdt.viz.atlas import turning_figure
-
-
-def observed_positions(prepared: Prepared, split: str = "test") -> np.ndarray:
-    """(W, T_obs + 1, 2) observed positions in the last pose's frame (the last is the origin)."""
-    w = getattr(prepared, split)
-    d = prepared.normaliser.invert("H", w.H.numpy().astype(np.float64))[..., :2]
-    back = np.cumsum(d[:, ::-1], axis=1)[:, ::-1]  # sum of displacements after each frame
-    return np.concatenate([-back, np.zeros((len(d), 1, 2))], 1)
-
-
-def baselines(prepared: Prepared, dt: float, split: str = "test") -> dict[str, np.ndarray]:
-    """Predicted positions (W, T_pred, 2) of CV, CV-3 and KF."""
-    obs = observed_positions(prepared, split)
-    n = getattr(prepared, split).target.shape[1]
-    makers: dict[str, Callable[[], Predictor]] = {
-        "CV": ConstantVelocityPredictor,
-        "CV-3": lambda: ConstantVelocityPredictor(window=3),
-        "KF": KalmanPredictor,
-    }
-    return {name: predict_windows(make, obs, n, dt) for name, make in makers.items()}
 
 
 def run_ablation(
@@ -74,7 +55,7 @@ def run_ablation(
     truth = prepared.normaliser.invert("target", prepared.test.target.numpy().astype(np.float64))
     rows: dict[str, Any] = {}
     preds: dict[str, np.ndarray] = {}
-    for name, p in baselines(prepared, dt).items():
+    for name, p in baselines(prepared.test, prepared.normaliser, dt).items():
         err = np.linalg.norm(p - truth[..., :2], axis=-1)
         rows[name] = {**summary(err, dt), "kind": "baseline"}
         preds[name] = p
@@ -101,7 +82,7 @@ def run_ablation(
         if ref is not None:
             r["ade_gain_vs_H"] = 1 - r["ade"] / ref["ade"]
             r["fde_gain_vs_H"] = 1 - r["fde"] / ref["fde"]
-    obs = observed_positions(prepared)
+    obs = observed_positions(prepared.test, prepared.normaliser)
     fig = turning_figure(obs, truth[..., :2], preds, out / "turning_example.png")
     payload = {
         "rows": rows,

@@ -77,22 +77,40 @@ def test_cli_train_eval_and_errors(sessions, tmp_path):
 
     cfg = tmp_path / "tiny.yaml"
     cfg.write_text(
-        "epochs: 1\nbatch_size: 32\nautoencoder: {epochs: 1, frames_per_session: 20}\n"
-        "model: {d_model: 16, heads: 2, dropout: 0.0, use_scene: false}\n"
+        "epochs: 5\nbatch_size: 32\nautoencoder: {epochs: 1, frames_per_session: 20}\n"
+        "model: {d_model: 32, heads: 2, dropout: 0.0, use_scene: false}\n"
     )
     run = tmp_path / "run"
     runner = CliRunner()
+    base = ["train", "--data", str(sessions), "--config", str(cfg)]
     res = runner.invoke(
-        app, ["train", "--data", str(sessions), "--config", str(cfg), "--out", str(run)]
-    )
+        app, [*base, "--out", str(run), "--epochs", "2", "--d-model", "16", "--threads", "1",
+              "--max-windows", "40"],
+    )  # fmt: skip
     assert res.exit_code == 0, res.output
     assert (run / "model.safetensors").exists() and "ADE" in res.output
+    saved = json.loads((run / "config.json").read_text())
+    assert (saved["epochs"], saved["model"]["d_model"], saved["threads"]) == (2, 16, 1)
+    assert saved["max_train_windows"] == 40
+    # not a terminal: one log line per epoch, with the loss, validation ADE, time and what is left
+    lines = [ln for ln in res.output.splitlines() if ln.startswith("epoch ")]
+    assert [ln.split(":")[0] for ln in lines] == ["epoch 1/2", "epoch 2/2"], res.output
+    assert all("loss" in ln and "val ADE" in ln and "left" in ln for ln in lines)
+    res = runner.invoke(app, [*base, "--out", str(tmp_path / "x"), "--d-model", "17"])
+    assert res.exit_code == 2 and "not divisible by heads" in res.output, res.output
     res = runner.invoke(
         app, ["eval", "--run", str(run), "--data", str(sessions), "--out", str(run)]
     )
     assert res.exit_code == 0, res.output
     assert "@4.0s" in res.output
     fp32 = json.loads((run / "eval.json").read_text())
+    # the baselines on the same windows, printed beside the model
+    assert set(fp32["baselines"]) == {"CV", "CV-3", "KF"}
+    assert all(fp32["baselines"][k]["windows"] == fp32["windows"] for k in fp32["baselines"])
+    for name in ("ATLAS", "CV-3", "KF"):
+        assert name in res.output
+    if fp32["ade"] >= min(b["ade"] for b in fp32["baselines"].values()):
+        assert "no better than" in res.output
     res = runner.invoke(
         app, ["eval", "--run", str(run), "--data", str(sessions), "--int8", "--out", str(run)]
     )

@@ -1,8 +1,9 @@
-"""Predicting with a trained ATLAS and measuring its errors: ADE/FDE, per-second error, Σ_h(t)
-(`xrdt eval --run`)."""
+"""Predicting with a trained ATLAS and measuring its errors: ADE/FDE, per-second error, Σ_h(t),
+and the constant-velocity and Kalman baselines on the same windows (`xrdt eval --run`)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,7 @@ from xrdt.prediction.atlas.data import (
 )
 from xrdt.prediction.atlas.model import ATLAS, ATLASBatch, quantize_int8
 from xrdt.prediction.atlas.run import load_run
+from xrdt.prediction.base import Predictor
 
 
 def _model_inputs(data: WindowTensors, idx: Any, device: str) -> tuple[ATLASBatch, torch.Tensor]:
@@ -72,6 +74,41 @@ def summary(err: np.ndarray, dt: float) -> dict[str, Any]:
         "fde": float(err[:, -1].mean()),
         "per_second": secs,
         "windows": len(err),
+    }
+
+
+def observed_positions(data: WindowTensors, norm: Normaliser) -> np.ndarray:
+    """(W, T_obs + 1, 2) observed positions in the last pose's frame (the last is the origin),
+    rebuilt from the ego-motion stream H."""
+    d = norm.invert("H", data.H.numpy().astype(np.float64))[..., :2]
+    back = np.cumsum(d[:, ::-1], axis=1)[:, ::-1]  # sum of displacements after each frame
+    return np.concatenate([-back, np.zeros((len(d), 1, 2))], 1)
+
+
+def baselines(data: WindowTensors, norm: Normaliser, dt: float) -> dict[str, np.ndarray]:
+    """Predicted positions (W, T_pred, 2) of the baselines from the observed ego-motion alone:
+    CV (the last displacement), CV-3 (the mean of the last three) and KF (the constant-velocity
+    Kalman filter over the observed positions)."""
+    from xrdt.prediction.constant_velocity import ConstantVelocityPredictor
+    from xrdt.prediction.evaluation import predict_windows
+    from xrdt.prediction.kalman import KalmanPredictor
+
+    obs = observed_positions(data, norm)
+    n = data.target.shape[1]
+    makers: dict[str, Callable[[], Predictor]] = {
+        "CV": ConstantVelocityPredictor,
+        "CV-3": lambda: ConstantVelocityPredictor(window=3),
+        "KF": KalmanPredictor,
+    }
+    return {name: predict_windows(make, obs, n, dt) for name, make in makers.items()}
+
+
+def baseline_summaries(data: WindowTensors, norm: Normaliser, dt: float) -> dict[str, Any]:
+    """`summary` of each baseline on the same windows."""
+    truth = norm.invert("target", data.target.numpy().astype(np.float64))[..., :2]
+    return {
+        name: summary(np.linalg.norm(p - truth, axis=-1), dt)
+        for name, p in baselines(data, norm, dt).items()
     }
 
 
@@ -130,4 +167,9 @@ def evaluate_run(
         )
     model = quantize_int8(r.model) if int8 else r.model
     pred = predict(model, windows, r.normaliser, cfg.eval_batch_size)
-    return {**summary(errors(pred, windows, r.normaliser), cfg.model.dt), "data": str(folder)}
+    dt = cfg.model.dt
+    return {
+        **summary(errors(pred, windows, r.normaliser), dt),
+        "data": str(folder),
+        "baselines": baseline_summaries(windows, r.normaliser, dt),
+    }

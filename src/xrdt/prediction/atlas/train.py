@@ -15,7 +15,13 @@ from typing import Any
 import numpy as np
 import torch
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 from safetensors.torch import load_file, save_file
 
 from xrdt.prediction.atlas.config import TrainConfig
@@ -122,14 +128,18 @@ def train(
         console.print(f"resuming {out} after epoch {state['epoch']} (best val ADE {best:.3f} m)")
     stale = (start_epoch - 1 - best_epoch) if history else 0
     t_start = time.perf_counter()
+    # Bars with an ETA on a terminal; elsewhere (a log file, CI) one line per epoch.
+    bars = progress and console.is_terminal
     with Progress(
         "[progress.description]{task.description}",
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
+        "ETA",
+        TimeRemainingColumn(),
         "{task.fields[status]}",
         console=console,
-        disable=not progress,
+        disable=not bars,
     ) as prog:
         ep_task = prog.add_task("epochs", total=cfg.epochs, completed=start_epoch, status="")
         for epoch in range(start_epoch, cfg.epochs):
@@ -201,6 +211,16 @@ def train(
                 ckpt,
             )
             _write_log(out, history)
+            if progress and not bars:
+                done = epoch + 1 - start_epoch
+                left = (cfg.epochs - epoch - 1) * (time.perf_counter() - t_start) / done
+                console.print(
+                    f"epoch {epoch + 1}/{cfg.epochs}: loss {row['train_loss']:.4f}, val ADE "
+                    f"{row['val_ade']:.3f} m (best {best:.3f} at epoch {best_epoch + 1}), "
+                    f"{row['epoch_s']:.0f} s, at most {left / 60:.1f} min left",
+                    highlight=False,
+                    soft_wrap=True,  # one line per epoch in a log, however wide
+                )
             prog.update(
                 ep_task,
                 completed=epoch + 1,

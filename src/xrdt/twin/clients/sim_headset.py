@@ -186,7 +186,8 @@ def run_sim_headsets(
             k += 1
             if k % per_frame == 0:
                 t = time.time()
-                frames = rig.observe(crowd)
+                body = None if pos is None else np.array([pos[0], pos[1], 0.5])
+                frames = rig.observe(crowd, body)  # the robot in their cameras
                 for i in wearers:
                     for kind, msg in headset_messages(frames[i], cam, t, str(i)).items():
                         conn.publish(f"/headset/{i}/{kind}", msg)
