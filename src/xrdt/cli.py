@@ -563,32 +563,60 @@ def ablation(
     d_model: int = typer.Option(64, min=8, help="Embedding size d for every configuration."),
     epochs: int | None = typer.Option(None, min=1, help="Override the config's epochs."),
     seed: int = typer.Option(0, help="Seed of the synthetic sessions and of training."),
+    rows: list[str] = typer.Option(
+        [],
+        "--row",
+        help="Train only these rows (repeatable; default all): H, H+P, H+P+C, "
+        "'H+P+C+G (CXA)', 'ATLAS (TGXA)'.",
+    ),
+    test: list[str] = typer.Option(
+        [],
+        help="Another test set NAME=FOLDER[:SPLIT] (repeatable; SPLIT test, val, train or all, "
+        "default test), scored with the same models, e.g. robots=out/robot_sessions or "
+        "room=out/room_sessions:all.",
+    ),
+    threads: int | None = typer.Option(None, min=1, help="Torch CPU threads."),
 ) -> None:
     """Table I analogue: the five ATLAS configurations + CV and Kalman baselines."""
     from xrdt.experiments.ablation import run_ablation
     from xrdt.prediction.atlas.config import load_train_config
 
+    tests: dict[str, tuple[Path, str]] = {}
+    for t in test:
+        name, eq, rest = t.partition("=")
+        if not eq or not name or not rest:
+            raise ValueError(f"--test {t!r}: give NAME=FOLDER[:SPLIT]")
+        folder, _, split = rest.partition(":")
+        if not (Path(folder) / "splits.json").exists():
+            raise FileNotFoundError(f"--test {t!r}: {folder}/splits.json not found")
+        tests[name] = (Path(folder), split or "test")
     cfg = load_train_config(config)
     model = cfg.model.model_copy(update={"d_model": d_model})
     upd: dict = {"model": model, "seed": seed}
     if epochs is not None:
         upd["epochs"] = epochs
+    if threads is not None:
+        upd["threads"] = threads
     cfg = cfg.model_copy(update=upd)
     if not (data / "splits.json").exists():
         console.print(f"synthesising {hours:g} h of sessions into {data}")
         _synthesise(data, hours, seed, 2.0)
-    payload = run_ablation(data, out, cfg, console=console)
-    table = Table(title=f"ATLAS ablation (d = {d_model}), test split")
-    for col in ("model", "ADE / FDE (m)", "ADE gain vs H", "FDE gain vs H"):
-        table.add_column(col, justify="right" if col != "model" else "left")
-    for name, r in payload["rows"].items():
-        table.add_row(
-            name,
-            f"{r['ade']:.3f} / {r['fde']:.3f}",
-            f"{100 * r.get('ade_gain_vs_H', float('nan')):+.1f}%",
-            f"{100 * r.get('fde_gain_vs_H', float('nan')):+.1f}%",
+    payload = run_ablation(data, out, cfg, rows or None, console=console, tests=tests)
+    for tname, t in payload["tests"].items():
+        table = Table(
+            title=f"ATLAS ablation (d = {d_model}), {tname}: the {t['split']} split of "
+            f"{t['data']} ({t['windows']} windows)"
         )
-    console.print(table)
+        for col in ("model", "ADE / FDE (m)", "ADE gain vs H", "FDE gain vs H"):
+            table.add_column(col, justify="right" if col != "model" else "left")
+        for name, r in t["rows"].items():
+            table.add_row(
+                name,
+                f"{r['ade']:.3f} / {r['fde']:.3f}",
+                f"{100 * r.get('ade_gain_vs_H', float('nan')):+.1f}%",
+                f"{100 * r.get('fde_gain_vs_H', float('nan')):+.1f}%",
+            )
+        console.print(table)
     console.print(f"wrote {out / 'ablation.md'}, {out / 'ablation.json'}, {payload['figure']}")
 
 

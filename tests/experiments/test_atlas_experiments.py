@@ -8,9 +8,6 @@ import numpy as np
 import pytest
 
 from shared_data import SHARED as ETHUCY
-from xrdt.prediction.atlas.model import (
-    ABLATIONS,
-)
 
 
 def test_bench_with_atlas_needs_a_run(tmp_path):
@@ -62,18 +59,32 @@ def test_cli_ablation_writes_the_table_and_figure(sessions, tmp_path):
         [
             "ablation",
             *("--data", str(sessions), "--out", str(out), "--config", str(cfg)),
-            *("--d-model", "16"),
+            *("--d-model", "16", "--row", "H", "--row", "ATLAS (TGXA)"),
+            *("--test", f"every={sessions}:all"),
         ],
     )
     assert res.exit_code == 0, res.output
     payload = json.loads((out / "ablation.json").read_text())
-    assert list(payload["rows"]) == ["CV", "CV-3", "KF", *ABLATIONS]
-    assert (out / "turning_example.png").exists() and "| ATLAS (TGXA) |" in (
-        out / "ablation.md"
-    ).read_text()
+    assert list(payload["rows"]) == ["CV", "CV-3", "KF", "H", "ATLAS (TGXA)"]
+    md = (out / "ablation.md").read_text()
+    assert (out / "turning_example.png").exists() and "| ATLAS (TGXA) |" in md
     # the baselines are the classical ones on the same windows
     cv = payload["rows"]["CV"]
     assert 0 < cv["ade"] < cv["fde"]
+    # the extra test set: every session of the folder, scored by the same models
+    every = payload["tests"]["every"]
+    assert every["split"] == "all" and every["windows"] > payload["tests"]["test"]["windows"]
+    assert list(every["rows"]) == list(payload["rows"]) and "Test set every" in md
+    assert "every: the all split" in " ".join(res.output.split())
+    runner = CliRunner()
+    bad = runner.invoke(app, ["ablation", "--data", str(sessions), "--test", "robots"])
+    assert bad.exit_code == 2 and "NAME=FOLDER" in bad.output
+    bad = runner.invoke(app, ["ablation", "--data", str(sessions), "--test", f"x={tmp_path}"])
+    assert bad.exit_code == 2 and "splits.json" in bad.output
+    bad = runner.invoke(
+        app, ["ablation", "--data", str(sessions), "--out", str(tmp_path / "y"), "--row", "HP"]
+    )
+    assert bad.exit_code == 2 and "unknown ablation 'HP'" in bad.output
 
 
 @pytest.mark.skipif(not ETHUCY.is_dir(), reason="shared ETH/UCY data not available")
