@@ -385,8 +385,8 @@ def calibrate(
     if atlas_run is not None:
         update["atlas_run"] = str(atlas_run)
     cfg = CalibrateConfig.model_validate({**cfg.model_dump(), **update})
-    if "atlas" in cfg.predictors:
-        LIVE_PREDICTORS.get("atlas").check(cfg.atlas_run)
+    for name in cfg.predictors:
+        LIVE_PREDICTORS.get(name).check(cfg.atlas_run)
     with _trial_progress() as (progress, make):
         ex = make(executor, workers, address)
         result = run_calibration(cfg, out, ex, progress, _cell_log)
@@ -618,6 +618,67 @@ def ablation(
             )
         console.print(table)
     console.print(f"wrote {out / 'ablation.md'}, {out / 'ablation.json'}, {payload['figure']}")
+
+
+@app.command()
+@clean_errors
+def sigma(
+    run: Path = typer.Option(..., help="Trained ATLAS run (xrdt train)."),
+    scenario: str = typer.Option("corridor", help="Scenario of the closed-loop trials."),
+    peds: list[int] = typer.Option([1, 2], help="People per trial (repeatable)."),
+    trials: int = typer.Option(10, min=1, help="Trials per crowd size."),
+    seed: int = typer.Option(20_000, help="First trial seed (the bench uses 0..trials-1)."),
+    method: str = typer.Option("ha-mppi", help="The planner that drives: ha-mppi or ha-mppi-xr."),
+    samples: int = typer.Option(1024, min=2, help="MPPI samples K."),
+    workers: int = typer.Option(1, min=1, help="Processes (trials are independent)."),
+    dry_run: bool = typer.Option(False, help="Measure and print, but do not write the run."),
+) -> None:
+    """Σ_h(t) of an ATLAS run measured in closed loop (HA-MPPI driving with it among simulated
+    headset wearers); written to RUN/residuals_closed_loop.json, which the planner then uses
+    by default (`--predictor atlas`; `atlas-offline` keeps the validation split's)."""
+    from rich.progress import Progress
+
+    from xrdt.experiments.closed_loop_sigma import measure, per_second, write
+    from xrdt.prediction.atlas.run import load_run
+
+    offline = load_run(run).sigma_h
+    with Progress(console=console) as prog:
+        task = prog.add_task("closed-loop trials", total=None)
+        payload = measure(
+            run,
+            scenario=scenario,
+            peds=peds,
+            trials=trials,
+            seed=seed,
+            method=method,
+            samples=samples,
+            workers=workers,
+            progress=lambda i, n: prog.update(task, completed=i, total=n),
+        )
+    import numpy as np
+
+    dt = payload["dt"]
+    closed = np.asarray(payload["sigma_h"])
+    table = Table(title=f"Σ_h(t) of {run}: std along / across the heading (m)")
+    for col in ("horizon", "offline (validation split)", "closed loop", "windows"):
+        table.add_column(col, justify="right")
+    off, cl = per_second(offline, dt), per_second(closed, dt)
+    for t, (a, c) in cl.items():
+        oa, oc = off[t]
+        table.add_row(
+            t,
+            f"{oa:.3f} / {oc:.3f}",
+            f"{a:.3f} / {c:.3f}",
+            str(payload["windows_per_step"][round(float(t[:-1]) / dt) - 1]),
+        )
+    console.print(table)
+    o = payload["outcomes"]
+    console.print(
+        f"{sum(o.values())} trials ({o['goal']} goal, {o['collision']} collision, "
+        f"{o['timeout']} timeout) in {payload['wall_s']:.0f} s"
+    )
+    if not dry_run:
+        console.print(f"wrote {write(run, payload)}")
 
 
 @app.command()

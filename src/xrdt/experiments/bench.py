@@ -372,10 +372,11 @@ def write_results(out: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -
         json.dumps({"meta": meta, "trials": clean, "summary": summary}, indent=1, default=float)
     )
     md = table_markdown(summary)
-    if meta.get("predictor") == "atlas":
+    if str(meta.get("predictor", "")).startswith("atlas"):
+        which = "offline" if meta["predictor"] == "atlas-offline" else "closed-loop when measured"
         md = (
             f"HA-MPPI rows: ATLAS predictor (run `{meta.get('atlas_run')}`, fed by simulated "
-            "headsets); baselines: Kalman filter.\n\n" + md
+            f"headsets; Σ_h(t): {which}); baselines: Kalman filter.\n\n" + md
         )
     (out / "table.md").write_text(md)
     return summary

@@ -170,7 +170,7 @@ def run_benchmark(
                     f"{LABELS[m]}, {scenario}, {n} ped., seed {seed}: {r['outcome']}",
                 )
             )
-    suffix = " (ATLAS)" if predictor == "atlas" else ""
+    suffix = f" ({predictor.replace('atlas', 'ATLAS')})" if predictor.startswith("atlas") else ""
     table = Table(
         title=f"xrdt bench — {scenario}, {trials} trials, {human_model} (robot duration and "
         "speed over successful trials)"

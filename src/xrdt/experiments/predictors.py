@@ -52,13 +52,17 @@ def _kf_own(s: LiveSetup) -> tuple[Any, Sensors | None]:
     return baseline_predictor(), None
 
 
-def _atlas(s: LiveSetup) -> tuple[Any, Sensors | None]:
-    from xrdt.prediction.atlas.predictor import ATLASPredictor
-    from xrdt.sim.sensing import EgocentricRig
+def _atlas_with(sigma: str) -> Callable[[LiveSetup], tuple[Any, Sensors | None]]:
+    def build(s: LiveSetup) -> tuple[Any, Sensors | None]:
+        from xrdt.prediction.atlas.predictor import ATLASPredictor
+        from xrdt.sim.sensing import EgocentricRig
 
-    _check_atlas(s.run)
-    assert s.run is not None
-    return ATLASPredictor.load(s.run), EgocentricRig(s.trial.world, seed=s.seed).observe
+        _check_atlas(s.run)
+        assert s.run is not None
+        predictor = ATLASPredictor.load(s.run, sigma=sigma)
+        return predictor, EgocentricRig(s.trial.world, seed=s.seed).observe
+
+    return build
 
 
 def _check_atlas(run: str | Path | None) -> None:
@@ -73,7 +77,14 @@ LIVE_PREDICTORS: Registry[LivePredictor] = Registry("predictor")
 LIVE_PREDICTORS.register("kf", LivePredictor(_kf), "Kalman mean + Σ_h(t) measured on walks")
 LIVE_PREDICTORS.register("kf-own", LivePredictor(_kf_own), "Kalman mean + its own Σ(t)")
 LIVE_PREDICTORS.register(
-    "atlas", LivePredictor(_atlas, _check_atlas), "a trained ATLAS run fed by simulated headsets"
+    "atlas",
+    LivePredictor(_atlas_with("auto"), _check_atlas),
+    "a trained ATLAS run fed by simulated headsets, with its closed-loop Σ_h(t) when measured",
+)
+LIVE_PREDICTORS.register(
+    "atlas-offline",
+    LivePredictor(_atlas_with("offline"), _check_atlas),
+    "the same with the Σ_h(t) of its validation split",
 )
 
 

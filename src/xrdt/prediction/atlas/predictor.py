@@ -4,8 +4,9 @@ Each tracked person wears a headset (or is observed by one) and gives, per frame
 `EgoObservation`: the headset pose and, when available, the gaze point, the keypoints of the
 people in view and the segmentation map. The predictor keeps the last T_obs + 1 frames per track
 and, for every track with a full history, runs ATLAS on all of them in one batch. The predicted
-(x, y) in the last pose's heading frame are rotated back to the world, and Σ_h(t) (measured on the
-validation split, same frame) is rotated with them: Σ_world = R Σ_h Rᵀ.
+(x, y) in the last pose's heading frame are rotated back to the world, and Σ_h(t) (same frame) is
+rotated with them: Σ_world = R Σ_h Rᵀ. Σ_h(t) is the one measured in closed loop (`xrdt sigma`)
+when the run has it, else the validation split's (`sigma=`).
 
 Tracks observed by position only (`observe(stamp, positions)` without `ego`) get a pose whose
 yaw is their walking direction and no P, C or G (the masks say "missing"). Tracks younger than
@@ -42,13 +43,20 @@ class ATLASPredictor:
     """Implements `Predictor` with a trained ATLAS run (see the module docstring)."""
 
     def __init__(
-        self, run: Run, device: str = "cpu", max_age: float = 1.0, int8: bool = False
+        self,
+        run: Run,
+        device: str = "cpu",
+        max_age: float = 1.0,
+        int8: bool = False,
+        sigma: str = "auto",
     ) -> None:
         """max_age: s after which an unseen track is dropped; int8: run a dynamically int8-
-        quantised copy of the model (CPU only; ≈ 3× faster, positions within a few cm)."""
+        quantised copy of the model (CPU only; ≈ 3× faster, positions within a few cm);
+        sigma: which Σ_h(t) of the run ("auto", "offline", "closed-loop"; `Run.sigma`)."""
         if int8 and torch.device(device).type != "cpu":
             raise ValueError(f"int8 inference runs on the CPU only, not on {device!r}")
         self.run = run
+        self.sigma_h = run.sigma(sigma)  # (T_pred, 2, 2) m², heading frame
         self.device = device
         self.max_age = max_age
         self.cfg = run.config.model
@@ -65,10 +73,19 @@ class ATLASPredictor:
 
     @classmethod
     def load(
-        cls, run: str | Path, device: str = "cpu", max_age: float = 1.0, int8: bool = False
+        cls,
+        run: str | Path,
+        device: str = "cpu",
+        max_age: float = 1.0,
+        int8: bool = False,
+        sigma: str = "auto",
     ) -> ATLASPredictor:
         """A predictor from a run folder written by `xrdt train` (see `__init__`)."""
-        return cls(load_run(run, device), device, max_age, int8)
+        return cls(load_run(run, device), device, max_age, int8, sigma)
+
+    def last_poses(self) -> dict[int, np.ndarray]:
+        """Each track's last observed pose (x, y, yaw): the frame its Σ_h(t) is given in."""
+        return {t: h[-1].pose.copy() for t, h in self.tracks.items()}
 
     def reset(self) -> None:
         self.tracks.clear()
@@ -180,7 +197,7 @@ class ATLASPredictor:
         ids = self.track_ids()
         if not ids:
             return Prediction.empty(horizon)
-        sigma = self.run.sigma_h[:horizon]
+        sigma = self.sigma_h[:horizon]
         mean = np.zeros((len(ids), horizon, 2))
         yaws = np.zeros(len(ids))
         full = [i for i, t in enumerate(ids) if len(self.tracks[t]) == self.cfg.obs + 1]

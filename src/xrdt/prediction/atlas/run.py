@@ -7,6 +7,9 @@ A run folder holds everything a planner needs to use the model:
     RUN/scene_autoencoder.safetensors   the scene autoencoder (when the C stream is used)
     RUN/normaliser.json             normalisation statistics of the training split
     RUN/residuals.json              Σ_h(t) (T_pred, 2, 2) m², measured on the validation split
+    RUN/residuals_closed_loop.json  Σ_h(t) measured while HA-MPPI drives with this model
+                                    (`xrdt sigma`; optional, written after training); the
+                                    planner's default when present
     RUN/metrics.csv, metrics.json   per-epoch log; loss.png the loss curves
     RUN/checkpoint.pt               last epoch's full state (`--resume` continues from it)
     RUN/manifest.json               SHA-256 of the artifact files and the data kind/folder,
@@ -45,6 +48,7 @@ MANIFEST = "manifest.json"
 # Files whose presence and contents define the model; logs and checkpoints are not checked.
 CORE_FILES = ("config.json", "model.safetensors", "normaliser.json", "residuals.json")
 SCENE_FILE = "scene_autoencoder.safetensors"
+CLOSED_LOOP_FILE = "residuals_closed_loop.json"
 # Written by `xrdt train`: the presence of any of them means OUT already holds a run.
 RUN_MARKERS = (*CORE_FILES, SCENE_FILE, "checkpoint.pt", MANIFEST)
 
@@ -141,6 +145,21 @@ class Run:
     normaliser: Normaliser
     sigma_h: np.ndarray  # (T_pred, 2, 2) m², heading frame of the last observed pose
     data: dict[str, Any] = field(default_factory=dict)  # kind and folder it was trained on
+    sigma_closed_loop: np.ndarray | None = None  # the same, measured in closed loop
+    closed_loop_info: dict[str, Any] = field(default_factory=dict)  # how it was measured
+
+    def sigma(self, which: str = "auto") -> np.ndarray:
+        """Σ_h(t): "offline" (the validation split), "closed-loop" (`xrdt sigma`) or "auto"
+        (closed loop when measured, else offline)."""
+        if which not in ("auto", "offline", "closed-loop"):
+            raise ValueError(f"sigma must be auto, offline or closed-loop, got {which!r}")
+        if which == "offline" or (which == "auto" and self.sigma_closed_loop is None):
+            return self.sigma_h
+        if self.sigma_closed_loop is None:
+            raise FileNotFoundError(
+                f"this run has no {CLOSED_LOOP_FILE}: measure it with `xrdt sigma --run RUN`"
+            )
+        return self.sigma_closed_loop
 
 
 def load_run(run: str | Path, device: str = "cpu") -> Run:
@@ -170,7 +189,29 @@ def load_run(run: str | Path, device: str = "cpu") -> Run:
         sigma = np.asarray(json.loads((run / "residuals.json").read_text())["sigma_h"])
     except (ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{run}: normaliser.json or residuals.json is damaged ({exc})") from exc
-    return Run(cfg, model, ae, norm, sigma, (manifest or {}).get("data", {}))
+    closed, info = read_closed_loop_sigma(run, sigma.shape)
+    return Run(cfg, model, ae, norm, sigma, (manifest or {}).get("data", {}), closed, info)
+
+
+def read_closed_loop_sigma(
+    run: Path, shape: tuple[int, ...]
+) -> tuple[np.ndarray | None, dict[str, Any]]:
+    """RUN/residuals_closed_loop.json's Σ_h(t) and the rest of the file (None, {} without it);
+    ValueError when it is damaged, of another shape than the offline one, or not a covariance."""
+    path = run / CLOSED_LOOP_FILE
+    if not path.exists():
+        return None, {}
+    try:
+        payload = json.loads(path.read_text())
+        sigma = np.asarray(payload["sigma_h"], dtype=np.float64)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{path} is damaged ({exc})") from exc
+    if sigma.shape != tuple(shape):
+        raise ValueError(f"{path}: Σ_h has shape {sigma.shape}, the run's is {tuple(shape)}")
+    eig = np.linalg.eigvalsh(0.5 * (sigma + np.swapaxes(sigma, 1, 2)))
+    if not np.isfinite(sigma).all() or eig.min() < -1e-9:
+        raise ValueError(f"{path}: Σ_h is not a finite positive semi-definite covariance")
+    return sigma, {k: v for k, v in payload.items() if k != "sigma_h"}
 
 
 def _load_weights(path: Path) -> dict[str, torch.Tensor]:

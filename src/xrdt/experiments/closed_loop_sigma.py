@@ -1,0 +1,180 @@
+"""Σ_h(t) of an ATLAS run measured where the planner uses it (`xrdt sigma --run RUN`).
+
+The validation split's Σ_h(t) (RUN/residuals.json) is the error of the model on recorded
+sessions. In closed loop the people react to a robot the planner drives with that very model, so
+the errors differ. Here HA-MPPI drives with the run (every pedestrian wearing a simulated
+headset, as in `xrdt bench --predictor atlas`) through `trials` trials per crowd size on seeds
+disjoint from the bench's (the bench's trials are seeds 0..trials-1; these start at 20 000);
+every planner step's prediction of every person is compared with where they then walked, in
+the heading frame of that person's last observed pose (the frame `ATLASPredictor` rotates
+Σ_h(t) from). Σ_h(t) is the second moment E[e eᵀ] per horizon step over every prediction with
+that step inside the episode, written to RUN/residuals_closed_loop.json, which `ATLASPredictor`
+(and so `xrdt bench` and `xrdt serve`) uses by default from then on.
+
+The drive uses the run's offline Σ_h(t): the closed-loop one depends on how the robot drove,
+and one measurement is the first step of a fixed point we do not iterate (the note in
+`measure` says by how much a second pass moved it when we tried).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from xrdt.experiments.config import EpisodeConfig
+
+SEED = 20_000  # first trial seed: disjoint from the bench's 0..trials-1
+
+
+@dataclass(frozen=True)
+class SigmaJob:
+    run: str
+    scenario: str
+    peds: int
+    seed: int
+    method: str
+    samples: int
+    sigma: str
+
+
+def _episode(job: SigmaJob) -> dict[str, Any]:
+    """One closed-loop trial: the sums of e eᵀ per horizon step, their counts, the outcome."""
+    import torch
+
+    torch.set_num_threads(1)
+    from xrdt.experiments.bench import BENCH_METHODS
+    from xrdt.prediction.atlas.predictor import ATLASPredictor
+    from xrdt.sim.crowds import CROWDS
+    from xrdt.sim.scenario import load_scenario
+    from xrdt.sim.sensing import EgocentricRig
+
+    method = BENCH_METHODS.get(job.method)
+    trial = load_scenario(job.scenario).sample(job.seed, job.peds, plan_aware=method.plan_aware)
+    crowd = CROWDS.get("social_force")(trial.walkers, trial.world)
+    predictor = ATLASPredictor.load(job.run, sigma=job.sigma)
+    planner = method.planner(trial.world, job.seed, job.samples, None, "husky")
+    records: list[tuple[int, list[int], np.ndarray, np.ndarray]] = []
+    inner = predictor.predict
+    step = [0]
+
+    def predict(horizon: int, dt: float) -> Any:
+        pred = inner(horizon, dt)
+        poses = predictor.last_poses()
+        ids = predictor.track_ids()
+        yaws = np.array([poses[t][2] for t in ids])
+        records.append((step[0], ids, np.asarray(pred.mean, dtype=np.float64)[..., :2], yaws))
+        step[0] += 1
+        return pred
+
+    predictor.predict = predict  # type: ignore[method-assign]
+    rig = EgocentricRig(trial.world, seed=job.seed)
+    res = EpisodeConfig().run(planner, trial, crowd, predictor, job.seed, sensors=rig.observe)
+    N = predictor.cfg.pred
+    sums, counts = np.zeros((N, 2, 2)), np.zeros(N, int)
+    people = res.people  # (T, H, 2): people[i] at the time of planner step i
+    for i, ids, mean, yaws in records:
+        for h, tid in enumerate(ids):
+            k = min(mean.shape[1], len(people) - 1 - i)  # steps inside the episode
+            if k <= 0:
+                continue
+            e = people[i + 1 : i + 1 + k, tid] - mean[h, :k]  # (k, 2) world frame
+            c, s = np.cos(yaws[h]), np.sin(yaws[h])
+            e = e @ np.array([[c, -s], [s, c]])  # heading frame: Rᵀ e, as rows
+            sums[:k] += np.einsum("ti,tj->tij", e, e)
+            counts[:k] += 1
+    return {"sums": sums, "counts": counts, "outcome": res.outcome, "seed": job.seed}
+
+
+def measure(
+    run: str | Path,
+    *,
+    scenario: str = "corridor",
+    peds: Sequence[int] = (1, 2),
+    trials: int = 10,
+    seed: int = SEED,
+    method: str = "ha-mppi",
+    samples: int = 1024,
+    sigma: str = "offline",
+    workers: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Measure the run's closed-loop Σ_h(t) (see the module docstring); returns the payload of
+    RUN/residuals_closed_loop.json (not written here: `write`)."""
+    from xrdt.experiments.bench import BENCH_METHODS
+    from xrdt.prediction.atlas.run import load_run
+
+    r = load_run(run)  # a damaged run fails before any episode
+    BENCH_METHODS.check(method)
+    if trials < 1:
+        raise ValueError(f"trials must be >= 1, got {trials}")
+    jobs = [
+        SigmaJob(str(run), scenario, n, seed + k, method, samples, sigma)
+        for n in peds
+        for k in range(trials)
+    ]
+    t0 = time.perf_counter()
+    results = []
+    if workers == 1:
+        for j in jobs:
+            results.append(_episode(j))
+            if progress is not None:
+                progress(len(results), len(jobs))
+    else:
+        with ProcessPoolExecutor(workers) as pool:
+            for out in pool.map(_episode, jobs):
+                results.append(out)
+                if progress is not None:
+                    progress(len(results), len(jobs))
+    sums = sum(x["sums"] for x in results)
+    counts = sum(x["counts"] for x in results)
+    if counts.min() == 0:
+        raise ValueError("no prediction reached the end of the horizon: run longer trials")
+    cov = sums / counts[:, None, None]
+    return {
+        "sigma_h": cov.tolist(),
+        "windows_per_step": counts.tolist(),
+        "dt": r.config.model.dt,
+        "frame": "last observed pose heading frame (x forward, y left), m²",
+        "measured_with": {
+            "scenario": scenario,
+            "peds": list(peds),
+            "trials": trials,
+            "seeds": [seed, seed + trials - 1],
+            "method": method,
+            "samples": samples,
+            "sigma_driven": sigma,
+            "crowd": "social_force",
+        },
+        "outcomes": {
+            o: sum(x["outcome"] == o for x in results) for o in ("goal", "collision", "timeout")
+        },
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def write(run: str | Path, payload: dict[str, Any]) -> Path:
+    """RUN/residuals_closed_loop.json (atomically)."""
+    from xrdt.prediction.atlas.run import CLOSED_LOOP_FILE
+
+    path = Path(run) / CLOSED_LOOP_FILE
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(payload, indent=1))
+    tmp.replace(path)
+    return path
+
+
+def per_second(sigma: np.ndarray, dt: float) -> dict[str, tuple[float, float]]:
+    """(along, across) standard deviations (m) at each whole second of the horizon."""
+    out = {}
+    for k in range(len(sigma)):
+        t = (k + 1) * dt
+        if abs(t - round(t)) < 1e-6:
+            out[f"{round(t)}s"] = (float(np.sqrt(sigma[k, 0, 0])), float(np.sqrt(sigma[k, 1, 1])))
+    return out
