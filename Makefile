@@ -9,7 +9,7 @@ ROS2    := $(VENV)/.ros2
 WEB     := src/xrdt/twin/web/index.html
 WEB_SRC := $(wildcard web/src/*.js) web/index.html web/vite.config.js web/package-lock.json
 
-.PHONY: setup ros2 web browser demo test bench bench-atlas bench-hub bench-fuzz lint format clean
+.PHONY: setup ros2 web browser demo test bench bench-atlas bench-hub bench-fuzz lint format clean atlas-model
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -51,6 +51,11 @@ test: $(STAMP) $(ROS2) $(WEB) browser
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/planner.py --out $(OUT)/bench
+
+# The pretrained ATLAS run shipped in the package (docs/atlas_model.md), rebuilt from scratch:
+# sessions with a robot, training, the closed-loop Σ_h(t); about 1 h 45 min on 2 cores.
+atlas-model: $(STAMP)
+	scripts/atlas-model $(VENV) $(OUT)/atlas-model
 
 # ATLAS inference at the paper's size (random weights unless RUN= and DATA= are given).
 bench-atlas: $(STAMP)

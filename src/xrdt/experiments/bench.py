@@ -375,7 +375,8 @@ def write_results(out: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -
     if str(meta.get("predictor", "")).startswith("atlas"):
         which = "offline" if meta["predictor"] == "atlas-offline" else "closed-loop when measured"
         md = (
-            f"HA-MPPI rows: ATLAS predictor (run `{meta.get('atlas_run')}`, fed by simulated "
+            f"HA-MPPI rows: ATLAS predictor (run `{meta.get('atlas_run') or 'the pretrained one'}`"
+            ", fed by simulated "
             f"headsets; Σ_h(t): {which}); baselines: Kalman filter.\n\n" + md
         )
     (out / "table.md").write_text(md)

@@ -57,20 +57,26 @@ def _atlas_with(sigma: str) -> Callable[[LiveSetup], tuple[Any, Sensors | None]]
         from xrdt.prediction.atlas.predictor import ATLASPredictor
         from xrdt.sim.sensing import EgocentricRig
 
-        _check_atlas(s.run)
-        assert s.run is not None
-        predictor = ATLASPredictor.load(s.run, sigma=sigma)
+        run = atlas_run(s.run)
+        predictor = ATLASPredictor.load(run, sigma=sigma)
         return predictor, EgocentricRig(s.trial.world, seed=s.seed).observe
 
     return build
 
 
+def atlas_run(run: str | Path | None) -> Path:
+    """The run an ATLAS predictor loads: `run`, or the pretrained one shipped in the package."""
+    if run is not None:
+        return Path(run)
+    from xrdt.prediction.atlas.pretrained import pretrained_run
+
+    return pretrained_run()
+
+
 def _check_atlas(run: str | Path | None) -> None:
-    if run is None:
-        raise ValueError("--predictor atlas needs --atlas-run RUN (a trained ATLAS run)")
     from xrdt.prediction.atlas.run import load_run
 
-    load_run(run)  # fails early on an incomplete or damaged run
+    load_run(atlas_run(run))  # fails early on an incomplete or damaged run
 
 
 LIVE_PREDICTORS: Registry[LivePredictor] = Registry("predictor")
