@@ -29,7 +29,7 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-from machine import cpu_name  # benchmarks/machine.py, next to this script
+from machine import cpu_features, cpu_name  # benchmarks/machine.py, next to this script
 from xrdt.prediction.atlas.model import ATLAS, ATLASBatch, ATLASConfig, quantize_int8
 
 console = Console()
@@ -212,8 +212,14 @@ def main() -> None:
         + ("[green]met[/green]" if best4 <= TARGET_MS_PER_PERSON else "[red]not met[/red]")
     )
     args.out.mkdir(parents=True, exist_ok=True)
+    feats = cpu_features()
+    console.print(
+        f"CPU: {cpu_name()}; {', '.join(feats['flags']) or 'none of the int8 flags'}; torch "
+        f"dispatch {feats['torch_capability']}, quantised engine {feats['quantized_engine']}"
+    )
     payload = {
         "cpu": cpu_name(),
+        "cpu_features": feats,
         "torch": torch.__version__,
         "d_model": cfg.d_model,
         "parameters": params,

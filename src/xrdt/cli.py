@@ -660,16 +660,20 @@ def sigma(
     dt = payload["dt"]
     closed = np.asarray(payload["sigma_h"])
     table = Table(title=f"Σ_h(t) of {run}: std along / across the heading (m)")
-    for col in ("horizon", "offline (validation split)", "closed loop", "windows"):
+    for col in ("horizon", "offline (validation split)", "closed loop (walking)", "windows",
+                "arriving (left out)", "windows "):  # fmt: skip
         table.add_column(col, justify="right")
     off, cl = per_second(offline, dt), per_second(closed, dt)
+    arr = per_second(np.asarray(payload["arrival_sigma_h"]), dt)
     for t, (a, c) in cl.items():
-        oa, oc = off[t]
+        k = round(float(t[:-1]) / dt) - 1
         table.add_row(
             t,
-            f"{oa:.3f} / {oc:.3f}",
+            "{:.3f} / {:.3f}".format(*off[t]),
             f"{a:.3f} / {c:.3f}",
-            str(payload["windows_per_step"][round(float(t[:-1]) / dt) - 1]),
+            str(payload["windows_per_step"][k]),
+            "{:.3f} / {:.3f}".format(*arr[t]),
+            str(payload["arrival_windows_per_step"][k]),
         )
     console.print(table)
     o = payload["outcomes"]
@@ -781,7 +785,9 @@ def evaluate(
     run: Path | None = typer.Option(
         None, help="An ATLAS run: evaluate it on a split of DATA instead."
     ),
-    split: str = typer.Option("test", help="Split to evaluate a run on."),
+    split: str = typer.Option(
+        "test", help="Split to evaluate a run on: train, val, test, or all (every session)."
+    ),
     int8: bool = typer.Option(False, help="Evaluate the run's int8-quantised copy (CPU)."),
 ) -> None:
     """Prediction accuracy. Without --run: CV/KF on your own trajectories (--trajectories) or per

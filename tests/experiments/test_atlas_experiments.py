@@ -10,10 +10,12 @@ import pytest
 from shared_data import SHARED as ETHUCY
 
 
-def test_bench_with_atlas_needs_a_run(tmp_path):
+def test_bench_with_atlas_takes_the_pretrained_run_or_a_complete_one(tmp_path, monkeypatch):
     from xrdt.experiments.benchrun import run_benchmark
+    from xrdt.prediction.atlas import pretrained
 
-    with pytest.raises(ValueError, match="atlas-run"):
+    monkeypatch.setattr(pretrained, "PRETRAINED", tmp_path / "not-installed")
+    with pytest.raises(FileNotFoundError, match="make atlas-model"):
         run_benchmark(
             scenario="corridor",
             peds=[1],

@@ -172,7 +172,7 @@ def test_planner_settings_reach_every_mppi_method_under_its_own():
     assert (dra.config.horizon, dra.config.risk.sigma) == (20, 0.1)
 
 
-def test_live_predictors_are_a_registry():
+def test_live_predictors_are_a_registry(tmp_path):
     from xrdt.experiments.predictors import LIVE_PREDICTORS, LiveSetup
     from xrdt.prediction import Predictor
     from xrdt.sim.scenario import load_scenario
@@ -180,7 +180,8 @@ def test_live_predictors_are_a_registry():
     trial = load_scenario(SHORT).sample(0, 1)
     predictor, sensors = LIVE_PREDICTORS.get("kf").build(LiveSetup(SHORT, trial, 0))
     assert isinstance(predictor, Predictor) and sensors is None
-    with pytest.raises(ValueError, match="needs --atlas-run"):
-        LIVE_PREDICTORS.get("atlas").check(None)
+    LIVE_PREDICTORS.get("atlas").check(None)  # the pretrained run, shipped in the package
+    with pytest.raises(FileNotFoundError, match="missing"):
+        LIVE_PREDICTORS.get("atlas-offline").check(tmp_path)
     with pytest.raises(ValueError, match="unknown predictor 'oracle'"):
         LIVE_PREDICTORS.get("oracle")

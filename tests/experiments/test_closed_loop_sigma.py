@@ -34,6 +34,16 @@ def test_sigma_writes_the_closed_loop_covariance_beside_the_offline_one(measured
     assert counts[0] > 50 and all(a >= b for a, b in pairwise(counts))
     trace = np.trace(sigma, axis1=1, axis2=2)
     assert 0 < trace[0] < trace[-1]  # the error grows along the horizon
+    # arrivals (within 1 m of the last goal, as for the Kalman filter's Σ_h) are kept apart
+    assert payload["arrival_m"] == 1.0
+    arriving = payload["arrival_windows_per_step"]
+    assert arriving[-1] > 0 and len(payload["arrival_sigma_h"]) == len(sigma)
+    w = np.add(counts, arriving)[:, None, None]
+    mixed = (
+        sigma * np.asarray(counts)[:, None, None]
+        + np.asarray(payload["arrival_sigma_h"]) * np.asarray(arriving)[:, None, None]
+    ) / w
+    np.testing.assert_allclose(payload["all_sigma_h"], mixed, rtol=1e-9)
     assert payload["measured_with"]["seeds"] == [20_000, 20_000]
     assert sum(payload["outcomes"].values()) == 1
     assert "closed loop" in output and "1s" in output and "4s" in output

@@ -49,3 +49,13 @@ def read_manifest(path: str | Path) -> dict[str, list[str]]:
     if missing:
         raise ValueError(f"split manifest {path} lacks {sorted(missing)}")
     return {k: list(data[k]) for k in ("train", "val", "test")}
+
+
+def split_ids(splits: dict[str, list[str]], split: str, where: str = "the manifest") -> list[str]:
+    """The session ids of one split of a manifest, or of all three ("all": e.g. a folder of test
+    sessions on a floor plan no training saw); ValueError naming the split otherwise."""
+    if split == "all":
+        return [sid for k in ("train", "val", "test") for sid in splits.get(k, [])]
+    if split not in splits:
+        raise ValueError(f"{where}: no split {split!r} (train, val, test or all)")
+    return list(splits[split])

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from rich.console import Console
 
-from xrdt.data.splits import read_manifest
+from xrdt.data.splits import read_manifest, split_ids
 from xrdt.prediction.atlas.config import TrainConfig
 from xrdt.prediction.atlas.data import (
     Prepared,
@@ -50,13 +50,7 @@ def test_windows(
     splits.json), normalised and encoded as the training data were (its normaliser and scene
     autoencoder), at the evaluation stride."""
     folder = Path(folder)
-    splits = read_manifest(folder / "splits.json")
-    if split == "all":
-        ids = [sid for k in ("train", "val", "test") for sid in splits[k]]
-    elif split in splits:
-        ids = list(splits[split])
-    else:
-        raise ValueError(f"{folder}: no split {split!r} (train, val, test or all)")
+    ids = split_ids(read_manifest(folder / "splits.json"), split, str(folder))
     m = cfg.model
     sessions = load_sessions(
         folder, ids, obs=m.obs, pred=m.pred, stride=cfg.eval_stride, max_people=cfg.max_people

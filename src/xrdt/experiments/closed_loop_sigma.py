@@ -8,8 +8,16 @@ disjoint from the bench's (the bench's trials are seeds 0..trials-1; these start
 every planner step's prediction of every person is compared with where they then walked, in
 the heading frame of that person's last observed pose (the frame `ATLASPredictor` rotates
 Σ_h(t) from). Σ_h(t) is the second moment E[e eᵀ] per horizon step over every prediction with
-that step inside the episode, written to RUN/residuals_closed_loop.json, which `ATLASPredictor`
-(and so `xrdt bench` and `xrdt serve`) uses by default from then on.
+that step inside the episode and before the person arrives (within `sim.walks.ARRIVAL_M` of
+their last goal: the rule of the Kalman filter's Σ_h(t), `sim.walks`; arrivals are counted
+separately, `arrival_sigma_h`), written to RUN/residuals_closed_loop.json, which
+`ATLASPredictor` (and so `xrdt bench` and `xrdt serve`) uses by default from then on.
+
+Why arrivals are left out: the bench's people walk to the corridor's end and stand there while
+the robot finishes; a model trained on sessions that end when the wearer arrives has never seen
+anyone stop, and keeps them walking (2-4 m of error at 4 s). Those frames were most of the large
+errors, are not where the robot meets people, and were left out of the Kalman filter's Σ_h(t)
+for the same reason.
 
 The drive uses the run's offline Σ_h(t): the closed-loop one depends on how the robot drove,
 and one measurement is the first step of a fixed point we do not iterate (the note in
@@ -29,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from xrdt.experiments.config import EpisodeConfig
+from xrdt.sim.walks import ARRIVAL_M
 
 SEED = 20_000  # first trial seed: disjoint from the bench's 0..trials-1
 
@@ -77,8 +86,11 @@ def _episode(job: SigmaJob) -> dict[str, Any]:
     rig = EgocentricRig(trial.world, seed=job.seed)
     res = EpisodeConfig().run(planner, trial, crowd, predictor, job.seed, sensors=rig.observe)
     N = predictor.cfg.pred
-    sums, counts = np.zeros((N, 2, 2)), np.zeros(N, int)
+    sums, counts = np.zeros((2, N, 2, 2)), np.zeros((2, N), int)  # [walking, arriving]
     people = res.people  # (T, H, 2): people[i] at the time of planner step i
+    goals = np.array([w.waypoints[-1] for w in trial.walkers], dtype=np.float64)
+    near = np.linalg.norm(people - goals[None], axis=-1) < ARRIVAL_M  # (T, H)
+    arrived = np.maximum.accumulate(near, axis=0)
     for i, ids, mean, yaws in records:
         for h, tid in enumerate(ids):
             k = min(mean.shape[1], len(people) - 1 - i)  # steps inside the episode
@@ -87,8 +99,12 @@ def _episode(job: SigmaJob) -> dict[str, Any]:
             e = people[i + 1 : i + 1 + k, tid] - mean[h, :k]  # (k, 2) world frame
             c, s = np.cos(yaws[h]), np.sin(yaws[h])
             e = e @ np.array([[c, -s], [s, c]])  # heading frame: Rᵀ e, as rows
-            sums[:k] += np.einsum("ti,tj->tij", e, e)
-            counts[:k] += 1
+            ee = np.einsum("ti,tj->tij", e, e)
+            late = arrived[i + 1 : i + 1 + k, tid]  # the person has arrived by that step
+            for a in (0, 1):
+                m = late == bool(a)
+                sums[a, :k][m] += ee[m]
+                counts[a, :k][m] += 1
     return {"sums": sums, "counts": counts, "outcome": res.outcome, "seed": job.seed}
 
 
@@ -134,12 +150,18 @@ def measure(
                     progress(len(results), len(jobs))
     sums = sum(x["sums"] for x in results)
     counts = sum(x["counts"] for x in results)
-    if counts.min() == 0:
-        raise ValueError("no prediction reached the end of the horizon: run longer trials")
-    cov = sums / counts[:, None, None]
+    if counts[0].min() == 0:
+        raise ValueError("no prediction of a walking person reached the end of the horizon")
+    cov = sums[0] / counts[0][:, None, None]
+    both = sums.sum(0) / counts.sum(0)[:, None, None]
+    arr = sums[1] / np.maximum(counts[1], 1)[:, None, None]
     return {
         "sigma_h": cov.tolist(),
-        "windows_per_step": counts.tolist(),
+        "windows_per_step": counts[0].tolist(),
+        "arrival_sigma_h": arr.tolist(),
+        "arrival_windows_per_step": counts[1].tolist(),
+        "all_sigma_h": both.tolist(),
+        "arrival_m": ARRIVAL_M,
         "dt": r.config.model.dt,
         "frame": "last observed pose heading frame (x forward, y left), m²",
         "measured_with": {

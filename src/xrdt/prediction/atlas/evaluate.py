@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from xrdt.data.splits import read_manifest
+from xrdt.data.splits import read_manifest, split_ids
 from xrdt.data.windows import Normaliser
 from xrdt.prediction.atlas.data import (
     WindowTensors,
@@ -152,7 +152,7 @@ def evaluate_run(
         splits = read_manifest(folder / "splits.json")
         sessions = load_sessions(
             folder,
-            splits[split],
+            split_ids(splits, split, str(folder)),
             obs=cfg.model.obs,
             pred=cfg.model.pred,
             stride=cfg.eval_stride,
