@@ -66,8 +66,12 @@ def test_demo_from_a_config_file(tmp_path):
         f.write_text(bad)
         r = runner.invoke(app, ["demo", "--config", str(f), "--out", str(tmp_path / "o")])
         assert r.exit_code == 2 and field in r.output, r.output
-    r = runner.invoke(app, ["demo", "--predictor", "atlas", "--out", str(tmp_path / "o")])
-    assert r.exit_code == 2 and "--atlas-run" in r.output, r.output
+    # without --atlas-run the pretrained run is used; a run folder that is not there is an error
+    none = tmp_path / "no-run"
+    r = runner.invoke(
+        app, ["demo", "--predictor", "atlas", "--atlas-run", str(none), "--out", str(tmp_path)]
+    )
+    assert r.exit_code == 2 and "not found" in " ".join(r.output.split()), r.output
 
 
 def test_unknown_robot_preset_is_a_clear_error(tmp_path):

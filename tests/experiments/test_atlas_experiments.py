@@ -80,13 +80,13 @@ def test_cli_ablation_writes_the_table_and_figure(sessions, tmp_path):
     assert "every: the all split" in " ".join(res.output.split())
     runner = CliRunner()
     bad = runner.invoke(app, ["ablation", "--data", str(sessions), "--test", "robots"])
-    assert bad.exit_code == 2 and "NAME=FOLDER" in bad.output
+    assert bad.exit_code == 2 and "NAME=FOLDER" in bad.output.replace("\n", "")
     bad = runner.invoke(app, ["ablation", "--data", str(sessions), "--test", f"x={tmp_path}"])
-    assert bad.exit_code == 2 and "splits.json" in bad.output
+    assert bad.exit_code == 2 and "splits.json" in bad.output.replace("\n", "")
     bad = runner.invoke(
         app, ["ablation", "--data", str(sessions), "--out", str(tmp_path / "y"), "--row", "HP"]
     )
-    assert bad.exit_code == 2 and "unknown ablation 'HP'" in bad.output
+    assert bad.exit_code == 2 and "unknown ablation 'HP'" in " ".join(bad.output.split())
 
 
 @pytest.mark.skipif(not ETHUCY.is_dir(), reason="shared ETH/UCY data not available")

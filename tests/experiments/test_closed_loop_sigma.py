@@ -87,4 +87,4 @@ def test_sigma_dry_run_writes_nothing(measured, trained, tmp_path, monkeypatch):
     assert res.exit_code == 0, res.output
     assert not (run / CLOSED_LOOP_FILE).exists() and "closed loop" in res.output
     res = CliRunner().invoke(app, ["sigma", "--run", str(tmp_path / "none")])
-    assert res.exit_code == 2 and "not found" in res.output
+    assert res.exit_code == 2 and "not found" in " ".join(res.output.split())

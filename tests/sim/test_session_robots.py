@@ -137,7 +137,7 @@ def test_synth_names_a_bad_robot_policy_or_weight(tmp_path):
     r = runner.invoke(app, ["synth", "--out", str(tmp_path), "--robot-policy", "teleport"])
     assert r.exit_code != 0 and "teleport" in r.output
     r = runner.invoke(app, ["synth", "--out", str(tmp_path), "--robot-policy", "scripted=lots"])
-    assert r.exit_code != 0 and "weight" in r.output
+    assert r.exit_code != 0 and "weight" in " ".join(r.output.split())
     r = runner.invoke(app, ["synth", "--out", str(tmp_path), "--scenario", "moon"])
     assert r.exit_code != 0 and "moon" in r.output
     assert not list(tmp_path.glob("*.mcap"))

@@ -97,7 +97,7 @@ def test_cli_train_eval_and_errors(sessions, tmp_path):
     assert [ln.split(":")[0] for ln in lines] == ["epoch 1/2", "epoch 2/2"], res.output
     assert all("loss" in ln and "val ADE" in ln and "left" in ln for ln in lines)
     res = runner.invoke(app, [*base, "--out", str(tmp_path / "x"), "--d-model", "17"])
-    assert res.exit_code == 2 and "not divisible by heads" in res.output, res.output
+    assert res.exit_code == 2 and "not divisible by heads" in " ".join(res.output.split())
     res = runner.invoke(
         app, ["eval", "--run", str(run), "--data", str(sessions), "--out", str(run)]
     )
