@@ -77,6 +77,10 @@ def test_eval_run_uses_the_data_it_was_trained_on(trained, sessions, tmp_path):
     r = CliRunner().invoke(app, ["eval", "--run", str(run)])
     assert r.exit_code == 0, r.output
     assert "test" in r.output
+    r = CliRunner().invoke(app, ["eval", "--run", str(run), "--split", "all"])
+    assert r.exit_code == 0 and "the all split" in " ".join(r.output.split()), r.output
+    r = CliRunner().invoke(app, ["eval", "--run", str(run), "--split", "holdout"])
+    assert r.exit_code == 2 and "no split 'holdout'" in " ".join(r.output.split()), r.output
     eth = tmp_path / "eth_tree"
     (eth / "eth" / "test").mkdir(parents=True)
     r = CliRunner().invoke(app, ["eval", "--run", str(run), "--data", str(eth)])
