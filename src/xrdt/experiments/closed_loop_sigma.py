@@ -20,8 +20,8 @@ errors, are not where the robot meets people, and were left out of the Kalman fi
 for the same reason.
 
 The drive uses the run's offline Σ_h(t): the closed-loop one depends on how the robot drove,
-and one measurement is the first step of a fixed point we do not iterate (the note in
-`measure` says by how much a second pass moved it when we tried).
+and one measurement is the first step of a fixed point that is not iterated (a second pass,
+driving with the closed-loop Σ_h(t), has not been tried).
 """
 
 from __future__ import annotations

@@ -38,7 +38,6 @@ def install(run: str | Path, recipe: dict[str, Any], dest: Path = PRETRAINED) ->
 
     from xrdt.prediction.atlas.run import (
         CLOSED_LOOP_FILE,
-        MANIFEST,
         load_run,
         required_files,
         write_manifest,
@@ -58,7 +57,6 @@ def install(run: str | Path, recipe: dict[str, Any], dest: Path = PRETRAINED) ->
     (dest / RECIPE).write_text(json.dumps(recipe, indent=1))
     write_manifest(dest, r.config.model.use_scene, {"data": r.data.get("data", "sessions")})
     load_run(dest)  # the copy loads and matches its new manifest
-    assert (dest / MANIFEST).is_file()
     return dest
 
 
