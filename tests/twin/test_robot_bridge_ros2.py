@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -132,8 +133,11 @@ def test_the_hub_drives_a_real_ros2_robot_through_the_bridge(tmp_path, ros_env, 
             # Off again, and the hub goes away while the robot drives.
             goal.publish(roslibpy.Message(goal_msg(12.0, 0.0)))
             wait_for(lambda: odoms and _speed(odoms[-1]) > 0.3, 20, "the robot to drive again")
-            op.close()
+            # The operator stays connected until the hub is gone: its leaving first would hold
+            # the robot (`hold_on_operator_loss`), and that zero could reach the robot before
+            # `t_stop`, leaving nothing for the bridge to stop (as happened in CI).
             t_stop = time.monotonic()  # the hub stops as the block ends
+        op.close()
         wait_for(lambda: odoms and _speed(odoms[-1]) < 1e-9, 5, "the robot to stop")
         stopped_in = time.monotonic() - t_stop
         time.sleep(1.5)
@@ -172,7 +176,8 @@ def test_the_hub_drives_a_real_ros2_robot_through_the_bridge(tmp_path, ros_env, 
     finally:
         procs.close()
     log = procs.log("bridge")
-    assert "robot stopped: hub connection lost" in log, log[-2000:]
+    # Whichever the bridge notices first on a loaded machine: the closed socket or the silence.
+    assert re.search(r"robot stopped: (hub connection lost|no hub command)", log), log[-2000:]
     assert "Traceback" not in log, log[-2000:]
 
 
