@@ -641,7 +641,8 @@ def sigma(
     from xrdt.experiments.closed_loop_sigma import measure, per_second, write
     from xrdt.prediction.atlas.run import load_run
 
-    offline = load_run(run).sigma_h
+    loaded = load_run(run)
+    offline, offline_frame = loaded.sigma_h, loaded.sigma_frame
     with Progress(console=console) as prog:
         task = prog.add_task("closed-loop trials", total=None)
         payload = measure(
@@ -659,11 +660,16 @@ def sigma(
 
     dt = payload["dt"]
     closed = np.asarray(payload["sigma_h"])
-    table = Table(title=f"Σ_h(t) of {run}: std along / across the heading (m)")
-    for col in ("horizon", "offline (validation split)", "closed loop (walking)", "windows",
-                "arriving (left out)", "windows "):  # fmt: skip
+    table = Table(
+        title=f"Σ_h(t) of {run}: std along / across (m). Offline: the validation split, "
+        f"{offline_frame} frame; closed loop: walking frame of each prediction (heading: the "
+        "same residuals in the last pose's heading frame)"
+    )
+    for col in ("horizon", "offline", "closed loop", "heading", "windows", "arriving",
+                "windows "):  # fmt: skip
         table.add_column(col, justify="right")
     off, cl = per_second(offline, dt), per_second(closed, dt)
+    head = per_second(np.asarray(payload["heading"]["sigma_h"]), dt)
     arr = per_second(np.asarray(payload["arrival_sigma_h"]), dt)
     for t, (a, c) in cl.items():
         k = round(float(t[:-1]) / dt) - 1
@@ -671,6 +677,7 @@ def sigma(
             t,
             "{:.3f} / {:.3f}".format(*off[t]),
             f"{a:.3f} / {c:.3f}",
+            "{:.3f} / {:.3f}".format(*head[t]),
             str(payload["windows_per_step"][k]),
             "{:.3f} / {:.3f}".format(*arr[t]),
             str(payload["arrival_windows_per_step"][k]),

@@ -45,8 +45,15 @@ def test_sigma_writes_the_closed_loop_covariance_beside_the_offline_one(measured
     ) / w
     np.testing.assert_allclose(payload["all_sigma_h"], mixed, rtol=1e-9)
     assert payload["measured_with"]["seeds"] == [20_000, 20_000]
+    # measured in the walking frame of each prediction; the heading frame's kept for comparison
+    assert payload["frame"].startswith("walking") and r.frame() == "walking"
+    head = np.asarray(payload["heading"]["sigma_h"])
+    assert payload["heading"]["frame"].startswith("last observed pose heading")
+    np.testing.assert_allclose(np.trace(head, axis1=1, axis2=2), trace, rtol=1e-9)
+    assert not np.allclose(head, sigma)
     assert sum(payload["outcomes"].values()) == 1
-    assert "closed loop" in output and "1s" in output and "4s" in output
+    text = " ".join(output.split())
+    assert "closed loop" in text and "1s" in text and "4s" in text and "heading" in text
     # the planner's predictor takes it by default; atlas-offline keeps the validation split's
     np.testing.assert_allclose(ATLASPredictor.load(run).sigma_h, sigma)
     np.testing.assert_allclose(ATLASPredictor.load(run, sigma="offline").sigma_h, r.sigma_h)

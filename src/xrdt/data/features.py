@@ -18,6 +18,7 @@ __all__ = [
     "targets",
     "to_heading_frame",
     "to_world",
+    "walking_yaws",
     "wrap",
 ]
 
@@ -39,6 +40,15 @@ def rotate_covariances(cov: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (n, 2, 2)
     return np.einsum("nij,tjk,nlk->ntil", R, cov, R)
+
+
+def walking_yaws(mean: np.ndarray, current: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Yaw (n,) of each predicted walk, rad: the direction from `current` (n, 2) to the last
+    predicted position mean[:, -1] (mean: (n, T, 2)); `fallback` (n,) where the prediction
+    moves less than 1 mm (a person standing still has no walking direction)."""
+    d = np.asarray(mean)[:, -1, :2] - np.asarray(current)[:, :2]
+    moving = np.hypot(d[:, 0], d[:, 1]) > 1e-3
+    return np.where(moving, np.arctan2(d[:, 1], d[:, 0]), np.asarray(fallback, dtype=np.float64))
 
 
 def ego_motion(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:

@@ -6,8 +6,10 @@ the errors differ. Here HA-MPPI drives with the run (every pedestrian wearing a 
 headset, as in `xrdt bench --predictor atlas`) through `trials` trials per crowd size on seeds
 disjoint from the bench's (the bench's trials are seeds 0..trials-1; these start at 20 000);
 every planner step's prediction of every person is compared with where they then walked, in
-the heading frame of that person's last observed pose (the frame `ATLASPredictor` rotates
-Σ_h(t) from). Σ_h(t) is the second moment E[e eᵀ] per horizon step over every prediction with
+the walking frame of that prediction (x from the person's last observed position towards the
+last predicted one: the frame `ATLASPredictor` then rotates Σ_h(t) from; the same residuals in
+the last pose's heading frame, the frame of earlier runs, are kept beside it under "heading" for
+comparison). Σ_h(t) is the second moment E[e eᵀ] per horizon step over every prediction with
 that step inside the episode and before the person arrives (within `sim.walks.ARRIVAL_M` of
 their last goal: the rule of the Kalman filter's Σ_h(t), `sim.walks`; arrivals are counted
 separately, `arrival_sigma_h`), written to RUN/residuals_closed_loop.json, which
@@ -36,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from xrdt.data.features import to_heading_frame, walking_yaws
 from xrdt.experiments.config import EpisodeConfig
 from xrdt.sim.walks import ARRIVAL_M
 
@@ -69,7 +72,7 @@ def _episode(job: SigmaJob) -> dict[str, Any]:
     crowd = CROWDS.get("social_force")(trial.walkers, trial.world)
     predictor = ATLASPredictor.load(job.run, sigma=job.sigma)
     planner = method.planner(trial.world, job.seed, job.samples, None, "husky")
-    records: list[tuple[int, list[int], np.ndarray, np.ndarray]] = []
+    records: list[tuple[int, list[int], np.ndarray, np.ndarray]] = []  # step, ids, mean, yaws
     inner = predictor.predict
     step = [0]
 
@@ -77,8 +80,11 @@ def _episode(job: SigmaJob) -> dict[str, Any]:
         pred = inner(horizon, dt)
         poses = predictor.last_poses()
         ids = predictor.track_ids()
-        yaws = np.array([poses[t][2] for t in ids])
-        records.append((step[0], ids, np.asarray(pred.mean, dtype=np.float64)[..., :2], yaws))
+        mean = np.asarray(pred.mean, dtype=np.float64)[..., :2]
+        here = np.array([poses[t][:2] for t in ids]).reshape(len(ids), 2)
+        heading = np.array([poses[t][2] for t in ids])
+        yaws = np.stack([walking_yaws(mean, here, heading), heading], -1)  # (H, [walking, heading])
+        records.append((step[0], ids, mean, yaws))
         step[0] += 1
         return pred
 
@@ -86,7 +92,8 @@ def _episode(job: SigmaJob) -> dict[str, Any]:
     rig = EgocentricRig(trial.world, seed=job.seed)
     res = EpisodeConfig().run(planner, trial, crowd, predictor, job.seed, sensors=rig.observe)
     N = predictor.cfg.pred
-    sums, counts = np.zeros((2, N, 2, 2)), np.zeros((2, N), int)  # [walking, arriving]
+    # sums[f, a]: frame f (walking, heading), a: person walking (0) or arrived (1)
+    sums, counts = np.zeros((2, 2, N, 2, 2)), np.zeros((2, N), int)
     people = res.people  # (T, H, 2): people[i] at the time of planner step i
     goals = np.array([w.waypoints[-1] for w in trial.walkers], dtype=np.float64)
     near = np.linalg.norm(people - goals[None], axis=-1) < ARRIVAL_M  # (T, H)
@@ -96,15 +103,16 @@ def _episode(job: SigmaJob) -> dict[str, Any]:
             k = min(mean.shape[1], len(people) - 1 - i)  # steps inside the episode
             if k <= 0:
                 continue
-            e = people[i + 1 : i + 1 + k, tid] - mean[h, :k]  # (k, 2) world frame
-            c, s = np.cos(yaws[h]), np.sin(yaws[h])
-            e = e @ np.array([[c, -s], [s, c]])  # heading frame: Rᵀ e, as rows
-            ee = np.einsum("ti,tj->tij", e, e)
+            world = people[i + 1 : i + 1 + k, tid] - mean[h, :k]  # (k, 2) world frame
             late = arrived[i + 1 : i + 1 + k, tid]  # the person has arrived by that step
-            for a in (0, 1):
-                m = late == bool(a)
-                sums[a, :k][m] += ee[m]
-                counts[a, :k][m] += 1
+            for f in (0, 1):
+                e = to_heading_frame(world, yaws[h, f])  # Rᵀ e, as rows
+                ee = np.einsum("ti,tj->tij", e, e)
+                for a in (0, 1):
+                    m = late == bool(a)
+                    sums[f, a, :k][m] += ee[m]
+                    if f == 0:
+                        counts[a, :k][m] += 1
     return {"sums": sums, "counts": counts, "outcome": res.outcome, "seed": job.seed}
 
 
@@ -124,7 +132,7 @@ def measure(
     """Measure the run's closed-loop Σ_h(t) (see the module docstring); returns the payload of
     RUN/residuals_closed_loop.json (not written here: `write`)."""
     from xrdt.experiments.bench import BENCH_METHODS
-    from xrdt.prediction.atlas.run import load_run
+    from xrdt.prediction.atlas.run import FRAMES, load_run
 
     r = load_run(run)  # a damaged run fails before any episode
     BENCH_METHODS.check(method)
@@ -152,18 +160,22 @@ def measure(
     counts = sum(x["counts"] for x in results)
     if counts[0].min() == 0:
         raise ValueError("no prediction of a walking person reached the end of the horizon")
-    cov = sums[0] / counts[0][:, None, None]
-    both = sums.sum(0) / counts.sum(0)[:, None, None]
-    arr = sums[1] / np.maximum(counts[1], 1)[:, None, None]
+
+    def moments(s: np.ndarray) -> dict[str, Any]:  # s: (2 [walking, arrived], N, 2, 2)
+        return {
+            "sigma_h": (s[0] / counts[0][:, None, None]).tolist(),
+            "arrival_sigma_h": (s[1] / np.maximum(counts[1], 1)[:, None, None]).tolist(),
+            "all_sigma_h": (s.sum(0) / counts.sum(0)[:, None, None]).tolist(),
+        }
+
     return {
-        "sigma_h": cov.tolist(),
+        **moments(sums[0]),
         "windows_per_step": counts[0].tolist(),
-        "arrival_sigma_h": arr.tolist(),
         "arrival_windows_per_step": counts[1].tolist(),
-        "all_sigma_h": both.tolist(),
         "arrival_m": ARRIVAL_M,
         "dt": r.config.model.dt,
-        "frame": "last observed pose heading frame (x forward, y left), m²",
+        "frame": FRAMES["walking"],
+        "heading": {**moments(sums[1]), "frame": FRAMES["heading"]},
         "measured_with": {
             "scenario": scenario,
             "peds": list(peds),

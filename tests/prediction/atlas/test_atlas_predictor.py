@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -35,6 +37,7 @@ def test_predictor_reproduces_the_model_on_a_recorded_window(trained, sessions):
     kp_msgs = s.messages[ss.keypoint_topic]
     pred = ATLASPredictor(run)
     pred8 = ATLASPredictor(run, int8=True)
+    pred_h = ATLASPredictor(dataclasses.replace(run, sigma_frame="heading"))
     j = len(w) // 2
     a = int(w.start[j]) - 1
     for g in range(a, a + 21):
@@ -51,6 +54,7 @@ def test_predictor_reproduces_the_model_on_a_recorded_window(trained, sessions):
         )
         pred.observe(float(ss.t[g]), {}, ego={7: ego})
         pred8.observe(float(ss.t[g]), {}, ego={7: ego})
+        pred_h.observe(float(ss.t[g]), {}, ego={7: ego})
     out = pred.predict(40, 0.1)
     x, y, th = ss.pose[a + 20, [0, 1, 3]]
     c, sn = np.cos(th), np.sin(th)
@@ -58,8 +62,17 @@ def test_predictor_reproduces_the_model_on_a_recorded_window(trained, sessions):
         [x + c * ref[j, :, 0] - sn * ref[j, :, 1], y + sn * ref[j, :, 0] + c * ref[j, :, 1]], -1
     )
     np.testing.assert_allclose(np.asarray(out.mean)[0], world, atol=1e-4)
-    R = np.array([[c, -sn], [sn, c]])
-    np.testing.assert_allclose(np.asarray(out.cov)[0], R @ run.sigma_h @ R.T, atol=1e-9)
+    # Σ_h(t) was measured in each window's walking frame: it turns with the predicted path
+    # (R from the mean, which matches the pipeline to 1e-4 m)
+    assert run.sigma_frame == "walking" and pred.sigma_frame == "walking"
+    d = world[-1] - (x, y)
+    cw, sw = d / np.linalg.norm(d)
+    R = np.array([[cw, -sw], [sw, cw]])
+    np.testing.assert_allclose(np.asarray(out.cov)[0], R @ run.sigma_h @ R.T, atol=1e-6)
+    # a run measured in the heading frame (written before the walking frame) turns with the head
+    Rh = np.array([[c, -sn], [sn, c]])
+    heading_cov = np.asarray(pred_h.predict(40, 0.1).cov)[0]
+    np.testing.assert_allclose(heading_cov, Rh @ run.sigma_h @ Rh.T, atol=1e-9)
     # int8 inference: the same prediction to within a few centimetres
     dev = np.linalg.norm(np.asarray(pred8.predict(40, 0.1).mean)[0] - world, axis=-1)
     assert dev.max() < 0.05, dev.max()

@@ -57,6 +57,55 @@ def test_sigma_h_is_positive_definite_and_grows(trained):
     assert tr[-1] > tr[19] > tr[4] > tr[0]
 
 
+def test_sigma_h_is_in_the_walking_frame_and_the_same_residuals_in_the_heading_frame(trained):
+    from xrdt.prediction.atlas.evaluate import predict, residual_covariance
+    from xrdt.prediction.atlas.run import load_run
+
+    run, data, _, _ = trained
+    r = load_run(run)
+    assert r.sigma_frame == "walking" and r.frame("offline") == "walking"
+    pred = predict(r.model, data.val, r.normaliser)
+    walking = residual_covariance(pred, data.val, r.normaliser)
+    heading = residual_covariance(pred, data.val, r.normaliser, frame="heading")
+    np.testing.assert_allclose(r.sigma_h, walking, rtol=1e-6)
+    # a rotation per window: the total variance is the same in both frames, its split is not
+    np.testing.assert_allclose(np.trace(walking, axis1=1, axis2=2),
+                               np.trace(heading, axis1=1, axis2=2), rtol=1e-9)  # fmt: skip
+    assert not np.allclose(walking, heading)
+
+
+def test_the_walking_frame_follows_the_predicted_path_and_falls_back_when_standing():
+    from types import SimpleNamespace
+
+    import pytest
+    import torch
+
+    from xrdt.data.features import walking_yaws
+    from xrdt.prediction.atlas.evaluate import residual_covariance
+
+    mean = np.zeros((3, 5, 2))
+    mean[0, :, 1] = np.arange(1, 6)  # walks along +y
+    mean[1, :, 0] = -np.arange(1, 6)  # along -x
+    yaw = walking_yaws(mean, np.zeros((3, 2)), np.array([0.0, 0.0, 0.7]))
+    np.testing.assert_allclose(yaw, [np.pi / 2, np.pi, 0.7])  # the third stands: its heading
+    # A person predicted to walk sideways in the head's frame (+y) who is 0.1 m further along
+    # that path at every step: all of the error is along-track in the walking frame.
+    pred = np.zeros((1, 5, 3))
+    pred[0, :, 1] = np.arange(1, 6)
+    truth = pred.copy()
+    truth[0, :, 1] += 0.1
+    data = SimpleNamespace(target=torch.zeros(1, 5, 3))
+    norm = SimpleNamespace(invert=lambda _name, x: x + truth)
+    walking = residual_covariance(pred, data, norm)
+    heading = residual_covariance(pred, data, norm, frame="heading")
+    np.testing.assert_allclose(walking[:, 0, 0], 0.01)
+    np.testing.assert_allclose(walking[:, 1, 1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(heading[:, 1, 1], 0.01)
+    np.testing.assert_allclose(heading[:, 0, 0], 0.0, atol=1e-12)
+    with pytest.raises(ValueError, match="walking or heading"):
+        residual_covariance(pred, data, norm, frame="body")
+
+
 def test_resume_continues_after_the_last_epoch(trained, tmp_path):
     import shutil
 

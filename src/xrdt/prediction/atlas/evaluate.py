@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from xrdt.data.features import to_heading_frame, walking_yaws
 from xrdt.data.splits import read_manifest, split_ids
 from xrdt.data.windows import Normaliser
 from xrdt.prediction.atlas.data import (
@@ -54,10 +55,20 @@ def errors(pred: np.ndarray, data: WindowTensors, norm: Normaliser) -> np.ndarra
     return np.linalg.norm(pred[..., :2] - truth[..., :2], axis=-1)
 
 
-def residual_covariance(pred: np.ndarray, data: WindowTensors, norm: Normaliser) -> np.ndarray:
-    """Σ_h(t) (T_pred, 2, 2): second moment of the position error per horizon step."""
+def residual_covariance(
+    pred: np.ndarray, data: WindowTensors, norm: Normaliser, frame: str = "walking"
+) -> np.ndarray:
+    """Σ_h(t) (T_pred, 2, 2) m²: second moment of the position error per horizon step, in each
+    window's walking frame (`frame="walking"`, `run.FRAMES`) or its heading frame ("heading",
+    the frame the windows are in: x forward along the last observed pose)."""
+    if frame not in ("walking", "heading"):
+        raise ValueError(f"frame must be walking or heading, got {frame!r}")
     truth = norm.invert("target", data.target.numpy().astype(np.float64))
     e = truth[..., :2] - pred[..., :2]
+    if frame == "walking":
+        zero = np.zeros(len(pred))
+        yaw = walking_yaws(pred[..., :2], np.zeros((len(pred), 2)), zero)
+        e = to_heading_frame(e, yaw[:, None])
     return np.einsum("wti,wtj->tij", e, e) / max(len(e), 1)
 
 

@@ -4,9 +4,12 @@ Each tracked person wears a headset (or is observed by one) and gives, per frame
 `EgoObservation`: the headset pose and, when available, the gaze point, the keypoints of the
 people in view and the segmentation map. The predictor keeps the last T_obs + 1 frames per track
 and, for every track with a full history, runs ATLAS on all of them in one batch. The predicted
-(x, y) in the last pose's heading frame are rotated back to the world, and Σ_h(t) (same frame) is
-rotated with them: Σ_world = R Σ_h Rᵀ. Σ_h(t) is the one measured in closed loop (`xrdt sigma`)
-when the run has it, else the validation split's (`sigma=`).
+(x, y) in the last pose's heading frame are rotated back to the world, and Σ_h(t) is rotated
+from the frame it was measured in (`Run.frame`): Σ_world = R Σ_h Rᵀ with R the rotation of each
+prediction's walking direction (from the last observed position to the last predicted one; the
+heading where it stands still), or of the last pose's heading for runs measured in that frame.
+Σ_h(t) is the one measured in closed loop (`xrdt sigma`) when the run has it, else the
+validation split's (`sigma=`).
 
 Tracks observed by position only (`observe(stamp, positions)` without `ego`) get a pose whose
 yaw is their walking direction and no P, C or G (the masks say "missing"). Tracks younger than
@@ -24,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from xrdt.data.features import ego_motion, rotate_covariances, to_world
+from xrdt.data.features import ego_motion, rotate_covariances, to_world, walking_yaws
 from xrdt.prediction.atlas.model import ATLASBatch, quantize_int8
 from xrdt.prediction.atlas.run import Run, load_run
 from xrdt.types import EgoObservation, Prediction
@@ -56,7 +59,8 @@ class ATLASPredictor:
         if int8 and torch.device(device).type != "cpu":
             raise ValueError(f"int8 inference runs on the CPU only, not on {device!r}")
         self.run = run
-        self.sigma_h = run.sigma(sigma)  # (T_pred, 2, 2) m², heading frame
+        self.sigma_h = run.sigma(sigma)  # (T_pred, 2, 2) m², in frame `self.sigma_frame`
+        self.sigma_frame = run.frame(sigma)
         self.device = device
         self.max_age = max_age
         self.cfg = run.config.model
@@ -200,6 +204,7 @@ class ATLASPredictor:
         sigma = self.sigma_h[:horizon]
         mean = np.zeros((len(ids), horizon, 2))
         yaws = np.zeros(len(ids))
+        here = np.zeros((len(ids), 2))  # last observed positions
         full = [i for i, t in enumerate(ids) if len(self.tracks[t]) == self.cfg.obs + 1]
         if full:
             hists = [list(self.tracks[ids[i]]) for i in full]
@@ -208,7 +213,7 @@ class ATLASPredictor:
             for j, i in enumerate(full):
                 last = hists[j][-1].pose
                 mean[i] = to_world(rel[j], last[:2], last[2])
-                yaws[i] = last[2]
+                yaws[i], here[i] = last[2], last[:2]
         for i, t in enumerate(ids):  # warm-up: constant velocity
             if i in full:
                 continue
@@ -216,5 +221,7 @@ class ATLASPredictor:
             p = h[-1].pose[:2]
             v = (p - h[0].pose[:2]) / max(h[-1].stamp - h[0].stamp, 1e-9) if len(h) > 1 else 0 * p
             mean[i] = p + v * dt * np.arange(1, horizon + 1)[:, None]
-            yaws[i] = h[-1].pose[2]
+            yaws[i], here[i] = h[-1].pose[2], p
+        if self.sigma_frame == "walking":
+            yaws = walking_yaws(mean, here, yaws)
         return Prediction(mean=mean, cov=rotate_covariances(sigma, yaws))

@@ -15,10 +15,15 @@ A run folder holds everything a planner needs to use the model:
     RUN/manifest.json               SHA-256 of the artifact files and the data kind/folder,
                                     written last; loading checks it (below)
 
-Σ_h(t) is the second moment E[e_t e_tᵀ] of the position error at horizon step t in the last
-observed pose's heading frame (the mean error is kept in it, which only makes the chance
-constraint more conservative). The loss is the paper's: the mean over the horizon of the squared
-error ‖ĥ_t − h_t‖² of (x, y, θ) in m and rad (`loss="normalised"` uses the normalised features).
+Σ_h(t) is the second moment E[e_t e_tᵀ] of the position error at horizon step t (the mean error
+is kept in it, which only makes the chance constraint more conservative), in the frame its file
+names (`frame_of`): the *walking* frame of each prediction (x from the last observed position
+towards the last predicted one; what `xrdt train` and `xrdt sigma` write) or, in runs written
+before it, the last observed pose's *heading* frame. People deviate far less across their path
+than along it, and a head turns while the feet do not, so the walking frame is the tighter one
+across the path (see README, "Σ_h(t) in closed loop"). The loss is the paper's: the mean over
+the horizon of the squared error ‖ĥ_t − h_t‖² of (x, y, θ) in m and rad (`loss="normalised"`
+uses the normalised features).
 
 `manifest.json` holds the SHA-256 and size of every artifact file and the kind and folder of the
 data the run was trained on. Loading checks that every file the run's config needs is there and
@@ -49,6 +54,12 @@ MANIFEST = "manifest.json"
 CORE_FILES = ("config.json", "model.safetensors", "normaliser.json", "residuals.json")
 SCENE_FILE = "scene_autoencoder.safetensors"
 CLOSED_LOOP_FILE = "residuals_closed_loop.json"
+# The frames a Σ_h(t) file may be written in, as its "frame" entry says.
+FRAMES = {
+    "walking": "walking frame of each prediction (x from the last observed position towards the "
+    "last predicted one, or the heading when the prediction stands still; y left), m²",
+    "heading": "last observed pose heading frame (x forward, y left), m²",
+}
 # Written by `xrdt train`: the presence of any of them means OUT already holds a run.
 RUN_MARKERS = (*CORE_FILES, SCENE_FILE, "checkpoint.pt", MANIFEST)
 
@@ -130,6 +141,11 @@ def verify_run(run: Path, use_scene: bool) -> dict[str, Any] | None:
     return manifest
 
 
+def frame_of(payload: dict[str, Any]) -> str:
+    """ "walking" or "heading": the frame of a Σ_h(t) file's payload (heading in older runs)."""
+    return "walking" if str(payload.get("frame", "")).startswith("walking") else "heading"
+
+
 def existing_run(out: Path) -> list[str]:
     """Run files already in OUT (empty when OUT is new or holds none)."""
     return [n for n in RUN_MARKERS if (out / n).exists()] if out.is_dir() else []
@@ -143,10 +159,11 @@ class Run:
     model: ATLAS
     autoencoder: SceneAutoencoder | None
     normaliser: Normaliser
-    sigma_h: np.ndarray  # (T_pred, 2, 2) m², heading frame of the last observed pose
+    sigma_h: np.ndarray  # (T_pred, 2, 2) m², on the validation split, in `sigma_frame`
     data: dict[str, Any] = field(default_factory=dict)  # kind and folder it was trained on
     sigma_closed_loop: np.ndarray | None = None  # the same, measured in closed loop
     closed_loop_info: dict[str, Any] = field(default_factory=dict)  # how it was measured
+    sigma_frame: str = "heading"  # "walking" or "heading" (`frame_of`)
 
     def sigma(self, which: str = "auto") -> np.ndarray:
         """Σ_h(t): "offline" (the validation split), "closed-loop" (`xrdt sigma`) or "auto"
@@ -160,6 +177,12 @@ class Run:
                 f"this run has no {CLOSED_LOOP_FILE}: measure it with `xrdt sigma --run RUN`"
             )
         return self.sigma_closed_loop
+
+    def frame(self, which: str = "auto") -> str:
+        """The frame ("walking" or "heading") of `sigma(which)`."""
+        if self.sigma(which) is self.sigma_h:
+            return self.sigma_frame
+        return frame_of(self.closed_loop_info)
 
 
 def load_run(run: str | Path, device: str = "cpu") -> Run:
@@ -186,11 +209,13 @@ def load_run(run: str | Path, device: str = "cpu") -> Run:
         ae.eval()
     try:
         norm = Normaliser.from_json(json.loads((run / "normaliser.json").read_text()))
-        sigma = np.asarray(json.loads((run / "residuals.json").read_text())["sigma_h"])
+        offline = json.loads((run / "residuals.json").read_text())
+        sigma = np.asarray(offline["sigma_h"])
     except (ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{run}: normaliser.json or residuals.json is damaged ({exc})") from exc
     closed, info = read_closed_loop_sigma(run, sigma.shape)
-    return Run(cfg, model, ae, norm, sigma, (manifest or {}).get("data", {}), closed, info)
+    data = (manifest or {}).get("data", {})
+    return Run(cfg, model, ae, norm, sigma, data, closed, info, frame_of(offline))
 
 
 def read_closed_loop_sigma(

@@ -34,7 +34,7 @@ from xrdt.prediction.atlas.evaluate import (
     summary,
 )
 from xrdt.prediction.atlas.model import ATLAS
-from xrdt.prediction.atlas.run import RUN_MARKERS, existing_run, write_manifest
+from xrdt.prediction.atlas.run import FRAMES, RUN_MARKERS, existing_run, write_manifest
 from xrdt.viz.atlas import loss_figure
 
 
@@ -236,7 +236,7 @@ def train(
                 "sigma_h": sigma.tolist(),
                 "dt": cfg.model.dt,
                 "windows": len(data.val),
-                "frame": "last observed pose heading frame (x forward, y left), m²",
+                "frame": FRAMES["walking"],
             },
             indent=1,
         )
