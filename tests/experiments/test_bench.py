@@ -1,6 +1,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -185,3 +186,28 @@ def test_live_predictors_are_a_registry(tmp_path):
         LIVE_PREDICTORS.get("atlas-offline").check(tmp_path)
     with pytest.raises(ValueError, match="unknown predictor 'oracle'"):
         LIVE_PREDICTORS.get("oracle")
+
+
+def test_the_atlas_kf_sigma_diagnostic_has_atlas_mean_and_the_kalman_spread():
+    from xrdt.experiments.predictors import LIVE_PREDICTORS, LiveSetup
+    from xrdt.sim.crowds import CROWDS
+    from xrdt.sim.scenario import load_scenario
+    from xrdt.sim.walks import kalman_residual_covariance
+
+    trial = load_scenario(SHORT).sample(0, 1)
+    setup = LiveSetup(SHORT, trial, 0)
+    atlas, sensors = LIVE_PREDICTORS.get("atlas").build(setup)
+    diag, diag_sensors = LIVE_PREDICTORS.get("atlas-kf-sigma").build(setup)
+    assert sensors is not None and diag_sensors is not None
+    crowd = CROWDS.get("social_force")(trial.walkers, trial.world)
+    for k in range(25):  # a full ATLAS history and then some
+        ego = sensors(crowd, None)
+        pos = {i: p for i, p in enumerate(crowd.pos)}
+        atlas.observe(0.1 * k, pos, ego)
+        diag.observe(0.1 * k, pos, ego)
+        crowd.step(0.1)
+    a, d = atlas.predict(40, 0.1), diag.predict(40, 0.1)
+    np.testing.assert_allclose(d.mean, a.mean)
+    sigma = kalman_residual_covariance(SHORT)
+    tr = np.trace(np.asarray(d.cov)[0], axis1=-2, axis2=-1)
+    np.testing.assert_allclose(tr, np.trace(sigma[:40], axis1=1, axis2=2), rtol=1e-9)

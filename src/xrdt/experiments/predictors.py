@@ -64,6 +64,17 @@ def _atlas_with(sigma: str) -> Callable[[LiveSetup], tuple[Any, Sensors | None]]
     return build
 
 
+def _atlas_kf_sigma(s: LiveSetup) -> tuple[Any, Sensors | None]:
+    # A diagnostic, not a method: ATLAS's mean with the Kalman filter's Σ_h(t) (walks without a
+    # robot), to separate what ATLAS's mean and its (wider, closed-loop) Σ_h(t) each do in the
+    # bench.
+    from xrdt.prediction.residuals import CalibratedPredictor
+    from xrdt.sim.walks import kalman_residual_covariance
+
+    predictor, sensors = _atlas_with("auto")(s)
+    return CalibratedPredictor(predictor, kalman_residual_covariance(s.scenario)), sensors
+
+
 def atlas_run(run: str | Path | None) -> Path:
     """The run an ATLAS predictor loads: `run`, or the pretrained one shipped in the package."""
     if run is not None:
@@ -91,6 +102,11 @@ LIVE_PREDICTORS.register(
     "atlas-offline",
     LivePredictor(_atlas_with("offline"), _check_atlas),
     "the same with the Σ_h(t) of its validation split",
+)
+LIVE_PREDICTORS.register(
+    "atlas-kf-sigma",
+    LivePredictor(_atlas_kf_sigma, _check_atlas),
+    "diagnostic: ATLAS's mean with the Kalman filter's Σ_h(t) (kf's), to tell mean from spread",
 )
 
 
