@@ -14,7 +14,13 @@ Inputs are real test windows of a session folder when --run and --data are given
 weights and normalisation), otherwise random inputs with random weights (timing does not depend
 on the weights; the accuracy change then is in normalised units).
 
-    python benchmarks/atlas.py --out out/bench_atlas [--run RUN --data DIR]
+With --profile, the int8 + KV cache call at each batch (first thread count) is also run under
+torch.profiler: the operators' own (self) CPU time, the largest of them, and the rest of the
+median wall time (Python, dispatch and the profiler-free gaps between operators). The same
+model runs 2.5× slower on some CPUs than on others; this breakdown says whether the int8
+kernels or the per-call overhead differ (compare the JSON of two machines).
+
+    python benchmarks/atlas.py --out out/bench_atlas [--run RUN --data DIR] [--profile]
 """
 
 from __future__ import annotations
@@ -61,6 +67,27 @@ def time_call(fn, reps: int) -> tuple[float, float]:
     return float(np.median(ts)), float(np.percentile(ts, 90))
 
 
+def profile_call(fn, wall_ms: float, top: int = 10) -> dict:
+    """Operators' self CPU time of one call of `fn` (ms), its largest `top` operators, and the
+    part of `wall_ms` (the median unprofiled time) that no operator accounts for."""
+    from torch.profiler import ProfilerActivity, profile
+
+    fn()  # warm-up outside the profile
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        fn()
+    ev = sorted(prof.key_averages(), key=lambda e: e.self_cpu_time_total, reverse=True)
+    ops_ms = sum(e.self_cpu_time_total for e in ev) / 1e3
+    return {
+        "wall_ms": wall_ms,
+        "ops_self_ms": ops_ms,
+        "outside_ops_ms": max(wall_ms - ops_ms, 0.0),
+        "top": [
+            {"op": e.key, "self_ms": e.self_cpu_time_total / 1e3, "calls": e.count}
+            for e in ev[:top]
+        ],
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=Path("out/bench_atlas"))
@@ -69,6 +96,7 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=7)
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 4, 8])
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--profile", action="store_true", help="operator breakdown of int8 + KV")
     args = ap.parse_args()
 
     torch.manual_seed(0)
@@ -103,6 +131,7 @@ def main() -> None:
     params = sum(p.numel() for p in model.parameters())
     rows = []
     accuracy = {}
+    profiles: dict[str, dict] = {}
     for B in args.batches:
         if pool is not None:
             batch, _ = pool.batch(slice(0, B))
@@ -146,6 +175,8 @@ def main() -> None:
                     }
                 )
                 console.print(f"cpu {th} thr, batch {B}, {mode}: {med:.1f} ms ({med / B:.1f}/p.)")
+                if args.profile and mode.startswith("int8") and th == args.threads[0]:
+                    profiles[str(B)] = profile_call(fn, med) | {"threads": th}
     if torch.cuda.is_available():
         gm = ATLAS(cfg).cuda().eval()
         gm.load_state_dict(model.state_dict())
@@ -202,6 +233,17 @@ def main() -> None:
             f"{a['eager_vs_cache_max_abs']:.1e}",
         )
     console.print(acc)
+    for B, pr in profiles.items():
+        pt = Table(
+            title=f"int8 + KV cache, batch {B}, {pr['threads']} thread(s): {pr['wall_ms']:.1f} ms, "
+            f"of which operators {pr['ops_self_ms']:.1f} ms, outside them "
+            f"{pr['outside_ops_ms']:.1f} ms"
+        )
+        for col in ("operator", "self ms", "calls"):
+            pt.add_column(col, justify="right" if col != "operator" else "left")
+        for o in pr["top"]:
+            pt.add_row(o["op"], f"{o['self_ms']:.2f}", str(o["calls"]))
+        console.print(pt)
     best4 = min(
         (r["ms_per_person"] for r in rows if r["device"] == "cpu" and r["batch"] == 4),
         default=float("nan"),
@@ -229,6 +271,7 @@ def main() -> None:
         "accuracy": {str(k): v for k, v in accuracy.items()},
         "target_ms_per_person_batch4": TARGET_MS_PER_PERSON,
         "best_ms_per_person_batch4": best4,
+        "profiles": profiles,
     }
     (args.out / "atlas.json").write_text(json.dumps(payload, indent=1))
     console.print(f"wrote {args.out / 'atlas.json'}")
