@@ -297,3 +297,14 @@ def test_calibration_settings_are_checked_before_anything_runs(tmp_path):
     bad.write_text("trials: 0\n")
     r = CliRunner().invoke(app, ["calibrate", "--config", str(bad), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2 and "trials" in r.output
+
+
+def test_the_shipped_calibration_configs_load():
+    from xrdt.config_files import load_config
+    from xrdt.experiments.calibrate import CalibrateConfig
+
+    configs = sorted((Path(__file__).parents[2] / "configs").glob("calibrate_*.yaml"))
+    assert len(configs) >= 3
+    for f in configs:
+        cfg = load_config(f, CalibrateConfig)
+        assert cfg.fit_sigma in cfg.fit_sigmas, f
