@@ -68,7 +68,7 @@ def coverage_plot(conditions: dict[str, dict[str, dict[str, Any]]], out: Path) -
         for label, s in variants.items():
             cov = np.asarray(s["coverage95"], dtype=float)
             sec = np.arange(1, len(cov) + 1)
-            ls = ("-", "--", ":")[list(variants).index(label) % 3]
+            ls = ("-", "--", ":", "-.")[list(variants).index(label) % 4]
             ax.plot(
                 sec,
                 cov,
