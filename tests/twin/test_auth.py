@@ -105,6 +105,8 @@ def test_token_new_prints_the_token_and_stores_only_its_hash(tmp_path):
     assert res.exit_code == 0, res.output
     token = res.output.strip()
     assert len(token) >= 40
+    # never read as an option on a command line (`--token -abc` once failed a CI run)
+    assert token.startswith(auth.TOKEN_PREFIX) and not token.startswith("-")
     text = f.read_text()
     assert token not in text and auth.digest(token) in text
     assert stat.S_IMODE(os.stat(f).st_mode) == 0o600

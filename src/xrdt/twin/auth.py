@@ -36,6 +36,7 @@ from xrdt.twin import protocol as proto
 Role = Literal["viewer", "headset", "operator", "robot", "tracker"]
 ROLES: tuple[str, ...] = ("viewer", "headset", "operator", "robot", "tracker")
 LOCAL = "local"  # --insecure-local: every right, loopback only
+TOKEN_PREFIX = "xrdt_"  # every token the hub issues begins with it (never with "-")
 
 #: services and the roles that may call them
 SERVICE_ROLES: dict[str, frozenset[str]] = {
@@ -121,7 +122,9 @@ def new_token(
     name = name or f"{role}-{len(f.tokens) + 1}"
     if any(t.name == name for t in f.tokens):
         raise ValueError(f"token file {path} already has a token named {name!r}")
-    token = secrets.token_urlsafe(32)
+    # A fixed prefix: a bare token_urlsafe starts with "-" one time in 64, and a command line
+    # (argparse's `--token TOKEN`) then reads it as an option (a CI failure once).
+    token = TOKEN_PREFIX + secrets.token_urlsafe(32)
     now = time.time()
     f.tokens.append(
         TokenEntry(
