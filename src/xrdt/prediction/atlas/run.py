@@ -19,9 +19,10 @@ A run folder holds everything a planner needs to use the model:
 is kept in it, which only makes the chance constraint more conservative), in the frame its file
 names (`frame_of`): the *walking* frame of each prediction (x from the last observed position
 towards the last predicted one; what `xrdt train` and `xrdt sigma` write) or, in runs written
-before it, the last observed pose's *heading* frame. People deviate far less across their path
-than along it, and a head turns while the feet do not, so the walking frame is the tighter one
-across the path (see README, "Σ_h(t) in closed loop"). The loss is the paper's: the mean over
+before it, the last observed pose's *heading* frame (the Kalman filter's frame is the walking
+one). For people who walk the two agree (within 6 mm in closed loop: heads point where people
+walk); they differ for a prediction that walks on where the person stopped, whose error lies
+along its own path (README, "Σ_h(t) in closed loop"). The loss is the paper's: the mean over
 the horizon of the squared error ‖ĥ_t − h_t‖² of (x, y, θ) in m and rad (`loss="normalised"`
 uses the normalised features).
 
