@@ -12,15 +12,15 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
+from xrdt.data.features import walking_yaws
 from xrdt.prediction.base import Predictor
 from xrdt.types import EgoObservation, Prediction
 
 
 def _frame(mean: np.ndarray, current: np.ndarray) -> np.ndarray:
     """(2, 2) rotation whose first column is the predicted walking direction (x if standing)."""
-    d = mean[-1] - current
-    n = float(np.linalg.norm(d))
-    c, s = (d / n) if n > 1e-3 else (1.0, 0.0)
+    yaw = float(walking_yaws(np.asarray(mean)[None], np.asarray(current)[None], np.zeros(1))[0])
+    c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s], [s, c]])
 
 
