@@ -424,10 +424,15 @@ def synth(
         "ha-mppi, scripted.",
     ),
     workers: int = typer.Option(1, min=1, help="Processes (sessions are independent)."),
+    dwell: tuple[float, float] = typer.Option(
+        (0.0, 0.0),
+        help="Seconds MIN MAX the wearer stands at the goal after arriving, looking around "
+        "(drawn per walk; default 0 0: each walk ends on arrival).",
+    ),
 ) -> None:
     """Synthetic egocentric sessions (pose, gaze, segmentation, keypoints; with --robot-share,
     a robot among the walkers and its /robot/odometry) in the MCAP schema."""
-    cfg = _synth_config(scenario, robot_share, robot_policy)
+    cfg = _synth_config(scenario, robot_share, robot_policy, dwell)
     info = _synthesise(out, hours, seed, session_minutes, cfg, workers)
     console.print(
         f"{info['sessions']} sessions, {info['recorded_s'] / 3600:.2f} h recorded in "
@@ -436,7 +441,12 @@ def synth(
     )
 
 
-def _synth_config(scenarios: list[str], robot_share: float, policies: list[str]) -> Any:
+def _synth_config(
+    scenarios: list[str],
+    robot_share: float,
+    policies: list[str],
+    dwell: tuple[float, float] = (0.0, 0.0),
+) -> Any:
     from xrdt.sim.synthetic import SessionRobotConfig, SynthConfig
 
     robot: dict[str, Any] = {"share": robot_share}
@@ -449,7 +459,7 @@ def _synth_config(scenarios: list[str], robot_share: float, policies: list[str])
             except ValueError:
                 raise ValueError(f"--robot-policy {p!r}: the weight must be a number") from None
         robot["policies"] = weights
-    upd: dict[str, Any] = {"robot": SessionRobotConfig(**robot)}
+    upd: dict[str, Any] = {"robot": SessionRobotConfig(**robot), "dwell": dwell}
     if scenarios:
         upd["scenarios"] = scenarios
     return SynthConfig(**upd)

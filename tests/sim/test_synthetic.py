@@ -80,3 +80,48 @@ def test_room_scenario_renders_doors_and_obstacles(tmp_path):
     )
     counts = np.bincount(seg.ravel(), minlength=6)
     assert counts[DOOR] > 0 and counts[OBSTACLE] > 0
+
+
+def _stands(pos: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(np.diff(pos, axis=0), axis=1) == 0.0
+
+
+def test_a_dwell_keeps_the_wearer_standing_at_the_goal_looking_around():
+    """With dwell (lo, hi) each walk goes on after the wearer arrives: they stand still for lo..hi
+    seconds while the others walk on, and look around (their gaze is not led by a walking
+    direction they no longer have); without one, a walk ends on arrival."""
+    from xrdt.sim.synthetic import _fixations, _walk
+
+    lo, hi = 2.0, 4.0
+    cfg = SynthConfig(scenarios=["corridor"], dwell=(lo, hi))
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        w = _walk("corridor", cfg, rng)
+        me = w.pos[:, 0]
+        still = _stands(me)
+        first = int(np.argmax(still))
+        assert still.any() and still[first:].all()  # once arrived, the wearer stays
+        assert lo * cfg.hz - 1 <= len(still) - first <= hi * cfg.hz + 1
+        assert not _stands(w.pos[first:, 1:].reshape(len(me) - first, -1)).all()
+        wall = np.array([[0.0, 5.0], [10.0, -5.0]])
+        targets, distract = _fixations(me, w.pos[:, 1:], wall, cfg, rng)
+        dwell_targets = targets[first + 1 :]
+        # Not at the wearer's own feet (the undefined direction a led gaze would give there).
+        assert np.linalg.norm(dwell_targets - me[-1], axis=1).min() > 0.5
+        assert distract[first + 1 :].all()
+    walks = [_walk("corridor", CFG, np.random.default_rng(s)) for s in range(3)]
+    assert not any(_stands(w.pos[:, 0]).any() for w in walks)
+
+
+def test_a_dwell_range_is_checked():
+    with pytest.raises(ValueError, match="dwell"):
+        SynthConfig(dwell=(3.0, 1.0))
+    with pytest.raises(ValueError, match="dwell"):
+        SynthConfig(dwell=(-1.0, 1.0))
+
+
+def test_synth_cli_names_a_bad_dwell(tmp_path):
+    r = CliRunner().invoke(app, ["synth", "--dwell", "5", "2", "--out", str(tmp_path)])
+    assert r.exit_code != 0
+    assert "dwell must be 0 <= min <= max" in " ".join(r.output.split())
+    assert not list(tmp_path.glob("*.mcap"))

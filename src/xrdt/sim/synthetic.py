@@ -87,6 +87,19 @@ class SynthConfig(HeadsetConfig):
     )
     session_minutes: float = Field(2.0, gt=0)
     robot: SessionRobotConfig = Field(default_factory=SessionRobotConfig)
+    dwell: tuple[float, float] = Field(
+        (0.0, 0.0),
+        description="seconds (min, max) the wearer stands at the goal after arriving, drawn "
+        "uniformly per walk, looking around; (0, 0) ends each walk on arrival",
+    )
+
+    @field_validator("dwell")
+    @classmethod
+    def _dwell_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        lo, hi = v
+        if not (0 <= lo <= hi):
+            raise ValueError(f"dwell must be 0 <= min <= max seconds, got {v}")
+        return v
 
 
 @dataclass
@@ -105,7 +118,8 @@ class Walk:
 
 
 def _walk(name: str, cfg: SynthConfig, rng: np.random.Generator) -> Walk:
-    """One walk of scenario `name`, simulated at 50 Hz until the wearer (person 0) arrives."""
+    """One walk of scenario `name`, simulated at 50 Hz until the wearer (person 0) arrives and
+    has stood for a drawn `cfg.dwell` (the others walk on, the robot drives on)."""
     rc = cfg.robot
     with_robot = rc.share > 0 and rng.random() < rc.share
     aware = with_robot and rng.random() < rc.plan_aware
@@ -122,7 +136,10 @@ def _walk(name: str, cfg: SynthConfig, rng: np.random.Generator) -> Walk:
     dt = 1.0 / cfg.hz
     sub = max(1, round(dt / 0.02))
     frames, states, commands = [], [], []
-    for k in range(round(trial.spec.max_time * cfg.hz)):
+    # Drawn only when asked for, so that sessions without a dwell stay as they were generated.
+    dwell = rng.uniform(*cfg.dwell) if cfg.dwell[1] > 0 else 0.0
+    end = round((trial.spec.max_time + dwell) * cfg.hz)
+    for k in range(end):
         frames.append(crowd.pos.copy())
         if robot is None:
             for _ in range(sub):
@@ -146,7 +163,9 @@ def _walk(name: str, cfg: SynthConfig, rng: np.random.Generator) -> Walk:
                     torch.as_tensor(robot.state, dtype=torch.float64), u_t, dt / sub
                 ).numpy()
         if crowd.done[0]:
-            break
+            end = min(end, k + round(dwell * cfg.hz))
+            if k >= end:
+                break
     if robot is None:
         return Walk(trial.world, np.stack(frames), crowd.radius)
     return Walk(
@@ -172,10 +191,27 @@ def _fixations(
     lead = round(cfg.gaze_lead * cfg.hz)
     targets = np.zeros((T, 2))
     distract = np.zeros(T, bool)
+    step = np.diff(pos, axis=0, prepend=pos[:1])
+    # Standing still (a dwell at the goal): no walking direction to lead, so the wearer looks
+    # around: at the people, the robot and the walls, or on along the way they came.
+    standing = np.linalg.norm(step, axis=1) == 0.0
+    standing[0] = False
     k = 0
+    last_dir = np.array([1.0, 0.0])
     while k < T:
         n = max(1, round(rng.gamma(4.0, cfg.fixation_mean / 4.0) * cfg.hz))
-        if rng.random() < cfg.distractor_prob:
+        if k > 0 and not standing[k] and np.any(step[k]):
+            last_dir = step[k] / np.linalg.norm(step[k])
+        if standing[min(k + lead, T - 1)]:
+            u = rng.random()
+            if u < 1 / 3 and others.shape[1]:
+                tgt = others[k, rng.integers(others.shape[1])]
+            elif u < 2 / 3:
+                tgt = world_pts[rng.integers(len(world_pts))]
+            else:
+                tgt = pos[k] + 3.0 * last_dir
+            distract[k : k + n] = True
+        elif rng.random() < cfg.distractor_prob:
             if others.shape[1] and rng.random() < 0.5:
                 tgt = others[min(k, T - 1), rng.integers(others.shape[1])]
             else:
