@@ -18,7 +18,10 @@ With --profile, the int8 + KV cache call at each batch (first thread count) is a
 torch.profiler: the operators' own (self) CPU time, the largest of them, and the rest of the
 median wall time (Python, dispatch and the profiler-free gaps between operators). The same
 model runs 2.5× slower on some CPUs than on others; this breakdown says whether the int8
-kernels or the per-call overhead differ (compare the JSON of two machines).
+kernels or the per-call overhead differ (compare the JSON of two machines). It also times one
+decoder step's 21 int8 linear layers called in decoder order against each with its weights hot
+in cache (`weight_streaming`): whether the step is bound by the kernels or by fetching 11 MB of
+weights per step, which the CPU's flags do not say.
 
     python benchmarks/atlas.py --out out/bench_atlas [--run RUN --data DIR] [--profile]
 """
@@ -85,6 +88,60 @@ def profile_call(fn, wall_ms: float, top: int = 10) -> dict:
             {"op": e.key, "self_ms": e.self_cpu_time_total / 1e3, "calls": e.count}
             for e in ev[:top]
         ],
+    }
+
+
+def _decoder_step_linears(qmodel: ATLAS) -> list[torch.nn.Module]:
+    """The quantised linear layers one decoder step calls, in call order (the cross-attention's
+    memory projection `kv` runs once per prediction, not per step, and is left out)."""
+    mods: list[torch.nn.Module] = [qmodel.embed_out]
+    for layer in qmodel._decoder_layers():
+        a, c = layer.self_attn, layer.cross_attn
+        mods += [a.qkv, a.o, c.q, c.o, layer.ff[0], layer.ff[3]]
+    mods += [m for m in qmodel.head.modules() if hasattr(m, "weight") and callable(m.weight)]
+    return [m for m in mods if hasattr(m, "weight") and callable(m.weight)]
+
+
+def weight_streaming(qmodel: ATLAS, batch: int, reps: int = 200) -> dict:
+    """Whether one decoder step of the int8 model is bound by its kernels or by fetching its
+    weights: the step's linear layers (B, 1, in) called in decoder order ("streamed": each
+    layer's weights were last touched a whole step ago, as in `generate`) against each called
+    `reps` times in a row ("hot": its weights stay in the core's caches). Streamed ≈ hot: the
+    int8 kernels themselves set the speed; streamed ≫ hot: the weights do not stay in cache
+    between steps and memory bandwidth sets it (a property of the machine's caches and memory,
+    which CPU flags do not show)."""
+    mods = _decoder_step_linears(qmodel)
+    xs = [torch.randn(batch, 1, m.in_features) for m in mods]
+    nbytes = sum(m.weight().numel() for m in mods)  # int8: one byte per weight
+
+    def one_pass() -> None:
+        for m, x in zip(mods, xs, strict=True):
+            m(x)
+
+    with torch.no_grad():
+        one_pass()
+        ts = []
+        for _ in range(reps // 10):
+            t0 = time.perf_counter()
+            for _ in range(10):
+                one_pass()
+            ts.append((time.perf_counter() - t0) / 10 * 1e3)
+        streamed = float(np.median(ts))
+        hot = 0.0
+        for m, x in zip(mods, xs, strict=True):
+            m(x)
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                m(x)
+            hot += (time.perf_counter() - t0) / reps * 1e3
+    return {
+        "batch": batch,
+        "linears_per_step": len(mods),
+        "weights_mb": nbytes / 1e6,
+        "streamed_ms_per_step": streamed,
+        "hot_ms_per_step": hot,
+        "streamed_over_hot": streamed / hot,
+        "streamed_gb_per_s": nbytes / (streamed * 1e-3) / 1e9,
     }
 
 
@@ -176,7 +233,10 @@ def main() -> None:
                 )
                 console.print(f"cpu {th} thr, batch {B}, {mode}: {med:.1f} ms ({med / B:.1f}/p.)")
                 if args.profile and mode.startswith("int8") and th == args.threads[0]:
-                    profiles[str(B)] = profile_call(fn, med) | {"threads": th}
+                    profiles[str(B)] = profile_call(fn, med) | {
+                        "threads": th,
+                        "weight_streaming": weight_streaming(qmodel, B),
+                    }
     if torch.cuda.is_available():
         gm = ATLAS(cfg).cuda().eval()
         gm.load_state_dict(model.state_dict())
@@ -244,6 +304,14 @@ def main() -> None:
         for o in pr["top"]:
             pt.add_row(o["op"], f"{o['self_ms']:.2f}", str(o["calls"]))
         console.print(pt)
+        ws = pr["weight_streaming"]
+        console.print(
+            f"one decoder step, batch {B}: {ws['linears_per_step']} int8 linear layers, "
+            f"{ws['weights_mb']:.1f} MB of weights: {ws['streamed_ms_per_step']:.2f} ms called "
+            f"in decoder order ({ws['streamed_gb_per_s']:.1f} GB/s of weights) against "
+            f"{ws['hot_ms_per_step']:.2f} ms with each layer's weights hot in cache "
+            f"(× {ws['streamed_over_hot']:.2f})"
+        )
     best4 = min(
         (r["ms_per_person"] for r in rows if r["device"] == "cpu" and r["batch"] == 4),
         default=float("nan"),
