@@ -539,7 +539,10 @@ def train(
     console.print(f"windows: {prepared.info['windows_used']}")
     result = run_train(cfg, prepared, out, resume=resume, overwrite=overwrite, console=console)
     _print_errors(f"ATLAS run {out}", {"val": result["val"], "test": result["test"]})
-    console.print(f"best epoch {result['best_epoch']}, {result['train_s']:.0f} s; wrote {out}")
+    # best_epoch counts from 0 in the files; the log lines count epochs from 1.
+    console.print(
+        f"best epoch {result['best_epoch'] + 1}, {result['train_s']:.0f} s; wrote {out}"
+    )
     console.print(json.dumps({k: result["test"][k] for k in ("ade", "fde")}))
 
 

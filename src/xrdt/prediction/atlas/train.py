@@ -225,7 +225,7 @@ def train(
                 ep_task,
                 completed=epoch + 1,
                 status=f"loss {row['train_loss']:.4f} val ADE {row['val_ade']:.3f} m "
-                f"(best {best:.3f} @ {best_epoch})",
+                f"(best {best:.3f} @ {best_epoch + 1})",
             )
     model.load_state_dict(load_file(str(out / "model.safetensors"), device=device))
     val_pred = predict(model, data.val, norm, cfg.eval_batch_size, device=device)
