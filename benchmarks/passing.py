@@ -7,10 +7,14 @@ plan's horizon come within `--near` m of the executed plan):
 
 * the robot's commanded speed on those steps (m/s) and how many steps it drove below 0.6 m/s,
 * that person's prediction error at the plan's end (4 s, m), beside the same error for the people
-  walking but not passing (a predictor can be good on the whole and poor where it matters),
+  walking but not passing and not arriving within the 4 s (a predictor can be good on the whole
+  and poor where it matters),
 * the predicted minus the actual clearance to the plan (m): negative when the predictor puts the
   person closer to the robot's path than they walk, and the share of steps where it does so by
-  more than 0.2 m.
+  more than 0.2 m,
+* the 4 s error across the person's own way (the line from where they are to where they are 4 s
+  later), positive towards the side the robot is on: a bias there is a predictor that expects
+  people to drift into the robot's way (or not to make room for it) more than they do.
 
 Prints one row per predictor (means over the seeds' passing steps, the duration with its 95 %
 interval over seeds) and writes passing.json with every seed's figures.
@@ -69,7 +73,7 @@ def trial(job: tuple[int, str, str | None, str, int, float]) -> dict[str, Any]:
     goals = np.array([w.waypoints[-1] for w in tr.walkers], dtype=np.float64)
     people = res.people  # (T, H, 2) at the planner's steps
     arrived = np.maximum.accumulate(np.linalg.norm(people - goals[None], axis=-1) < ARRIVAL_M, 0)
-    speeds, errors, gaps, elsewhere = [], [], [], []
+    speeds, errors, gaps, elsewhere, lateral = [], [], [], [], []
     for p in res.plans:
         i = p.step
         k = min(len(p.positions), len(people) - 1 - i)
@@ -81,15 +85,23 @@ def trial(job: tuple[int, str, str | None, str, int, float]) -> dict[str, Any]:
                 continue
             actual = people[i + 1 : i + 1 + k, tid]
             a_clr = float(np.linalg.norm(actual - p.positions[:k], axis=1).min())
-            if a_clr >= near and k == len(p.positions):
+            if a_clr >= near and k == len(p.positions) and not arrived[i + k, tid]:
                 elsewhere.append(float(np.linalg.norm(p.mean[h, k - 1] - actual[-1])))
             if a_clr < near and (best is None or a_clr < best[0]):
                 p_clr = float(np.linalg.norm(p.mean[h, :k] - p.positions[:k], axis=1).min())
-                best = (a_clr, p_clr, float(np.linalg.norm(p.mean[h, k - 1] - actual[-1])))
+                err = p.mean[h, k - 1] - actual[-1]
+                best = (a_clr, p_clr, float(np.linalg.norm(err)), err, people[i, tid], actual[-1])
         if best is not None:
             speeds.append(float(res.controls[i, 0]))
             gaps.append(best[1] - best[0])
             errors.append(best[2])
+            # The error across the person's own way, signed towards the robot's side of it.
+            way = best[5] - best[4]
+            if np.linalg.norm(way) > 0.5:
+                u = way / np.linalg.norm(way)
+                left = np.array([-u[1], u[0]])
+                side = 1.0 if np.dot(res.robot[i, :2] - best[4], left) >= 0 else -1.0
+                lateral.append(float(np.dot(best[3], left)) * side)
     v = np.array(speeds)
     g = np.array(gaps)
     return {
@@ -104,6 +116,8 @@ def trial(job: tuple[int, str, str | None, str, int, float]) -> dict[str, Any]:
         "elsewhere_steps": len(elsewhere),
         "error_end_elsewhere_m": float(np.mean(elsewhere)) if elsewhere else float("nan"),
         "clearance_gap_m": float(g.mean()) if len(g) else float("nan"),
+        "lateral_steps": len(lateral),
+        "towards_robot_m": float(np.mean(lateral)) if lateral else float("nan"),
         "closer_share": float(np.mean(g < -0.2)) if len(g) else float("nan"),
     }
 
@@ -144,6 +158,7 @@ def main() -> None:
         "error 4 s m",
         "error 4 s, others m",
         "clearance gap m",
+        "towards robot m",
         "closer share",
     ):
         table.add_column(col, justify="right")
@@ -172,6 +187,10 @@ def main() -> None:
                 / max(sum(r["elsewhere_steps"] for r in rs), 1)
             ),
             "clearance_gap_m": mean("clearance_gap_m"),
+            "towards_robot_m": float(
+                np.nansum([r["towards_robot_m"] * r["lateral_steps"] for r in rs])
+                / max(sum(r["lateral_steps"] for r in rs), 1)
+            ),
             "closer_share": mean("closer_share"),
             "outcomes": {
                 o: sum(r["outcome"] == o for r in rs) for o in ("goal", "collision", "timeout")
@@ -187,14 +206,16 @@ def main() -> None:
             f"{s['error_end_m']:.2f}",
             f"{s['error_end_elsewhere_m']:.2f}",
             f"{s['clearance_gap_m']:+.2f}",
+            f"{s['towards_robot_m']:+.2f}",
             f"{s['closer_share']:.2f}",
         )
     console.print(table)
     console.print(
         "duration: mean ± 95 % CI over seeds; the rest over the passing steps: the robot's speed, "
         "steps below 0.6 m/s, the passing person's error at 4 s (and that of the walking people "
-        "not passing, over their own steps), predicted − actual clearance to the plan, share of "
-        "steps predicted > 0.2 m closer"
+        "not passing, over their own steps), predicted − actual clearance to the plan, the 4 s "
+        "error across the person's way towards the robot's side, share of steps predicted > 0.2 m "
+        "closer"
     )
     console.print(
         f"CPU: {cpu_name()}; {len(jobs)} trials in {wall:.0f} s on {args.workers} process(es)"

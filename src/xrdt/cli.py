@@ -540,9 +540,7 @@ def train(
     result = run_train(cfg, prepared, out, resume=resume, overwrite=overwrite, console=console)
     _print_errors(f"ATLAS run {out}", {"val": result["val"], "test": result["test"]})
     # best_epoch counts from 0 in the files; the log lines count epochs from 1.
-    console.print(
-        f"best epoch {result['best_epoch'] + 1}, {result['train_s']:.0f} s; wrote {out}"
-    )
+    console.print(f"best epoch {result['best_epoch'] + 1}, {result['train_s']:.0f} s; wrote {out}")
     console.print(json.dumps({k: result["test"][k] for k in ("ade", "fde")}))
 
 
