@@ -16,10 +16,14 @@ plan's horizon come within `--near` m of the executed plan):
   later), positive towards the side the robot is on: a bias there is a predictor that expects
   people to drift into the robot's way (or not to make room for it) more than they do.
 
+With --shadow the Kalman filter drives every trial and each predictor, fed the same observations
+and headsets, is scored off the loop on the Kalman filter's steps: whether a predictor's errors
+come from the situations its own driving makes (closed-loop shift) or are its own.
+
 Prints one row per predictor (means over the seeds' passing steps, the duration with its 95 %
 interval over seeds) and writes passing.json with every seed's figures.
 
-    python benchmarks/passing.py --out out/passing --seeds 0-29 [--predictors atlas kf]
+    python benchmarks/passing.py --out out/passing --seeds 0-29 [--predictors atlas kf] [--shadow]
 """
 
 from __future__ import annotations
@@ -49,8 +53,31 @@ def seeds_of(text: str) -> list[int]:
     return out
 
 
-def trial(job: tuple[int, str, str | None, str, int, float]) -> dict[str, Any]:
-    """One bench trial: duration and the passing-step figures of one predictor."""
+class Shadow:
+    """The Kalman filter drives the planner; `shadow`, fed the same observations (and the
+    headsets), predicts beside it off the loop and its predictions are kept, one per step."""
+
+    def __init__(self, main: Any, shadow: Any) -> None:
+        self.main, self.shadow = main, shadow
+        self.kept: list[tuple[list[int], np.ndarray]] = []
+
+    def observe(self, stamp: float, positions: Any, ego: Any = None) -> None:
+        self.main.observe(stamp, positions)
+        self.shadow.observe(stamp, positions, ego=ego)
+
+    def predict(self, horizon: int, dt: float) -> Any:
+        pred = self.shadow.predict(horizon, dt)
+        mean = np.asarray(pred.mean, dtype=np.float64)[..., :2]
+        self.kept.append((list(self.shadow.track_ids()), mean))
+        return self.main.predict(horizon, dt)
+
+    def track_ids(self) -> list[int]:
+        return self.main.track_ids()
+
+
+def trial(job: tuple[int, str, str | None, str, int, float, bool]) -> dict[str, Any]:
+    """One bench trial: duration and the passing-step figures of one predictor (with `shadow`,
+    of its predictions while the Kalman filter drives)."""
     import torch
 
     torch.set_num_threads(1)
@@ -61,11 +88,14 @@ def trial(job: tuple[int, str, str | None, str, int, float]) -> dict[str, Any]:
     from xrdt.sim.scenario import load_scenario
     from xrdt.sim.walks import ARRIVAL_M
 
-    seed, pred, run, method_name, peds, near = job
+    seed, pred, run, method_name, peds, near, shadow = job
     method = BENCH_METHODS.get(method_name)
     tr = load_scenario("corridor").sample(seed, peds, plan_aware=method.plan_aware)
     crowd = CROWDS.get("social_force")(tr.walkers, tr.world)
-    predictor, sensors = LIVE_PREDICTORS.get(pred).build(LiveSetup("corridor", tr, seed, run))
+    setup = LiveSetup("corridor", tr, seed, run)
+    predictor, sensors = LIVE_PREDICTORS.get(pred).build(setup)
+    if shadow:
+        predictor = Shadow(LIVE_PREDICTORS.get("kf").build(setup)[0], predictor)
     planner = method.planner(tr.world, seed, 1024, {}, "husky")
     res = EpisodeConfig().run(
         planner, tr, crowd, predictor, seed, sensors=sensors, record_plans=True
@@ -74,22 +104,23 @@ def trial(job: tuple[int, str, str | None, str, int, float]) -> dict[str, Any]:
     people = res.people  # (T, H, 2) at the planner's steps
     arrived = np.maximum.accumulate(np.linalg.norm(people - goals[None], axis=-1) < ARRIVAL_M, 0)
     speeds, errors, gaps, elsewhere, lateral = [], [], [], [], []
-    for p in res.plans:
+    kept = predictor.kept if shadow else [(p.track_ids, p.mean) for p in res.plans]
+    for p, (track_ids, means) in zip(res.plans, kept, strict=True):
         i = p.step
         k = min(len(p.positions), len(people) - 1 - i)
         if k <= 0 or i >= len(res.controls):
             continue
         best = None
-        for h, tid in enumerate(p.track_ids):
+        for h, tid in enumerate(track_ids):
             if arrived[i, tid]:
                 continue
             actual = people[i + 1 : i + 1 + k, tid]
             a_clr = float(np.linalg.norm(actual - p.positions[:k], axis=1).min())
             if a_clr >= near and k == len(p.positions) and not arrived[i + k, tid]:
-                elsewhere.append(float(np.linalg.norm(p.mean[h, k - 1] - actual[-1])))
+                elsewhere.append(float(np.linalg.norm(means[h, k - 1] - actual[-1])))
             if a_clr < near and (best is None or a_clr < best[0]):
-                p_clr = float(np.linalg.norm(p.mean[h, :k] - p.positions[:k], axis=1).min())
-                err = p.mean[h, k - 1] - actual[-1]
+                p_clr = float(np.linalg.norm(means[h, :k] - p.positions[:k], axis=1).min())
+                err = means[h, k - 1] - actual[-1]
                 best = (a_clr, p_clr, float(np.linalg.norm(err)), err, people[i, tid], actual[-1])
         if best is not None:
             speeds.append(float(res.controls[i, 0]))
@@ -106,7 +137,7 @@ def trial(job: tuple[int, str, str | None, str, int, float]) -> dict[str, Any]:
     g = np.array(gaps)
     return {
         "seed": seed,
-        "predictor": pred,
+        "predictor": f"{pred} (shadow)" if shadow else pred,
         "outcome": res.outcome,
         "duration_s": res.duration,
         "passing_steps": len(v),
@@ -132,11 +163,16 @@ def main() -> None:
     ap.add_argument("--peds", type=int, default=2)
     ap.add_argument("--near", type=float, default=2.0, help="passing: within this of the plan, m")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument(
+        "--shadow",
+        action="store_true",
+        help="the Kalman filter drives; each predictor is scored off the loop, on the same steps",
+    )
     args = ap.parse_args()
 
     seeds = seeds_of(args.seeds)
     jobs = [
-        (s, p, args.atlas_run, args.method, args.peds, args.near)
+        (s, p, args.atlas_run, args.method, args.peds, args.near, args.shadow)
         for p in args.predictors
         for s in seeds
     ]
@@ -163,7 +199,7 @@ def main() -> None:
     ):
         table.add_column(col, justify="right")
     summary = {}
-    for p in args.predictors:
+    for p in (f"{q} (shadow)" if args.shadow else q for q in args.predictors):
         rs = [r for r in rows if r["predictor"] == p]
         d = np.array([r["duration_s"] for r in rs])
         ci = 1.96 * d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else 0.0
