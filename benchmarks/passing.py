@@ -45,11 +45,18 @@ console = Console()
 
 
 def seeds_of(text: str) -> list[int]:
-    """'0-29' or '3,7,9' → seeds."""
+    """'0-29' or '3,7,9' → seeds (argparse type: a bad list is a usage error naming it)."""
     out: list[int] = []
-    for part in text.split(","):
-        lo, _, hi = part.partition("-")
-        out += list(range(int(lo), int(hi) + 1)) if hi else [int(lo)]
+    try:
+        for part in text.split(","):
+            lo, _, hi = part.partition("-")
+            out += list(range(int(lo), int(hi) + 1)) if hi else [int(lo)]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: seeds are 'A-B' or 'A,B,C' (integers)"
+        ) from None
+    if not out:
+        raise argparse.ArgumentTypeError(f"{text!r}: no seed in it")
     return out
 
 
@@ -156,7 +163,7 @@ def trial(job: tuple[int, str, str | None, str, int, float, bool]) -> dict[str, 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=Path("out/passing"))
-    ap.add_argument("--seeds", default="0-29", help="'0-29' or '3,7,9'")
+    ap.add_argument("--seeds", type=seeds_of, default="0-29", help="'0-29' or '3,7,9'")
     ap.add_argument("--predictors", nargs="+", default=["atlas", "kf"])
     ap.add_argument("--atlas-run", default=None, help="ATLAS run (default: the pretrained one)")
     ap.add_argument("--method", default="ha-mppi")
@@ -169,8 +176,10 @@ def main() -> None:
         help="the Kalman filter drives; each predictor is scored off the loop, on the same steps",
     )
     args = ap.parse_args()
+    if args.workers < 1 or args.peds < 1 or args.near <= 0:
+        ap.error("--workers and --peds must be >= 1 and --near > 0")
 
-    seeds = seeds_of(args.seeds)
+    seeds = args.seeds
     jobs = [
         (s, p, args.atlas_run, args.method, args.peds, args.near, args.shadow)
         for p in args.predictors
