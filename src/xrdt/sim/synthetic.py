@@ -200,7 +200,7 @@ def _fixations(
     last_dir = np.array([1.0, 0.0])
     while k < T:
         n = max(1, round(rng.gamma(4.0, cfg.fixation_mean / 4.0) * cfg.hz))
-        if k > 0 and not standing[k] and np.any(step[k]):
+        if k > 0 and not standing[k]:
             last_dir = step[k] / np.linalg.norm(step[k])
         if standing[min(k + lead, T - 1)]:
             u = rng.random()
