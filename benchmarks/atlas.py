@@ -1,13 +1,15 @@
 """ATLAS inference benchmark: the full d = 512 model predicting 40 frames for a batch of people.
 
 For batches of 1, 4 and 8 people and 1 and 2 CPU threads, times `generate()` (encoders, fusion and
-the 40-step autoregressive decoder) three ways:
+the 40-step autoregressive decoder) four ways:
 * eager: the decoder recomputes the whole prefix at every step (no cache);
 * KV cache: each decoder layer keeps its keys/values (the default inference path);
 * int8: dynamic per-channel int8 quantisation of every nn.Linear (`quantize_int8`: encoders,
   fusion, decoder and output MLP — every projection of ATLAS is an nn.Linear) plus the KV cache,
   with its accuracy change: the largest and mean deviation of the predicted positions from the
-  float model (metres, de-normalised with the run's statistics when --run is given).
+  float model (metres, de-normalised with the run's statistics when --run is given);
+* int8 + KV, traced: the same with decoder steps 2..40 through a TorchScript trace of one step
+  (`generate(traced=True)`, what the live predictor runs on a CPU; the same numbers, checked).
 On a CUDA machine it also times eager and KV cache on the GPU (float32).
 
 Inputs are real test windows of a session folder when --run and --data are given (the run's
@@ -166,6 +168,9 @@ def main() -> None:
     else:
         cfg = ATLASConfig()  # the paper's sizes
         model = ATLAS(cfg)
+        # The output layer starts at zero ("stand still"): random weights there, so that the
+        # int8 deviation below measures something.
+        torch.nn.init.normal_(model.head[-1].weight, std=0.02)
     model.eval()
     if cfg.d_model != 512:
         console.print(f"[yellow]note:[/yellow] this run has d = {cfg.d_model}, not 512")
@@ -182,8 +187,8 @@ def main() -> None:
         pool = p.test
     qmodel = quantize_int8(model)
 
-    def q_generate(b: ATLASBatch | dict[str, torch.Tensor]) -> torch.Tensor:
-        return qmodel.generate(b, use_cache=True)
+    def q_generate(b: ATLASBatch | dict[str, torch.Tensor], traced: bool = False) -> torch.Tensor:
+        return qmodel.generate(b, use_cache=True, traced=traced)
 
     params = sum(p.numel() for p in model.parameters())
     rows = []
@@ -205,11 +210,13 @@ def main() -> None:
             dpos = np.linalg.norm(diff[..., :2], axis=-1)
             unit = "normalised"
         nocache_gap = float((model.generate(batch, use_cache=False) - ref).abs().max())
+        traced_gap = float((q_generate(batch, traced=True) - q).abs().max())
         accuracy[B] = {
             "int8_max_dev": float(dpos.max()),
             "int8_mean_dev": float(dpos.mean()),
             "unit": unit,
             "eager_vs_cache_max_abs": nocache_gap,
+            "traced_vs_eager_max_abs": traced_gap,
         }
         for th in args.threads:
             torch.set_num_threads(th)
@@ -217,6 +224,7 @@ def main() -> None:
                 ("eager (no cache)", lambda b=batch: model.generate(b, use_cache=False)),
                 ("KV cache", lambda b=batch: model.generate(b, use_cache=True)),
                 ("int8 + KV cache", lambda b=batch: q_generate(b)),
+                ("int8 + KV, traced", lambda b=batch: q_generate(b, traced=True)),
             ):
                 reps = max(3, args.reps // 2) if mode.startswith("eager") else args.reps
                 med, p90 = time_call(fn, reps)
@@ -232,7 +240,7 @@ def main() -> None:
                     }
                 )
                 console.print(f"cpu {th} thr, batch {B}, {mode}: {med:.1f} ms ({med / B:.1f}/p.)")
-                if args.profile and mode.startswith("int8") and th == args.threads[0]:
+                if args.profile and mode == "int8 + KV cache" and th == args.threads[0]:
                     profiles[str(B)] = profile_call(fn, med) | {
                         "threads": th,
                         "weight_streaming": weight_streaming(qmodel, B),
@@ -282,7 +290,7 @@ def main() -> None:
         )
     console.print(table)
     acc = Table(title="int8 dynamic quantisation: deviation of predicted positions from float32")
-    for col in ("batch", "max", "mean", "unit", "cache vs no cache (max abs)"):
+    for col in ("batch", "max", "mean", "unit", "cache vs no cache", "traced vs not (int8)"):
         acc.add_column(col, justify="right")
     for B, a in accuracy.items():
         acc.add_row(
@@ -291,6 +299,7 @@ def main() -> None:
             f"{a['int8_mean_dev']:.4f}",
             a["unit"],
             f"{a['eager_vs_cache_max_abs']:.1e}",
+            f"{a['traced_vs_eager_max_abs']:.1e}",
         )
     console.print(acc)
     for B, pr in profiles.items():

@@ -149,6 +149,33 @@ def test_runs_saved_with_separate_projections_load_and_predict_the_same():
     assert upgrade_state_dict(m.state_dict()).keys() == m.state_dict().keys()
 
 
+def test_the_traced_decoder_step_gives_the_same_numbers():
+    """generate(traced=True) runs steps 2..T through a TorchScript trace of one decoder step: the
+    same output as the eager loop for every residual form, any number of steps, a batch size
+    other than the one it was traced at, and the int8 copy; the trace is not part of the
+    weights, and training mode keeps the eager loop."""
+    torch.manual_seed(2)
+    for residual in ("position", "velocity", "none"):
+        m = model(tiny(residual_output=residual))
+        for seed in (1, 2):  # the second call reuses the first call's trace
+            b = batch(seed)
+            torch.testing.assert_close(m.generate(b, traced=True), m.generate(b), atol=0, rtol=0)
+        small = {k: v[:2] for k, v in batch(3).items()}
+        torch.testing.assert_close(m.generate(small, steps=5, traced=True), m.generate(small, 5))
+        assert m.generate(small, steps=1, traced=True).shape == (2, 1, 3)
+    assert set(m.state_dict()) == set(model(tiny(residual_output="none")).state_dict())
+    q = quantize_int8(m)  # a model with traces quantises, and its copy traces its own
+    b = batch(4)
+    torch.testing.assert_close(q.generate(b, traced=True), q.generate(b), atol=0, rtol=0)
+    m.clear_traces()
+    torch.testing.assert_close(m.generate(b, traced=True), m.generate(b), atol=0, rtol=0)
+    m.train()
+    with torch.no_grad():
+        torch.testing.assert_close(m.generate(b, traced=True), m.rollout(b), atol=0, rtol=0)
+    with pytest.raises(ValueError, match="steps"):
+        m.eval().generate(b, steps=0, traced=True)
+
+
 def test_int8_copy_quantises_every_linear_and_stays_close():
     torch.manual_seed(0)
     m = model(ATLASConfig(d_model=64, heads=8, dropout=0.0, pred=12))

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Literal, Self
@@ -342,9 +343,52 @@ class DecoderLayer(nn.Module):
             causal = x.shape[1] > 1 and k.shape[2] == x.shape[1]
         else:
             causal = True
+        return self._attend(x, q, k, v, causal, memory_kv)
+
+    def _attend(
+        self,
+        x: Tensor,
+        q: Tensor,
+        k: Tensor,
+        v: Tensor,
+        causal: bool,
+        memory_kv: tuple[Tensor, Tensor],
+    ) -> Tensor:
         x = x + self.drop(self.self_attn.attend(q, k, v, causal=causal))
         x = x + self.drop(self.cross_attn.attend(self.cross_attn.queries(self.n2(x)), *memory_kv))
         return x + self.drop(self.ff(self.n3(x)))
+
+    def step(
+        self, x: Tensor, memory_kv: tuple[Tensor, Tensor], k_cache: Tensor, v_cache: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """One new token x (B, 1, d) after the cached keys / values (B, h, S, dk): the output and
+        the caches with the token's appended. `forward` with a filled cache, without its dict
+        and Python branches, so that it traces (`ATLAS.rollout(traced=True)`)."""
+        q, k, v = self.self_attn.project(self.n1(x))
+        k, v = torch.cat([k_cache, k], 2), torch.cat([v_cache, v], 2)
+        return self._attend(x, q, k, v, False, memory_kv), k, v
+
+
+class _DecoderStep(nn.Module):
+    """Decoder steps 2..T_pred of `ATLAS.rollout` as one traceable call: (token, the token before
+    it, the step's positional encoding, every layer's k / v cache, then every layer's memory k / v)
+    → (prediction, the caches grown by one)."""
+
+    def __init__(self, model: ATLAS) -> None:
+        super().__init__()
+        self.m = model
+
+    def forward(self, tok: Tensor, before: Tensor, pe: Tensor, *kv: Tensor) -> tuple[Tensor, ...]:
+        m = self.m
+        n = len(kv) // 4
+        x = m.embed_out(tok) + pe
+        grown: list[Tensor] = []
+        for i, layer in enumerate(m._decoder_layers()):
+            x, k, v = layer.step(
+                x, (kv[2 * n + 2 * i], kv[2 * n + 2 * i + 1]), kv[2 * i], kv[2 * i + 1]
+            )
+            grown += [k, v]
+        return (m._residual(tok, before, m.head(m.final_norm(x))), *grown)
 
 
 # nn.TransformerEncoderLayer's parameter names → EncoderLayer's (same tensors, same layout).
@@ -525,7 +569,9 @@ class ATLAS(nn.Module):
         x = self.embed_out(tokens) + self.pe_dec[offset : offset + tokens.shape[1]]
         for i, layer in enumerate(self.decoder):
             x = layer(x, mem[i], None if caches is None else caches[i])
-        y = self.head(self.final_norm(x))
+        return self._residual(tokens, before, self.head(self.final_norm(x)))
+
+    def _residual(self, tokens: Tensor, before: Tensor, y: Tensor) -> Tensor:
         if self.cfg.residual_output == "velocity":
             return 2 * tokens - before + y
         if self.cfg.residual_output == "position":
@@ -548,9 +594,54 @@ class ATLAS(nn.Module):
         batch: ATLASBatch | Mapping[str, Tensor],
         steps: int | None = None,
         use_cache: bool = True,
+        traced: bool = False,
     ) -> Tensor:
-        """Autoregressive prediction (B, steps, 3), normalised (steps ≤ T_pred)."""
+        """Autoregressive prediction (B, steps, 3), normalised (steps ≤ T_pred).
+
+        traced: steps 2..T through a TorchScript trace of one decoder step (`_DecoderStep`): the
+        same operators on the same tensors, so the same numbers, without the Python between
+        them, which is most of a small model's CPU time (benchmarks/atlas.py). Traced on first
+        use per batch size and device and kept (`clear_traces()` after changing the weights);
+        eval mode only. Hand-made rather than torch.compile: the decoder loop grows its caches
+        every step, and compiling it took over a minute for 15 % (README)."""
+        if traced and use_cache and not self.training:
+            return self._traced_rollout(ATLASBatch.of(batch), self._steps(steps))
         return self.rollout(batch, steps, use_cache)
+
+    def clear_traces(self) -> None:
+        """Forget the traced decoder steps (after loading weights or moving the model)."""
+        self.__dict__["_traces"] = {}
+
+    def _steps(self, steps: int | None) -> int:
+        steps = self.cfg.pred if steps is None else steps
+        if not 1 <= steps <= self.cfg.pred:
+            raise ValueError(f"steps must be in 1..{self.cfg.pred}, got {steps}")
+        return steps
+
+    def _traced_rollout(self, batch: ATLASBatch, steps: int) -> Tensor:
+        E = self.encode(batch)
+        mem = self._memory_kv(E)
+        B = E.shape[0]
+        before = self.start.expand(B, 1, -1)
+        caches: list[dict[str, Tensor]] = [{} for _ in self.decoder]
+        tok = self._decode(before, self._before_start(batch), mem, 0, caches)[:, -1:]
+        outs = [tok]
+        kv = [t for c in caches for t in (c["k"], c["v"])]
+        flat_mem = [t for pair in mem for t in pair]
+        if steps > 1:
+            traces = self.__dict__.setdefault("_traces", {})
+            key = (B, str(tok.device))
+            if key not in traces:
+                example = (tok, before, self.pe_dec[1:2], *kv, *flat_mem)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # TorchScript's deprecation notices
+                    traces[key] = torch.jit.trace(_DecoderStep(self), example, check_trace=False)
+            step = traces[key]
+            for t in range(1, steps):
+                res = step(tok, before, self.pe_dec[t : t + 1], *kv, *flat_mem)
+                before, tok, kv = tok, res[0], list(res[1:])
+                outs.append(tok)
+        return torch.cat(outs, 1)
 
     def rollout(
         self,
@@ -560,9 +651,7 @@ class ATLAS(nn.Module):
     ) -> Tensor:
         """`generate` with autograd (free-running training: the decoder is fed its own outputs,
         so training sees the inputs inference will see)."""
-        steps = self.cfg.pred if steps is None else steps
-        if not 1 <= steps <= self.cfg.pred:
-            raise ValueError(f"steps must be in 1..{self.cfg.pred}, got {steps}")
+        steps = self._steps(steps)
         batch = ATLASBatch.of(batch)
         E = self.encode(batch)
         mem = self._memory_kv(E)
@@ -659,7 +748,6 @@ def quantize_int8(model: ATLAS) -> ATLAS:
     if any(p.device.type != "cpu" for p in model.parameters()):
         raise ValueError("int8 quantisation runs on the CPU only; move the model to 'cpu' first")
     import copy
-    import warnings
 
     try:  # eager-mode dynamic quantisation, deprecated in favour of torchao but still the one
         # with fast small-batch CPU kernels; fail clearly if a future torch drops it
@@ -670,9 +758,14 @@ def quantize_int8(model: ATLAS) -> ATLAS:
         warnings.filterwarnings("ignore", category=DeprecationWarning)
         warnings.filterwarnings("ignore", message=".*quantize_per_channel.*")
         warnings.filterwarnings("ignore", message=".*deprecated.*")
-        q = quantize_dynamic(
-            copy.deepcopy(model).eval(),
-            {nn.Linear: per_channel_dynamic_qconfig},
-            dtype=torch.qint8,
-        )
+        traces = model.__dict__.pop("_traces", None)  # the float model's, not the copy's
+        try:
+            q = quantize_dynamic(
+                copy.deepcopy(model).eval(),
+                {nn.Linear: per_channel_dynamic_qconfig},
+                dtype=torch.qint8,
+            )
+        finally:
+            if traces is not None:
+                model.__dict__["_traces"] = traces
     return q

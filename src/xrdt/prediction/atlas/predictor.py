@@ -208,7 +208,9 @@ class ATLASPredictor:
         full = [i for i, t in enumerate(ids) if len(self.tracks[t]) == self.cfg.obs + 1]
         if full:
             hists = [list(self.tracks[ids[i]]) for i in full]
-            out = self.model.generate(self._inputs(hists), steps=horizon)
+            # The traced decoder step gives the same numbers 2.5-3x faster on a CPU.
+            traced = torch.device(self.device).type == "cpu"
+            out = self.model.generate(self._inputs(hists), steps=horizon, traced=traced)
             rel = self.run.normaliser.invert("target", out.cpu().numpy().astype(np.float64))
             for j, i in enumerate(full):
                 last = hists[j][-1].pose
