@@ -160,8 +160,9 @@ def test_the_traced_decoder_step_gives_the_same_numbers():
         for seed in (1, 2):  # the second call reuses the first call's trace
             b = batch(seed)
             torch.testing.assert_close(m.generate(b, traced=True), m.generate(b), atol=0, rtol=0)
-        small = {k: v[:2] for k, v in batch(3).items()}
+        small = {k: v[:2] for k, v in batch(3).items()}  # one trace serves every batch size
         torch.testing.assert_close(m.generate(small, steps=5, traced=True), m.generate(small, 5))
+        assert len(m.__dict__["_traces"]) == 1
         assert m.generate(small, steps=1, traced=True).shape == (2, 1, 3)
     assert set(m.state_dict()) == set(model(tiny(residual_output="none")).state_dict())
     q = quantize_int8(m)  # a model with traces quantises, and its copy traces its own

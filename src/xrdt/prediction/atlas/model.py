@@ -601,9 +601,10 @@ class ATLAS(nn.Module):
         traced: steps 2..T through a TorchScript trace of one decoder step (`_DecoderStep`): the
         same operators on the same tensors, so the same numbers, without the Python between
         them, which is most of a small model's CPU time (benchmarks/atlas.py). Traced on first
-        use per batch size and device and kept (`clear_traces()` after changing the weights);
-        eval mode only. Hand-made rather than torch.compile: the decoder loop grows its caches
-        every step, and compiling it took over a minute for 15 % (README)."""
+        use per device (about 0.4 s for d = 64; the trace takes any batch size) and kept
+        (`clear_traces()` after changing the weights); eval mode only. Hand-made rather than
+        torch.compile: the decoder loop grows its caches every step, and compiling it took over
+        a minute for 15 % (README)."""
         if traced and use_cache and not self.training:
             return self._traced_rollout(ATLASBatch.of(batch), self._steps(steps))
         return self.rollout(batch, steps, use_cache)
@@ -630,7 +631,7 @@ class ATLAS(nn.Module):
         flat_mem = [t for pair in mem for t in pair]
         if steps > 1:
             traces = self.__dict__.setdefault("_traces", {})
-            key = (B, str(tok.device))
+            key = str(tok.device)
             if key not in traces:
                 example = (tok, before, self.pe_dec[1:2], *kv, *flat_mem)
                 with warnings.catch_warnings():
