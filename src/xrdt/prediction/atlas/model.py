@@ -619,13 +619,16 @@ class ATLAS(nn.Module):
             raise ValueError(f"steps must be in 1..{self.cfg.pred}, got {steps}")
         return steps
 
-    def _traced_rollout(self, batch: ATLASBatch, steps: int) -> Tensor:
+    def _prelude(self, batch: ATLASBatch) -> tuple[list[tuple[Tensor, Tensor]], Tensor, Tensor]:
+        """What every rollout starts from: the decoder layers' memory keys / values, the start
+        token (B, 1, F) and the frame before it (B, 1, F)."""
         E = self.encode(batch)
-        mem = self._memory_kv(E)
-        B = E.shape[0]
-        before = self.start.expand(B, 1, -1)
+        return self._memory_kv(E), self.start.expand(E.shape[0], 1, -1), self._before_start(batch)
+
+    def _traced_rollout(self, batch: ATLASBatch, steps: int) -> Tensor:
+        mem, before, prior = self._prelude(batch)
         caches: list[dict[str, Tensor]] = [{} for _ in self.decoder]
-        tok = self._decode(before, self._before_start(batch), mem, 0, caches)[:, -1:]
+        tok = self._decode(before, prior, mem, 0, caches)[:, -1:]
         outs = [tok]
         kv = [t for c in caches for t in (c["k"], c["v"])]
         flat_mem = [t for pair in mem for t in pair]
@@ -653,12 +656,7 @@ class ATLAS(nn.Module):
         """`generate` with autograd (free-running training: the decoder is fed its own outputs,
         so training sees the inputs inference will see)."""
         steps = self._steps(steps)
-        batch = ATLASBatch.of(batch)
-        E = self.encode(batch)
-        mem = self._memory_kv(E)
-        B = E.shape[0]
-        tokens = self.start.expand(B, 1, -1)
-        prior = self._before_start(batch)
+        mem, tokens, prior = self._prelude(ATLASBatch.of(batch))
         outs = []
         caches: list[dict[str, Tensor]] | None = [{} for _ in self.decoder] if use_cache else None
         for t in range(steps):
