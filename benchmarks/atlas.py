@@ -156,7 +156,17 @@ def main() -> None:
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 4, 8])
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--profile", action="store_true", help="operator breakdown of int8 + KV")
+    ap.add_argument(
+        "--frames-per-token",
+        type=int,
+        default=1,
+        metavar="K",
+        help="random-weight model only: K predicted frames per decoder call (paper 1; "
+        "ATLASConfig.frames_per_token)",
+    )
     args = ap.parse_args()
+    if args.run is not None and args.frames_per_token != 1:
+        ap.error("--frames-per-token is the run's own with --run (its config)")
 
     torch.manual_seed(0)
     norm = None
@@ -166,7 +176,10 @@ def main() -> None:
         run = load_run(args.run)
         model, cfg, norm = run.model, run.config.model, run.normaliser
     else:
-        cfg = ATLASConfig()  # the paper's sizes
+        try:  # the paper's sizes
+            cfg = ATLASConfig(frames_per_token=args.frames_per_token)
+        except ValueError as e:
+            ap.error(str(e))
         model = ATLAS(cfg)
         # The output layer starts at zero ("stand still"): random weights there, so that the
         # int8 deviation below measures something.
@@ -274,7 +287,7 @@ def main() -> None:
 
     table = Table(
         title=f"ATLAS inference, d = {cfg.d_model}, {params / 1e6:.1f} M parameters, "
-        f"{cfg.pred} frames"
+        f"{cfg.pred} frames in {cfg.pred // cfg.frames_per_token} decoder calls"
     )
     for col in ("device", "threads", "batch", "mode", "median ms", "p90 ms", "ms / person"):
         table.add_column(col, justify="right")
@@ -341,6 +354,7 @@ def main() -> None:
         "cpu_features": feats,
         "torch": torch.__version__,
         "d_model": cfg.d_model,
+        "frames_per_token": cfg.frames_per_token,
         "parameters": params,
         "weights": str(args.run) if args.run else "random",
         "inputs": "test windows" if pool is not None else "random",

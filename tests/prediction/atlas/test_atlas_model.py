@@ -177,6 +177,48 @@ def test_the_traced_decoder_step_gives_the_same_numbers():
         m.eval().generate(b, steps=0, traced=True)
 
 
+@pytest.mark.parametrize("k", [2, 4])
+def test_k_frames_per_decoder_token(k):
+    """frames_per_token k: T_pred / k decoder calls of k frames each; the cached, uncached,
+    traced and teacher-forced paths agree; any number of steps; an untrained model (zero output
+    layer) keeps its prior — stands still (position) or extrapolates the last displacement
+    (velocity), the same prediction as k = 1, so the start token holds the observed poses
+    (the velocity prior of k > 1 reads the last two of them)."""
+    torch.manual_seed(3)
+    b = batch(7)
+    for residual in ("position", "velocity", "none"):
+        m = model(tiny(residual_output=residual, frames_per_token=k))
+        assert m.pe_dec.shape[0] == 12 // k and m.head[-1].out_features == 3 * k
+        gen = m.generate(b)
+        assert gen.shape == (B, 12, 3)
+        torch.testing.assert_close(m.generate(b, use_cache=False), gen, atol=1e-5, rtol=1e-5)
+        # the trace agrees to float rounding here (measured ≤ 8e-6 at k = 2; 0 at k = 1 and 4)
+        torch.testing.assert_close(m.generate(b, traced=True), gen, atol=1e-4, rtol=1e-5)
+        torch.testing.assert_close(m(b, gen), gen, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(
+            m.generate(b, steps=5, traced=True), gen[:, :5], atol=1e-4, rtol=1e-5
+        )
+        assert m.generate(b, steps=1).shape == (B, 1, 3)
+    torch.manual_seed(4)
+    for residual in ("position", "velocity"):
+        one, many = (
+            ATLAS(tiny(residual_output=residual)),
+            ATLAS(tiny(residual_output=residual, frames_per_token=k)),
+        )
+        for m in (one, many):  # some normalisation, so that the units matter
+            m.set_normalisation(
+                torch.tensor([0.5, 0.1, 0.0]),
+                torch.tensor([2.0, 0.5, 0.3]),
+                torch.tensor([0.1, 0.0, 0.02]),
+                torch.tensor([0.2, 0.1, 0.05]),
+            )
+        torch.testing.assert_close(many.eval().generate(b), one.eval().generate(b))
+    with pytest.raises(ValueError, match="frames_per_token 5 must divide pred"):
+        tiny(frames_per_token=5)
+    with pytest.raises(ValueError, match="at most obs"):
+        ATLASConfig(obs=4, pred=40, frames_per_token=8)
+
+
 def test_int8_copy_quantises_every_linear_and_stays_close():
     torch.manual_seed(0)
     m = model(ATLASConfig(d_model=64, heads=8, dropout=0.0, pred=12))

@@ -21,7 +21,9 @@ same block runs without B (the paper's "+G (CXA)" row).
 Decoder: a Pre-LN Transformer decoder (causal self-attention, cross-attention to E, feed-forward)
 generating T_pred frames of (x, y, θ) autoregressively — relative to the last observed pose, in its
 heading frame, normalised — from a start token at the origin; output MLP to (x, y, θ), by default
-as the step from the previous frame (`residual_output`). Training uses
+as the step from the previous frame (`residual_output`). With `frames_per_token` k > 1 (ours, for
+CPU speed) each decoder token holds k frames: the start token is the last k observed poses and
+every call emits the next k, so T_pred / k calls. Training uses
 teacher forcing (`forward(batch, target)`); inference (`generate`) feeds back its own outputs and
 can reuse each layer's keys/values (KV cache) instead of recomputing the prefix.
 """
@@ -71,6 +73,13 @@ class ATLASConfig(BaseModel):
     tgxa_lag: float = Field(10.0, ge=0, description="Δ, frames (paper: ≈ 10)")
     tgxa_width: float = Field(3.0, gt=0, description="σ of the initial Gaussian bias, frames")
     tgxa_amplitude: float = Field(2.0, ge=0, description="peak of the initial bias, logits")
+    frames_per_token: int = Field(
+        1,
+        ge=1,
+        description="k, predicted frames per decoder token (paper: 1, one frame per step; ours "
+        "k > 1: the decoder emits k frames per call, T_pred / k calls instead of T_pred — the "
+        "CPU speed route of README; k must divide T_pred and be ≤ T_obs)",
+    )
     residual_output: Literal["position", "velocity", "none"] = Field(
         "position",
         description="what the output MLP predicts (ours): position — the step from the previous "
@@ -84,6 +93,12 @@ class ATLASConfig(BaseModel):
     def _heads_divide(self) -> ATLASConfig:
         if self.d_model % self.heads:
             raise ValueError(f"d_model {self.d_model} is not divisible by heads {self.heads}")
+        k = self.frames_per_token
+        if self.pred % k or k > self.obs:
+            raise ValueError(
+                f"frames_per_token {k} must divide pred ({self.pred}) and be at most obs "
+                f"({self.obs})"
+            )
         return self
 
 
@@ -481,20 +496,20 @@ class ATLAS(nn.Module):
             self.enc_g = ModalityEncoder(cfg)
             self.fuse_g = CrossAttentionFusion(cfg, temporal_bias=cfg.gaze_fusion == "tgxa")
         self.memory_norm = nn.LayerNorm(d)
-        self.embed_out = nn.Linear(cfg.output_features, d)
+        k, f = cfg.frames_per_token, cfg.output_features
+        self.embed_out = nn.Linear(k * f, d)
         self.decoder = nn.ModuleList(DecoderLayer(cfg) for _ in range(cfg.decoder_layers))
         self.final_norm = nn.LayerNorm(d)
-        self.head = nn.Sequential(nn.Linear(d, d), nn.GELU(), nn.Linear(d, cfg.output_features))
+        self.head = nn.Sequential(nn.Linear(d, d), nn.GELU(), nn.Linear(d, k * f))
         if cfg.residual_output != "none":  # start as the residual's prior (see the config)
             last = self.head[-1]
             assert isinstance(last, nn.Linear)
             nn.init.zeros_(last.weight)
             nn.init.zeros_(last.bias)
-        self.register_buffer("pe_dec", sinusoidal_encoding(cfg.pred, d), persistent=False)
+        self.register_buffer("pe_dec", sinusoidal_encoding(cfg.pred // k, d), persistent=False)
         # The decoder starts from the last observed pose, the origin of the target frame; the
         # statistics that map it (and the last displacement) to normalised units are buffers set
         # from the training split.
-        f = cfg.output_features
         self.register_buffer("target_mean", torch.zeros(f))
         self.register_buffer("target_std", torch.ones(f))
         self.register_buffer("ego_mean", torch.zeros(cfg.ego_features))
@@ -517,6 +532,21 @@ class ATLAS(nn.Module):
     def start(self) -> Tensor:
         """(F,) the origin in normalised units."""
         return -self.target_mean / self.target_std
+
+    def _start_token(self, batch: ATLASBatch) -> Tensor:
+        """(B, 1, k·F) the decoder's first token: the last k observed poses, oldest first, in the
+        last pose's frame, normalised (k = 1: the origin). H holds the displacements in that
+        frame, so the poses are minus their sums back from the last one."""
+        k, F_ = self.cfg.frames_per_token, self.cfg.output_features
+        n = batch.H.shape[0]
+        if k == 1:
+            return self.start.expand(n, 1, -1)
+        f = min(F_, self.cfg.ego_features)
+        d = batch.H[:, -(k - 1) :, :f] * self.ego_std[:f] + self.ego_mean[:f]  # (B, k−1, f)
+        back = -torch.flip(torch.cumsum(torch.flip(d, [1]), 1), [1])  # poses T−k .. T−2
+        poses = torch.zeros(n, k, F_, dtype=d.dtype, device=d.device)
+        poses[:, :-1, :f] = back
+        return ((poses - self.target_mean) / self.target_std).reshape(n, 1, k * F_)
 
     def _before_start(self, batch: ATLASBatch) -> Tensor:
         """(B, 1, F) the pose one frame before the last observed one, normalised: minus the last
@@ -564,29 +594,42 @@ class ATLAS(nn.Module):
         offset: int,
         caches: list[dict[str, Tensor]] | None,
     ) -> Tensor:
-        """tokens (B, L, F): the frames before the ones predicted; before (B, L, F): the frame
-        before each token."""
+        """tokens (B, L, k·F): the frames before the ones predicted; before (B, L, F): the frame
+        before each token's last one (used when k = 1); → (B, L, k·F)."""
         x = self.embed_out(tokens) + self.pe_dec[offset : offset + tokens.shape[1]]
         for i, layer in enumerate(self.decoder):
             x = layer(x, mem[i], None if caches is None else caches[i])
         return self._residual(tokens, before, self.head(self.final_norm(x)))
 
     def _residual(self, tokens: Tensor, before: Tensor, y: Tensor) -> Tensor:
-        if self.cfg.residual_output == "velocity":
-            return 2 * tokens - before + y
+        """The k frames after each token's last frame ĥ (B, L, k·F) from the MLP's y: position,
+        ĥ + y_i; velocity, ĥ + (i + 1)(ĥ − ĥ_prev) + y_i (constant-velocity prior); none, y."""
+        k, F_ = self.cfg.frames_per_token, self.cfg.output_features
+        if self.cfg.residual_output == "none":
+            return y
+        last = tokens[..., -F_:]
         if self.cfg.residual_output == "position":
-            return tokens + y
-        return y
+            return last.repeat(1, 1, k) + y if k > 1 else tokens + y
+        if k == 1:
+            return 2 * tokens - before + y
+        prev = tokens[..., -2 * F_ : -F_]
+        i = torch.arange(1, k + 1, dtype=y.dtype, device=y.device).repeat_interleave(F_)
+        return last.repeat(1, 1, k) + i * (last - prev).repeat(1, 1, k) + y
+
+    def _frames(self, chunks: Tensor) -> Tensor:
+        """(B, L, k·F) → (B, L·k, F)."""
+        return chunks.reshape(chunks.shape[0], -1, self.cfg.output_features)
 
     # ------------------------------------------------------------------ entry points
     def forward(self, batch: ATLASBatch | Mapping[str, Tensor], target: Tensor) -> Tensor:
         """Teacher-forced prediction (B, T_pred, 3) of the normalised target (B, T_pred, 3)."""
         batch = ATLASBatch.of(batch)
         E = self.encode(batch)
-        start = self.start.expand(target.shape[0], 1, -1)
-        tokens = torch.cat([start, target[:, :-1]], 1)
-        before = torch.cat([self._before_start(batch), tokens[:, :-1]], 1)
-        return self._decode(tokens, before, self._memory_kv(E), 0, None)
+        k, F_ = self.cfg.frames_per_token, self.cfg.output_features
+        chunks = target.reshape(target.shape[0], -1, k * F_)
+        tokens = torch.cat([self._start_token(batch), chunks[:, :-1]], 1)
+        before = torch.cat([self._before_start(batch), tokens[:, :-1, -F_:]], 1)
+        return self._frames(self._decode(tokens, before, self._memory_kv(E), 0, None))
 
     @torch.no_grad()
     def generate(
@@ -621,31 +664,36 @@ class ATLAS(nn.Module):
 
     def _prelude(self, batch: ATLASBatch) -> tuple[list[tuple[Tensor, Tensor]], Tensor, Tensor]:
         """What every rollout starts from: the decoder layers' memory keys / values, the start
-        token (B, 1, F) and the frame before it (B, 1, F)."""
+        token (B, 1, k·F) and the frame before its last one (B, 1, F)."""
         E = self.encode(batch)
-        return self._memory_kv(E), self.start.expand(E.shape[0], 1, -1), self._before_start(batch)
+        return self._memory_kv(E), self._start_token(batch), self._before_start(batch)
+
+    def _tokens(self, steps: int) -> int:
+        """Decoder calls for `steps` frames."""
+        return -(-steps // self.cfg.frames_per_token)
 
     def _traced_rollout(self, batch: ATLASBatch, steps: int) -> Tensor:
+        F_ = self.cfg.output_features
         mem, before, prior = self._prelude(batch)
         caches: list[dict[str, Tensor]] = [{} for _ in self.decoder]
         tok = self._decode(before, prior, mem, 0, caches)[:, -1:]
         outs = [tok]
         kv = [t for c in caches for t in (c["k"], c["v"])]
         flat_mem = [t for pair in mem for t in pair]
-        if steps > 1:
+        if self._tokens(steps) > 1:
             traces = self.__dict__.setdefault("_traces", {})
             key = str(tok.device)
             if key not in traces:
-                example = (tok, before, self.pe_dec[1:2], *kv, *flat_mem)
+                example = (tok, before[..., -F_:], self.pe_dec[1:2], *kv, *flat_mem)
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")  # TorchScript's deprecation notices
                     traces[key] = torch.jit.trace(_DecoderStep(self), example, check_trace=False)
             step = traces[key]
-            for t in range(1, steps):
-                res = step(tok, before, self.pe_dec[t : t + 1], *kv, *flat_mem)
+            for t in range(1, self._tokens(steps)):
+                res = step(tok, before[..., -F_:], self.pe_dec[t : t + 1], *kv, *flat_mem)
                 before, tok, kv = tok, res[0], list(res[1:])
                 outs.append(tok)
-        return torch.cat(outs, 1)
+        return self._frames(torch.cat(outs, 1))[:, :steps]
 
     def rollout(
         self,
@@ -656,19 +704,20 @@ class ATLAS(nn.Module):
         """`generate` with autograd (free-running training: the decoder is fed its own outputs,
         so training sees the inputs inference will see)."""
         steps = self._steps(steps)
+        F_ = self.cfg.output_features
         mem, tokens, prior = self._prelude(ATLASBatch.of(batch))
         outs = []
         caches: list[dict[str, Tensor]] | None = [{} for _ in self.decoder] if use_cache else None
-        for t in range(steps):
+        for t in range(self._tokens(steps)):
             if use_cache:
-                bef = prior if t == 0 else tokens[:, -2:-1]
+                bef = prior if t == 0 else tokens[:, -2:-1, -F_:]
                 y = self._decode(tokens[:, -1:], bef, mem, t, caches)[:, -1:]
             else:
-                before = torch.cat([prior, tokens[:, :-1]], 1)
+                before = torch.cat([prior, tokens[:, :-1, -F_:]], 1)
                 y = self._decode(tokens, before, mem, 0, None)[:, -1:]
             outs.append(y)
             tokens = torch.cat([tokens, y], 1)
-        return torch.cat(outs, 1)
+        return self._frames(torch.cat(outs, 1))[:, :steps]
 
 
 class SceneAutoencoder(nn.Module):
