@@ -53,7 +53,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/planner.py --out $(OUT)/bench
 
 # The pretrained ATLAS run shipped in the package (docs/atlas_model.md), rebuilt from scratch:
-# sessions with a robot, training, the closed-loop Σ_h(t); about 1 h 45 min on 2 cores.
+# sessions with a robot, training, the closed-loop Σ_h(t); about 40 min on 2 cores.
 atlas-model: $(STAMP)
 	scripts/atlas-model $(VENV) $(OUT)/atlas-model
 
