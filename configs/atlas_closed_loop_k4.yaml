@@ -1,6 +1,6 @@
 # configs/atlas_closed_loop.yaml (the shipped model's recipe) with the decoder emitting 4 frames
 # per call (model.frames_per_token: 10 decoder calls for the 40 frames instead of 40), the CPU
-# speed route of README "ATLAS speed on a CPU":
+# speed route of README "Fewer decoder calls":
 #   xrdt train --data out/data/sessions_robot --config configs/atlas_closed_loop_k4.yaml --out out/atlas64_k4
 epochs: 12
 patience: 4

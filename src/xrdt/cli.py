@@ -577,8 +577,9 @@ def ablation(
     rows: list[str] = typer.Option(
         [],
         "--row",
-        help="Train only these rows (repeatable; default all): H, H+P, H+P+C, "
-        "'H+P+C+G (CXA)', 'ATLAS (TGXA)'.",
+        help="Train only these rows (repeatable; default the paper's five): H, H+P, H+P+C, "
+        "'H+P+C+G (CXA)', 'ATLAS (TGXA)'; ours: 'ATLAS (TGXA) + R' (the robot's pose as a "
+        "fifth stream).",
     ),
     test: list[str] = typer.Option(
         [],

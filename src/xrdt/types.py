@@ -201,10 +201,13 @@ class EgoObservation:
 
     pose (3,) x, y (m), yaw (rad) in the world; gaze (2,) pixels or None (blink, dropout);
     keypoints (M, 17, 2) pixels of the people in view or None; segmentation (H, W) uint8 class
-    map or None (frame dropped).
+    map or None (frame dropped); robot (3,) the robot's pose x, y (m), yaw (rad) in the world at
+    this frame, as the twin knows it (odometry), or None (no robot): not something the headset
+    sees, but what a predictor with a robot stream (`ATLASConfig.use_robot`) reads beside it.
     """
 
     pose: np.ndarray
     gaze: np.ndarray | None = None
     keypoints: np.ndarray | None = None
     segmentation: np.ndarray | None = None
+    robot: np.ndarray | None = None

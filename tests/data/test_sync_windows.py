@@ -2,7 +2,14 @@ import numpy as np
 import pytest
 
 from xrdt.data.recording import Frame, SessionWriter, read_session
-from xrdt.data.schema import EyeGaze, HeadsetPose, Keypoints2D, PersonKeypoints, SessionMetadata
+from xrdt.data.schema import (
+    EyeGaze,
+    HeadsetPose,
+    Keypoints2D,
+    PersonKeypoints,
+    RobotOdometry,
+    SessionMetadata,
+)
 from xrdt.data.splits import read_manifest, split_sessions, write_manifest
 from xrdt.data.sync import estimate_clock_offset, interpolate_pose, nearest, synchronise
 from xrdt.data.windows import Normaliser, make_windows
@@ -36,9 +43,16 @@ def test_clock_offset():
     assert estimate_clock_offset(send, recv) == pytest.approx(2.5, abs=0.02)
 
 
-def _session(tmp_path, offset=0.0):
+def _session(tmp_path, offset=0.0, robot=False):
     path = tmp_path / "s.mcap"
     with SessionWriter(path, SessionMetadata(session_id="a")) as w:
+        if robot:  # 10 Hz odometry for the first 1.5 s: 2 m ahead, 1 m left, facing back
+            for k in range(15):
+                t = 0.1 * k
+                w.write(
+                    "/robot/odometry",
+                    RobotOdometry(stamp=t, receive_stamp=t, x=t + 2.0, y=1.0, yaw=np.pi),
+                )
         for k in range(100):  # 20 Hz poses walking +x at 1 m/s, turning slowly
             t = 0.05 * k
             w.write(
@@ -97,6 +111,31 @@ def test_synchronise_and_windows(tmp_path):
     assert not ws.G_mask[0].all()  # the tracker's invalid samples stay invalid
     norm = Normaliser.fit(ws)
     assert norm.apply("H", ws.H).shape == ws.H.shape
+    assert not ws.R_mask.any() and "R" not in norm.mean  # no robot in this session
+
+
+def test_windows_carry_the_robot_pose_relative_to_the_last_observed_pose(tmp_path):
+    s = synchronise(_session(tmp_path, robot=True))
+    assert s.robot_valid[:15].all() and not s.robot_valid[15:].any()
+    ws = make_windows(s, obs=10, pred=20, stride=5)
+    assert ws.R.shape == (4, 10, 4)
+    # window 0 observes frames 1..10, all with odometry; at frame g the robot is at (t + 2, 1)
+    # facing −x, and the wearer's last pose (frame 10) at (1, 0) with yaw 0.1
+    last = ws.start[0] + 9
+    yaw = s.pose[last, 3]
+    for k, g in enumerate(range(ws.start[0], last + 1)):
+        d = np.array([s.t[g] + 2.0 - s.pose[last, 0], 1.0])
+        c, sn = np.cos(yaw), np.sin(yaw)
+        np.testing.assert_allclose(ws.R[0, k, :2], [c * d[0] + sn * d[1], -sn * d[0] + c * d[1]])
+        np.testing.assert_allclose(ws.R[0, k, 2:], [np.cos(np.pi - yaw), np.sin(np.pi - yaw)])
+    assert ws.R_mask[0].all()
+    assert ws.R_mask[1].sum() == 9  # frames 6..15: the robot's odometry stopped after frame 14
+    assert not ws.R_mask[3].any() and not ws.R[3].any()  # frames 16..25: no robot, zeros
+    norm = Normaliser.fit(ws)
+    assert norm.mean["R"].shape == (4,)
+    n = norm.normalise(ws)
+    np.testing.assert_allclose(n.R[0], norm.apply("R", ws.R[0]))
+    assert not n.R[3].any()  # absent frames stay zero after normalisation
 
 
 def test_splits_are_disjoint_and_deterministic(tmp_path):

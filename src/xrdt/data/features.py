@@ -69,6 +69,16 @@ def targets(
     return np.concatenate([rel, wrap(yaw - yl[..., None])[..., None]], -1)
 
 
+def robot_features(
+    robot: np.ndarray, xy_last: np.ndarray, yaw_last: np.ndarray | float
+) -> np.ndarray:
+    """ATLAS's robot stream R (..., T, 4) from robot poses (..., T, 3) x, y, yaw (world): the
+    robot's position relative to the wearer's last observed pose in its heading frame (m) and its
+    heading relative to that pose's as (cos, sin)."""
+    rel = targets(robot[..., :2], robot[..., 2], xy_last, yaw_last)
+    return np.concatenate([rel[..., :2], np.cos(rel[..., 2:]), np.sin(rel[..., 2:])], -1)
+
+
 def to_world(rel: np.ndarray, xy_last: np.ndarray, yaw_last: np.ndarray | float) -> np.ndarray:
     """Predicted positions rel (..., T, ≥2) in the last pose's heading frame → world (..., T, 2)."""
     yl = np.asarray(yaw_last, dtype=np.float64)

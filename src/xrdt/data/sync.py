@@ -95,7 +95,9 @@ def nearest(times: np.ndarray, g: np.ndarray, tolerance: float = 0.05) -> np.nda
 class SyncedSession:
     """A session on a regular grid. t (G,); pose (G, 6) x, y, z, yaw, pitch, roll with pose_valid
     (G,); gaze (G, 2) with gaze_valid; frame_index (G,) into session.frames[frame_topic] and
-    keypoint_index (G,) into session.messages[keypoint_topic] (−1: none within tolerance)."""
+    keypoint_index (G,) into session.messages[keypoint_topic] (−1: none within tolerance); robot
+    (G, 3) x, y, yaw of the robot's odometry nearest each grid time, with robot_valid (G,) (False
+    where the session has no robot or none within tolerance)."""
 
     t: np.ndarray
     pose: np.ndarray
@@ -107,6 +109,8 @@ class SyncedSession:
     session: Session
     frame_topic: str
     keypoint_topic: str
+    robot: np.ndarray | None = None
+    robot_valid: np.ndarray | None = None
 
 
 def synchronise(
@@ -119,6 +123,7 @@ def synchronise(
     gaze_topic: str = "/headset/gaze",
     frame_topic: str = "/headset/segmentation",
     keypoint_topic: str = "/headset/keypoints",
+    robot_topic: str = "/robot/odometry",
     clock_offsets: dict[str, float] | None = None,
 ) -> SyncedSession:
     """Resample a session's headset streams onto a grid spanning its poses (sender clock of the
@@ -148,6 +153,13 @@ def synchronise(
     fi = nearest(np.array([f.stamp for f in frames]) + off.get(frame_topic, 0.0), g, tolerance)
     kp = session.messages.get(keypoint_topic, [])
     ki = nearest(np.array([m.stamp for m in kp]) + off.get(keypoint_topic, 0.0), g, tolerance)
+    odo = session.messages.get(robot_topic, [])
+    robot = np.zeros((len(g), 3))
+    ri = nearest(np.array([m.stamp for m in odo]) + off.get(robot_topic, 0.0), g, tolerance)
+    robot_valid = ri >= 0
+    if odo:
+        odo_poses = np.array([[m.x, m.y, m.yaw] for m in odo])
+        robot[robot_valid] = odo_poses[ri[robot_valid]]
     return SyncedSession(
         g,
         np.concatenate([p, a], 1),
@@ -159,4 +171,6 @@ def synchronise(
         session,
         frame_topic,
         keypoint_topic,
+        robot,
+        robot_valid,
     )

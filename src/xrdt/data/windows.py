@@ -9,6 +9,8 @@ Per window (paper Sec. IV-C):
 * C (T_obs,) indices of the segmentation frames (the scene autoencoder that compresses them belongs
   to the ATLAS model); −1 where none was matched;
 * G (T_obs, 2) gaze fixation (u, v) in pixels, with mask (T_obs,);
+* R (T_obs, 4) the robot's pose relative to the last observed pose (`features.robot_features`),
+  with mask (T_obs,) (False without a robot); ATLAS reads it only with `use_robot`;
 * target (T_pred, 3): future (x, y, θ) relative to the last observed pose, rotated into its
   heading frame.
 Windows need a valid pose at every frame they span; they are cut with a stride.
@@ -20,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from xrdt.data.features import ego_motion, targets
+from xrdt.data.features import ego_motion, robot_features, targets
 from xrdt.data.sync import SyncedSession
 
 
@@ -38,6 +40,8 @@ class WindowSet:
     G_mask: np.ndarray
     target: np.ndarray
     start: np.ndarray  # (W,) grid index of each window's first observed frame
+    R: np.ndarray | None = None  # None: no robot stream (e.g. ETH/UCY)
+    R_mask: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.H.shape[0])
@@ -53,7 +57,10 @@ def make_windows(
     G = len(s.t)
     span = obs + pred + 1  # one frame before the window for the first displacement
     kp_msgs = s.session.messages.get(s.keypoint_topic, [])
-    out: dict[str, list[np.ndarray]] = {k: [] for k in ("H", "P", "Pm", "C", "G", "Gm", "T", "S")}
+    keys = ("H", "P", "Pm", "C", "G", "Gm", "T", "S", "R", "Rm")
+    out: dict[str, list[np.ndarray]] = {k: [] for k in keys}
+    robot = s.robot if s.robot is not None else np.zeros((G, 3))
+    robot_valid = s.robot_valid if s.robot_valid is not None else np.zeros(G, bool)
     for a in range(0, G - span + 1, stride):
         if not s.pose_valid[a : a + span].all():
             continue
@@ -77,6 +84,9 @@ def make_windows(
         fut = slice(last + 1, last + 1 + pred)
         out["T"].append(targets(xy[fut], yaw[fut], xy[last], yaw[last]))
         out["S"].append(np.array(a + 1))
+        rv = robot_valid[o]
+        out["R"].append(robot_features(robot[o], xy[last], yaw[last]) * rv[:, None])
+        out["Rm"].append(rv.copy())
     if not out["H"]:
         return WindowSet(
             np.zeros((0, obs, 3)),
@@ -87,15 +97,19 @@ def make_windows(
             np.zeros((0, obs), bool),
             np.zeros((0, pred, 3)),
             np.zeros(0, int),
+            np.zeros((0, obs, 4)),
+            np.zeros((0, obs), bool),
         )
     st = {k: np.stack(v) for k, v in out.items()}
-    return WindowSet(st["H"], st["P"], st["Pm"], st["C"], st["G"], st["Gm"], st["T"], st["S"])
+    return WindowSet(
+        st["H"], st["P"], st["Pm"], st["C"], st["G"], st["Gm"], st["T"], st["S"], st["R"], st["Rm"]
+    )
 
 
 @dataclass
 class Normaliser:
-    """Per-feature mean/std of H, P (keypoint pixels), G and target, fitted on the training
-    windows only."""
+    """Per-feature mean/std of H, P (keypoint pixels), G, R (when the windows have a robot) and
+    target, fitted on the training windows only."""
 
     mean: dict[str, np.ndarray]
     std: dict[str, np.ndarray]
@@ -114,6 +128,9 @@ class Normaliser:
         g = train.G[train.G_mask]
         mean["G"] = g.mean(0) if len(g) else np.zeros(2)
         std["G"] = np.maximum(g.std(0), 1e-6) if len(g) else np.ones(2)
+        if train.R is not None and train.R_mask is not None and train.R_mask.any():
+            r = train.R[train.R_mask]
+            mean["R"], std["R"] = r.mean(0), np.maximum(r.std(0), 1e-6)
         return Normaliser(mean, std)
 
     def apply(self, key: str, x: np.ndarray) -> np.ndarray:
@@ -126,6 +143,9 @@ class Normaliser:
         """The windows with H, P, G and the target normalised and absent P / G zeroed: the one
         normalisation step of training and evaluation (`WindowTensors.from_windows`)."""
         P = self.apply("P", w.P) * w.P_mask[..., None, None] if "P" in self.mean else w.P
+        R = w.R
+        if R is not None and w.R_mask is not None and "R" in self.mean:
+            R = self.apply("R", R) * w.R_mask[..., None]
         return WindowSet(
             H=self.apply("H", w.H),
             P=P,
@@ -135,6 +155,8 @@ class Normaliser:
             G_mask=w.G_mask,
             target=self.apply("target", w.target),
             start=w.start,
+            R=R,
+            R_mask=w.R_mask,
         )
 
     def to_json(self) -> dict[str, dict[str, list[float]]]:

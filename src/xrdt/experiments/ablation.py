@@ -37,7 +37,7 @@ from xrdt.prediction.atlas.evaluate import (
     predict,
     summary,
 )
-from xrdt.prediction.atlas.model import ABLATIONS, ablation_config
+from xrdt.prediction.atlas.model import ABLATIONS, PAPER_ABLATIONS, ablation_config
 from xrdt.prediction.atlas.run import load_run
 from xrdt.prediction.atlas.train import train
 from xrdt.viz.atlas import turning_figure
@@ -79,7 +79,7 @@ def run_ablation(
     console = console or Console()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    names = configs or list(ABLATIONS)
+    names = configs or list(PAPER_ABLATIONS)  # the robot stream's row only when asked for
     for name in names:
         ablation_config(name)  # an unknown row fails before any training
     full = cfg.model_copy(update={"model": ablation_config("ATLAS (TGXA)", **_sizes(cfg))})

@@ -217,7 +217,10 @@ def run_episode(
         positions = {j: noisy[j] for j in range(len(noisy))}
         if sensors is not None:
             robot = np.array([state[0], state[1], r_robot])
-            predictor.observe(t, positions, ego=sensors(crowd, robot))
+            ego = sensors(crowd, robot)
+            for e in ego.values():  # the twin knows where its robot is (odometry)
+                e.robot = np.array(state[:3], dtype=np.float64)
+            predictor.observe(t, positions, ego=ego)
         else:
             predictor.observe(t, positions)
 

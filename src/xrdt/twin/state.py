@@ -245,6 +245,7 @@ class TwinState:
                     gaze=None if f.gaze is None else np.array(f.gaze),
                     keypoints=f.keypoints,
                     segmentation=f.segmentation,
+                    robot=None if robot is None else robot[:3].copy(),
                 )
         snap = Snapshot(
             tick=self.tick,

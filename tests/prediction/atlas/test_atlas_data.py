@@ -37,6 +37,8 @@ def test_window_tensors_subset_and_batch():
         C_mask=torch.ones(n, T, dtype=torch.bool),
         G=torch.randn(n, T, 2),
         G_mask=torch.ones(n, T, dtype=torch.bool),
+        R=torch.randn(n, T, 4),
+        R_mask=torch.ones(n, T, dtype=torch.bool),
         target=torch.randn(n, 12, 3),
     )
     assert len(wt.subset(4)) == 4 and len(wt.subset(40)) == n

@@ -10,6 +10,7 @@ from atlas_helpers import B, T, batch, model, tiny
 from xrdt.prediction.atlas.model import (
     ABLATIONS,
     ATLAS,
+    ATLASBatch,
     ATLASConfig,
     ModalityEncoder,
     SceneAutoencoder,
@@ -54,6 +55,30 @@ def test_masked_inputs_do_not_matter():
     # and visible ones do
     c["G"][c["G_mask"]] += 1.0
     assert not torch.allclose(m.generate(c), ref)
+
+
+def test_the_robot_stream_is_read_only_with_use_robot():
+    """R (ours): a run with use_robot reads the robot's pose where R_mask says it is there and
+    nothing else; a model without it ignores R; a mapping without R means no robot."""
+    torch.manual_seed(0)
+    b = batch()
+    g = torch.Generator().manual_seed(9)
+    b["R"], b["R_mask"] = torch.randn(B, T, 4, generator=g), torch.rand(B, T, generator=g) < 0.6
+    plain = model(tiny())
+    torch.testing.assert_close(plain.generate(b), plain.generate({**b, "R": b["R"] + 5.0}))
+    m = model(tiny("ATLAS (TGXA) + R"))
+    assert hasattr(m, "enc_r") and not hasattr(plain, "enc_r")
+    ref = m.generate(b)
+    c = {**b, "R": b["R"].clone()}
+    c["R"][~c["R_mask"]] = 1e3  # no robot in those frames
+    torch.testing.assert_close(m.generate(c), ref)
+    c["R"][c["R_mask"]] += 1.0  # where it is
+    assert not torch.allclose(m.generate(c), ref)
+    none = {k: v for k, v in b.items() if k not in ("R", "R_mask")}
+    nb = ATLASBatch.of(none)
+    assert nb.R.shape == (B, T, 4) and not nb.R_mask.any()
+    torch.testing.assert_close(m.generate(none), m.generate({**b, "R_mask": b["R_mask"] & False}))
+    torch.testing.assert_close(m.generate(b, traced=True), ref, atol=1e-5, rtol=1e-5)
 
 
 def test_no_gaze_at_all_is_finite_and_ignores_the_gaze_stream():

@@ -111,6 +111,55 @@ def test_predictor_from_positions_only_and_its_errors(trained):
     assert pred.track_ids() == [2]
 
 
+def test_a_run_with_the_robot_stream_reads_the_robot_pose_of_each_frame(trained):
+    """use_robot: the predictor turns each frame's EgoObservation.robot into R relative to the
+    last observed pose, as the training windows do; a frame without it is "no robot"; a run
+    without the stream ignores it; a bad pose is refused."""
+    from xrdt.data.features import robot_features
+    from xrdt.data.windows import Normaliser
+    from xrdt.prediction.atlas.predictor import ATLASPredictor, EgoObservation
+    from xrdt.prediction.atlas.run import load_run
+
+    run = load_run(trained[0])
+    cfg = run.config.model_copy(
+        update={"model": run.config.model.model_copy(update={"use_robot": True})}
+    )
+    torch.manual_seed(0)
+    m = ATLAS(cfg.model).eval()
+    m.load_state_dict(run.model.state_dict(), strict=False)  # the streams it shares
+    torch.nn.init.normal_(m.head[-1].weight, std=0.2)
+    norm = Normaliser(
+        {**run.normaliser.mean, "R": np.array([3.0, 0.0, 0.0, 0.0])},
+        {**run.normaliser.std, "R": np.array([2.0, 1.0, 0.7, 0.7])},
+    )
+    robot_run = dataclasses.replace(run, config=cfg, model=m, normaliser=norm)
+    with pytest.raises(ValueError, match="no R"):
+        ATLASPredictor(dataclasses.replace(robot_run, normaliser=run.normaliser))
+
+    def walk(pred, robot_at):
+        for k in range(21):
+            pose = np.array([0.1 * k, 0.0, 0.0])
+            r = robot_at(k)
+            pred.observe(0.1 * k, {}, ego={1: EgoObservation(pose, robot=r)})
+        return np.asarray(pred.predict(40, 0.1).mean)[0]
+
+    ahead = walk(ATLASPredictor(robot_run), lambda k: np.array([4.0 - 0.1 * k, 0.5, np.pi]))
+    none = walk(ATLASPredictor(robot_run), lambda k: None)
+    moved = walk(ATLASPredictor(robot_run), lambda k: np.array([4.0 - 0.1 * k, -0.5, np.pi]))
+    assert not np.allclose(ahead, none) and not np.allclose(ahead, moved)
+    pred = ATLASPredictor(robot_run)
+    walk(pred, lambda k: np.array([4.0 - 0.1 * k, 0.5, np.pi]))
+    R = pred._inputs([list(pred.tracks[1])]).R[0].numpy()
+    last = np.array([2.0, 0.0])
+    expect = robot_features(np.array([[2.0, 0.5, np.pi]]), last, 0.0)[0]  # at frame 20
+    np.testing.assert_allclose(R[-1] * norm.std["R"] + norm.mean["R"], expect, atol=1e-6)
+    plain = [ATLASPredictor(run), ATLASPredictor(run)]  # the run without the stream
+    a = walk(plain[0], lambda k: np.array([4.0 - 0.1 * k, 0.5, np.pi]))
+    np.testing.assert_allclose(a, walk(plain[1], lambda k: None))
+    with pytest.raises(ValueError, match="robot pose"):
+        pred.observe(3.0, {}, ego={1: EgoObservation(np.zeros(3), robot=np.array([0.0, np.nan]))})
+
+
 def test_closed_loop_episode_with_atlas_and_simulated_headsets(trained):
     from xrdt.planning import HAMPPI, MPPIConfig
     from xrdt.prediction.atlas.predictor import ATLASPredictor
@@ -149,6 +198,10 @@ def test_closed_loop_episode_with_atlas_and_simulated_headsets(trained):
     assert predictor.track_ids() == [0, 1]
     # the people walk towards the robot, which their headsets draw
     assert any((fr[i].segmentation == ROBOT).any() for fr in seen for i in fr)
+    # every frame carries the robot's pose as the twin knows it (the R stream's input): it starts
+    # at the start pose and ends where the episode ended
+    np.testing.assert_allclose(seen[0][0].robot, trial.start[:3])
+    np.testing.assert_allclose(seen[-1][1].robot, res.robot[-2])
 
 
 def test_untrained_model_stands_still():

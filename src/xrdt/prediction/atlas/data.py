@@ -6,8 +6,9 @@ scene frames as indices; the data layer, which must not import the model), and `
 the one model-ready container — normalised, scene codes in place — for training, evaluation and
 a PyTorch `DataLoader` (it is a `Dataset`; `collate` stacks its items into an `ATLASBatch` and
 targets). Fields: H (W, T_obs, 3), P (W, T_obs, M, F_p), P_mask (W, T_obs, M), C (W, T_obs, F_c),
-C_mask (W, T_obs), G (W, T_obs, 2), G_mask (W, T_obs), target (W, T_pred, 3) — (x, y, θ) relative
-to the last observed pose, in its heading frame.
+C_mask (W, T_obs), G (W, T_obs, 2), G_mask (W, T_obs), R (W, T_obs, 4), R_mask (W, T_obs) (zeros
+and False without a robot), target (W, T_pred, 3) — (x, y, θ) relative to the last observed pose,
+in its heading frame.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from xrdt.data.sync import synchronise, wrap
 from xrdt.data.trajectories import Windows
 from xrdt.data.windows import Normaliser, WindowSet, make_windows
 from xrdt.prediction.atlas.config import AutoencoderConfig, TrainConfig
-from xrdt.prediction.atlas.model import INPUTS, ATLASBatch, SceneAutoencoder
+from xrdt.prediction.atlas.model import INPUTS, ROBOT_FEATURES, ATLASBatch, SceneAutoencoder
 
 
 @dataclass
@@ -53,6 +54,8 @@ class WindowTensors(ATLASBatch, Dataset[tuple[ATLASBatch, Tensor]]):
         C = np.zeros((n, T, code_size), np.float32)
         if codes is not None and C_mask.any():
             C[C_mask] = codes[w.C[C_mask]]
+        R = np.zeros((n, T, ROBOT_FEATURES)) if w.R is None else w.R
+        R_mask = np.zeros((n, T), bool) if w.R_mask is None else w.R_mask
         return cls(
             H=torch.as_tensor(w.H, dtype=f),
             P=torch.as_tensor(w.P.reshape(n, T, w.P.shape[2], -1), dtype=f),
@@ -61,6 +64,8 @@ class WindowTensors(ATLASBatch, Dataset[tuple[ATLASBatch, Tensor]]):
             C_mask=torch.as_tensor(C_mask),
             G=torch.as_tensor(w.G, dtype=f),
             G_mask=torch.as_tensor(w.G_mask),
+            R=torch.as_tensor(R, dtype=f),
+            R_mask=torch.as_tensor(R_mask),
             target=torch.as_tensor(w.target, dtype=f),
         )
 
@@ -138,8 +143,13 @@ def fit_normaliser(sessions: list[SessionData]) -> Normaliser:
     ws = [s.windows for s in sessions if len(s.windows)]
     if not ws:
         raise ValueError("no training windows: sessions are shorter than T_obs + T_pred")
-    merged = WindowSet(*[np.concatenate([getattr(w, f.name) for w in ws]) for f in fields(ws[0])])
-    return Normaliser.fit(merged)
+
+    def cat(name: str) -> np.ndarray | None:
+        parts = [getattr(w, name) for w in ws]
+        return None if any(p is None for p in parts) else np.concatenate(parts)
+
+    merged: dict[str, Any] = {f.name: cat(f.name) for f in fields(ws[0])}
+    return Normaliser.fit(WindowSet(**merged))
 
 
 # ---------------------------------------------------------------------------------- ETH/UCY

@@ -5,7 +5,10 @@ Inputs over T_obs frames (B = batch of people, shapes per item):
 * P (B, T_obs, M, F_p) per-person features of the people in view (17 COCO keypoints × (u, v),
   normalised; on ETH/UCY the neighbours' relative positions), with P_mask (B, T_obs, M);
 * C (B, T_obs, F_c) scene codes from `SceneAutoencoder`, with C_mask (B, T_obs) for dropped frames;
-* G (B, T_obs, 2) gaze fixation (u, v), normalised, with G_mask (B, T_obs) (blinks, dropouts).
+* G (B, T_obs, 2) gaze fixation (u, v), normalised, with G_mask (B, T_obs) (blinks, dropouts);
+* R (B, T_obs, 4) the robot's pose relative to the last observed pose (x, y, cos, sin of its
+  relative heading), normalised, with R_mask (B, T_obs) (no robot): ours, read only with
+  `use_robot` (the paper's four streams do not include it).
 
 Each stream: linear embedding to d, sinusoidal positional encoding, a Pre-LN Transformer encoder
 → E_m (B, T_obs, d). People are embedded one by one and mean-pooled over the valid ones per
@@ -16,7 +19,8 @@ B (heads, T_obs, T_obs) learned and initialised as a Gaussian bump of width `tgx
 (σ, default 3) and height `tgxa_amplitude` (logits, default 2) on the diagonal i − j = Δ
 (`tgxa_lag`, default 10 frames = 1 s at 10 Hz): the fused frame i first attends to the gaze Δ
 frames before it. Invalid gaze frames are masked out of the keys. With `gaze_fusion="cxa"` the
-same block runs without B (the paper's "+G (CXA)" row).
+same block runs without B (the paper's "+G (CXA)" row). With `use_robot`, E = CXA(E, E_R) last,
+frames without a robot embedded as a learned "no robot" token.
 
 Decoder: a Pre-LN Transformer decoder (causal self-attention, cross-attention to E, feed-forward)
 generating T_pred frames of (x, y, θ) autoregressively — relative to the last observed pose, in its
@@ -64,11 +68,15 @@ class ATLASConfig(BaseModel):
     use_social: bool = Field(True, description="P stream")
     use_scene: bool = Field(True, description="C stream")
     use_gaze: bool = Field(True, description="G stream")
+    use_robot: bool = Field(
+        False, description="R stream, the robot's pose (ours; not one of the paper's streams)"
+    )
     gaze_fusion: Literal["tgxa", "cxa"] = Field("tgxa", description="TGXA or plain CXA")
     ego_features: int = Field(3, ge=1)
     person_features: int = Field(34, ge=1, description="17 keypoints × (u, v)")
     scene_features: int = Field(32, ge=1, description="scene autoencoder code size")
     gaze_features: int = Field(2, ge=1)
+    robot_features: int = Field(4, ge=1, description="(x, y, cos, sin) of the robot's pose")
     output_features: int = Field(3, ge=2, description="(x, y, θ)")
     tgxa_lag: float = Field(10.0, ge=0, description="Δ, frames (paper: ≈ 10)")
     tgxa_width: float = Field(3.0, gt=0, description="σ of the initial Gaussian bias, frames")
@@ -118,24 +126,38 @@ ABLATIONS: dict[str, dict[str, object]] = {
         "use_gaze": True,
         "gaze_fusion": "tgxa",
     },
+    "ATLAS (TGXA) + R": {  # ours: the robot's pose as a fifth stream
+        "use_social": True,
+        "use_scene": True,
+        "use_gaze": True,
+        "gaze_fusion": "tgxa",
+        "use_robot": True,
+    },
 }
 
 
+PAPER_ABLATIONS = ("H", "H+P", "H+P+C", "H+P+C+G (CXA)", "ATLAS (TGXA)")  # xrdt ablation's default
+
+
 def ablation_config(name: str, **overrides: object) -> ATLASConfig:
-    """One of the paper's five ablation rows (`ABLATIONS`), with size overrides (e.g. d_model)."""
+    """One of the ablation rows (`ABLATIONS`: the paper's five and ours with the robot stream),
+    with size overrides (e.g. d_model)."""
     if name not in ABLATIONS:
         raise ValueError(f"unknown ablation {name!r}; choose from {', '.join(ABLATIONS)}")
     return ATLASConfig(**{**ABLATIONS[name], **overrides})
 
 
-INPUTS = ("H", "P", "P_mask", "C", "C_mask", "G", "G_mask")
+INPUTS = ("H", "P", "P_mask", "C", "C_mask", "G", "G_mask", "R", "R_mask")
+OPTIONAL_INPUTS = ("R", "R_mask")  # a mapping without them: no robot
+ROBOT_FEATURES = 4
 
 
 @dataclass
 class ATLASBatch:
     """Normalised inputs of B windows (T = T_obs): H (B, T, 3) ego-motion; P (B, T, M, F_p)
     keypoints of up to M people in view, P_mask (B, T, M); C (B, T, F_c) scene codes, C_mask
-    (B, T); G (B, T, 2) gaze, G_mask (B, T). Masks are bool, True where the input is present."""
+    (B, T); G (B, T, 2) gaze, G_mask (B, T); R (B, T, 4) the robot's relative pose, R_mask (B, T).
+    Masks are bool, True where the input is present."""
 
     H: Tensor
     P: Tensor
@@ -144,6 +166,8 @@ class ATLASBatch:
     C_mask: Tensor
     G: Tensor
     G_mask: Tensor
+    R: Tensor
+    R_mask: Tensor
 
     def __len__(self) -> int:
         return int(self.H.shape[0])
@@ -154,13 +178,18 @@ class ATLASBatch:
 
     @classmethod
     def of(cls, b: ATLASBatch | Mapping[str, Tensor]) -> ATLASBatch:
-        """A batch, or one built from a mapping with the INPUTS keys (other keys ignored)."""
+        """A batch, or one built from a mapping with the INPUTS keys (other keys ignored; without
+        R and R_mask: no robot in any frame)."""
         if isinstance(b, ATLASBatch):
             return b
-        missing = [k for k in INPUTS if k not in b]
+        missing = [k for k in INPUTS if k not in b and k not in OPTIONAL_INPUTS]
         if missing:
             raise ValueError(f"ATLAS inputs lack {', '.join(missing)}")
-        return cls(*(b[k] for k in INPUTS))
+        H = b["H"]
+        n, T = H.shape[:2]
+        R = b.get("R", H.new_zeros(n, T, ROBOT_FEATURES))
+        R_mask = b.get("R_mask", torch.zeros(n, T, dtype=torch.bool, device=H.device))
+        return cls(**{k: b[k] for k in INPUTS if k not in OPTIONAL_INPUTS}, R=R, R_mask=R_mask)
 
 
 def sinusoidal_encoding(length: int, d: int) -> Tensor:
@@ -495,6 +524,11 @@ class ATLAS(nn.Module):
             self.embed_g = nn.Linear(cfg.gaze_features, d)
             self.enc_g = ModalityEncoder(cfg)
             self.fuse_g = CrossAttentionFusion(cfg, temporal_bias=cfg.gaze_fusion == "tgxa")
+        if cfg.use_robot:
+            self.embed_r = nn.Linear(cfg.robot_features, d)
+            self.empty_r = nn.Parameter(torch.zeros(d))
+            self.enc_r = ModalityEncoder(cfg)
+            self.fuse_r = CrossAttentionFusion(cfg)
         self.memory_norm = nn.LayerNorm(d)
         k, f = cfg.frames_per_token, cfg.output_features
         self.embed_out = nn.Linear(k * f, d)
@@ -578,6 +612,10 @@ class ATLAS(nn.Module):
         if cfg.use_gaze:
             pad = ~batch.G_mask
             E = self.fuse_g(E, self.enc_g(self.embed_g(batch.G), pad), pad)
+        if cfg.use_robot:
+            ok = batch.R_mask[..., None]
+            emb = self.embed_r(batch.R)
+            E = self.fuse_r(E, self.enc_r(torch.where(ok, emb, self.empty_r.expand_as(emb))))
         return self.memory_norm(E)
 
     def _memory_kv(self, E: Tensor) -> list[tuple[Tensor, Tensor]]:

@@ -11,6 +11,9 @@ heading where it stands still), or of the last pose's heading for runs measured 
 Σ_h(t) is the one measured in closed loop (`xrdt sigma`) when the run has it, else the
 validation split's (`sigma=`).
 
+A run with the robot stream (`use_robot`) reads the robot's pose from each frame's
+`EgoObservation.robot` (the twin's odometry); frames without it are "no robot".
+
 Tracks observed by position only (`observe(stamp, positions)` without `ego`) get a pose whose
 yaw is their walking direction and no P, C or G (the masks say "missing"). Tracks younger than
 T_obs + 1 frames are extrapolated at constant velocity with the same Σ_h(t) until their history
@@ -27,8 +30,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from xrdt.data.features import ego_motion, rotate_covariances, to_world, walking_yaws
-from xrdt.prediction.atlas.model import ATLASBatch, quantize_int8
+from xrdt.data.features import (
+    ego_motion,
+    robot_features,
+    rotate_covariances,
+    to_world,
+    walking_yaws,
+)
+from xrdt.prediction.atlas.model import ROBOT_FEATURES, ATLASBatch, quantize_int8
 from xrdt.prediction.atlas.run import Run, load_run
 from xrdt.types import EgoObservation, Prediction
 
@@ -40,6 +49,7 @@ class _Frame:
     gaze: np.ndarray | None
     keypoints: np.ndarray | None  # (M, 17, 2)
     code: np.ndarray | None  # (F_c,)
+    robot: np.ndarray | None = None  # (3,) the robot's world pose at this frame
 
 
 class ATLASPredictor:
@@ -69,6 +79,8 @@ class ATLASPredictor:
                 "this run's social stream is not 17 keypoints per person (an ETH/UCY run?); "
                 "ATLASPredictor needs a run trained on egocentric sessions"
             )
+        if self.cfg.use_robot and "R" not in run.normaliser.mean:
+            raise ValueError("this run reads the robot stream but its normaliser has no R")
         self.max_people = run.config.max_people
         self.tracks: dict[int, deque[_Frame]] = {}
         self.stamp = 0.0
@@ -122,7 +134,10 @@ class ATLASPredictor:
                 kp = None if e.keypoints is None else np.asarray(e.keypoints, dtype=np.float64)
                 if kp is not None and (kp.ndim != 3 or kp.shape[1:] != (17, 2)):
                     raise ValueError(f"keypoints of track {tid} must be (M, 17, 2), got {kp.shape}")
-                frame = _Frame(float(stamp), pose, gaze, kp, codes.get(tid))
+                robot = None if e.robot is None else np.asarray(e.robot, dtype=np.float64)
+                if robot is not None and (robot.shape != (3,) or not np.isfinite(robot).all()):
+                    raise ValueError(f"robot pose of track {tid} must be a finite (3,) array")
+                frame = _Frame(float(stamp), pose, gaze, kp, codes.get(tid), robot)
             else:
                 p = np.asarray(positions[tid], dtype=np.float64)
                 if p.shape != (2,) or not np.isfinite(p).all():
@@ -168,10 +183,15 @@ class ATLASPredictor:
         Cm = np.zeros((n, T), bool)
         G = np.zeros((n, T, 2))
         Gm = np.zeros((n, T), bool)
+        R = np.zeros((n, T, ROBOT_FEATURES))
+        Rm = np.zeros((n, T), bool)
         for i, h in enumerate(hists):
             pose = np.stack([f.pose for f in h])  # (T + 1, 3)
             H[i] = ego_motion(pose[:, :2], pose[:, 2])
             for k, f in enumerate(h[1:]):
+                if f.robot is not None and self.cfg.use_robot:
+                    R[i, k] = robot_features(f.robot[None], pose[-1, :2], pose[-1, 2])[0]
+                    Rm[i, k] = True
                 if f.keypoints is not None and len(f.keypoints):
                     m = min(M, len(f.keypoints))
                     P[i, k, :m] = f.keypoints[:m]
@@ -182,6 +202,8 @@ class ATLASPredictor:
                     G[i, k], Gm[i, k] = f.gaze, True
         P = norm.apply("P", P) * Pm[..., None, None] if "P" in norm.mean else P
         G = norm.apply("G", G) * Gm[..., None]
+        if self.cfg.use_robot:
+            R = norm.apply("R", R) * Rm[..., None]
         f32, dev = torch.float32, self.device
         return ATLASBatch(
             H=torch.as_tensor(norm.apply("H", H), dtype=f32, device=dev),
@@ -191,6 +213,8 @@ class ATLASPredictor:
             C_mask=torch.as_tensor(Cm, device=dev),
             G=torch.as_tensor(G, dtype=f32, device=dev),
             G_mask=torch.as_tensor(Gm, device=dev),
+            R=torch.as_tensor(R, dtype=f32, device=dev),
+            R_mask=torch.as_tensor(Rm, device=dev),
         )
 
     def predict(self, horizon: int, dt: float) -> Prediction:
