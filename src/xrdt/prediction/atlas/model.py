@@ -647,7 +647,7 @@ class ATLAS(nn.Module):
             return y
         last = tokens[..., -F_:]
         if self.cfg.residual_output == "position":
-            return last.repeat(1, 1, k) + y if k > 1 else tokens + y
+            return last.repeat(1, 1, k) + y
         if k == 1:
             return 2 * tokens - before + y
         prev = tokens[..., -2 * F_ : -F_]
