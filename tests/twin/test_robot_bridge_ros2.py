@@ -20,7 +20,7 @@ from twin_helpers import goal_msg, roslibpy, wait_for
 from xrdt.twin import auth
 from xrdt.twin.bridges.ros2 import compose
 from xrdt.twin.clients.live import free_port
-from xrdt.twin.config import HubConfig
+from xrdt.twin.config import HubConfig, WatchdogConfig
 from xrdt.twin.hub import HubThread
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -84,8 +84,13 @@ def test_the_hub_drives_a_real_ros2_robot_through_the_bridge(tmp_path, ros_env, 
     rb_port, hub_port = free_port(), free_port()
     procs = Procs(tmp_path, ros_env)
     cmd_type = "geometry_msgs/msg/TwistStamped" if stamped else "geometry_msgs/msg/Twist"
+    # A loaded CI machine (2 cores, other tests beside this one) can delay the odometry or a tick
+    # past the watchdog's defaults (0.3 s, one period): a hold then zeroes the robot just before
+    # the hub goes away and leaves the bridge nothing to stop (as happened in CI). The watchdog
+    # has its own tests; here it holds only for what the test does (no odometry yet).
     cfg = HubConfig(port=hub_port, tick_process=False, tokens=str(tokens), scenario="corridor",
-                    peds=0)  # fmt: skip
+                    peds=0, deadline_ms=5000.0,
+                    watchdog=WatchdogConfig(odom_max_age=3.0))  # fmt: skip
     try:
         rosbridge = [str(ROS2), "rosbridge", "--bind", f"127.0.0.1:{rb_port}", "--no-rosapi",
                      "--log-ansi", "false"]  # fmt: skip
@@ -136,7 +141,9 @@ def test_the_hub_drives_a_real_ros2_robot_through_the_bridge(tmp_path, ros_env, 
             # The operator stays connected until the hub is gone: its leaving first would hold
             # the robot (`hold_on_operator_loss`), and that zero could reach the robot before
             # `t_stop`, leaving nothing for the bridge to stop (as happened in CI).
+            holds = h.call(lambda: h.hub.holds)
             t_stop = time.monotonic()  # the hub stops as the block ends
+        held = h.hub.holds - holds, h.hub.reasons  # a zero of the hub's own, if it sent one
         op.close()
         wait_for(lambda: odoms and _speed(odoms[-1]) < 1e-9, 5, "the robot to stop")
         stopped_in = time.monotonic() - t_stop
@@ -177,7 +184,8 @@ def test_the_hub_drives_a_real_ros2_robot_through_the_bridge(tmp_path, ros_env, 
         procs.close()
     log = procs.log("bridge")
     # Whichever the bridge notices first on a loaded machine: the closed socket or the silence.
-    assert re.search(r"robot stopped: (hub connection lost|no hub command)", log), log[-2000:]
+    assert re.search(r"robot stopped: (hub connection lost|no hub command)", log), (
+        f"holds by the hub as it stopped, reasons: {held}", log[-2000:])  # fmt: skip
     assert "Traceback" not in log, log[-2000:]
 
 
