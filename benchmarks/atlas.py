@@ -9,7 +9,10 @@ the 40-step autoregressive decoder) four ways:
   with its accuracy change: the largest and mean deviation of the predicted positions from the
   float model (metres, de-normalised with the run's statistics when --run is given);
 * int8 + KV, traced: the same with decoder steps 2..40 through a TorchScript trace of one step
-  (`generate(traced=True)`, what the live predictor runs on a CPU; the same numbers, checked).
+  (`generate(traced=True)`, what the live predictor runs on a CPU; the same numbers, checked);
+* ONNX Runtime, float32 and int8: the same rollout exported to onnxruntime (`OnnxATLAS`, the
+  predictor's `backend="onnx"`; extra `onnx`, skipped with a note without it or with --no-onnx),
+  int8 by onnxruntime's dynamic quantisation, with its own deviation from the float model.
 On a CUDA machine it also times eager and KV cache on the GPU (float32).
 
 Inputs are real test windows of a session folder when --run and --data are given (the run's
@@ -42,6 +45,7 @@ from rich.table import Table
 
 from machine import cpu_features, cpu_name  # benchmarks/machine.py, next to this script
 from xrdt.prediction.atlas.model import ATLAS, ATLASBatch, ATLASConfig, quantize_int8
+from xrdt.prediction.atlas.onnxrt import OnnxATLAS, onnx_available, onnx_version
 
 console = Console()
 TARGET_MS_PER_PERSON = 15.0  # at batch 4 on this CPU (the paper: < 5 ms per person on a GPU)
@@ -156,6 +160,7 @@ def main() -> None:
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 4, 8])
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--profile", action="store_true", help="operator breakdown of int8 + KV")
+    ap.add_argument("--no-onnx", action="store_true", help="leave out the ONNX Runtime rows")
     ap.add_argument(
         "--frames-per-token",
         type=int,
@@ -203,6 +208,15 @@ def main() -> None:
     def q_generate(b: ATLASBatch | dict[str, torch.Tensor], traced: bool = False) -> torch.Tensor:
         return qmodel.generate(b, use_cache=True, traced=traced)
 
+    onnx = not args.no_onnx and onnx_available()
+    onnx_models: dict[tuple[int, bool], OnnxATLAS] = {}
+
+    def ort(threads: int, int8: bool) -> OnnxATLAS:
+        # onnxruntime fixes its thread count when a session is made: one export per count
+        if (threads, int8) not in onnx_models:
+            onnx_models[threads, int8] = OnnxATLAS(model, int8=int8, threads=threads)
+        return onnx_models[threads, int8]
+
     params = sum(p.numel() for p in model.parameters())
     rows = []
     accuracy = {}
@@ -214,14 +228,17 @@ def main() -> None:
             batch = random_inputs(cfg, B)
         ref = model.generate(batch, use_cache=True)
         q = q_generate(batch)
-        diff = (q - ref).numpy().astype(np.float64)
-        if norm is not None:
-            scale = norm.std["target"][:2]
-            dpos = np.linalg.norm(diff[..., :2] * scale, axis=-1)
-            unit = "m"
-        else:
-            dpos = np.linalg.norm(diff[..., :2], axis=-1)
-            unit = "normalised"
+        scale = norm.std["target"][:2] if norm is not None else np.ones(2)
+        unit = "m" if norm is not None else "normalised"
+
+        def deviation(
+            y: torch.Tensor, ref: torch.Tensor = ref, scale: np.ndarray = scale
+        ) -> np.ndarray:
+            """(B, T) distance of predicted positions y from ref's, in `unit`."""
+            d = (y - ref).numpy().astype(np.float64)[..., :2]
+            return np.linalg.norm(d * scale, axis=-1)
+
+        dpos = deviation(q)
         nocache_gap = float((model.generate(batch, use_cache=False) - ref).abs().max())
         traced_gap = float((q_generate(batch, traced=True) - q).abs().max())
         accuracy[B] = {
@@ -231,14 +248,30 @@ def main() -> None:
             "eager_vs_cache_max_abs": nocache_gap,
             "traced_vs_eager_max_abs": traced_gap,
         }
+        if onnx:
+            th = args.threads[0]
+            d_ort = deviation(ort(th, True).generate(batch))
+            accuracy[B] |= {
+                "onnx_int8_max_dev": float(d_ort.max()),
+                "onnx_int8_mean_dev": float(d_ort.mean()),
+                "onnx_float_vs_torch_max_abs": float(
+                    (ort(th, False).generate(batch) - ref).abs().max()
+                ),
+            }
         for th in args.threads:
             torch.set_num_threads(th)
-            for mode, fn in (
+            modes = [
                 ("eager (no cache)", lambda b=batch: model.generate(b, use_cache=False)),
                 ("KV cache", lambda b=batch: model.generate(b, use_cache=True)),
                 ("int8 + KV cache", lambda b=batch: q_generate(b)),
                 ("int8 + KV, traced", lambda b=batch: q_generate(b, traced=True)),
-            ):
+            ]
+            if onnx:
+                modes += [
+                    ("ONNX Runtime, float32", lambda b=batch, t=th: ort(t, False).generate(b)),
+                    ("ONNX Runtime, int8", lambda b=batch, t=th: ort(t, True).generate(b)),
+                ]
+            for mode, fn in modes:
                 reps = max(3, args.reps // 2) if mode.startswith("eager") else args.reps
                 med, p90 = time_call(fn, reps)
                 rows.append(
@@ -303,17 +336,27 @@ def main() -> None:
         )
     console.print(table)
     acc = Table(title="int8 dynamic quantisation: deviation of predicted positions from float32")
-    for col in ("batch", "max", "mean", "unit", "cache vs no cache", "traced vs not (int8)"):
+    cols = ["batch", "max", "mean", "unit", "cache vs no cache", "traced vs not (int8)"]
+    if onnx:
+        cols += ["ONNX int8: max", "ONNX int8: mean", "ONNX float32 vs torch"]
+    for col in cols:
         acc.add_column(col, justify="right")
     for B, a in accuracy.items():
-        acc.add_row(
+        cells = [
             str(B),
             f"{a['int8_max_dev']:.4f}",
             f"{a['int8_mean_dev']:.4f}",
             a["unit"],
             f"{a['eager_vs_cache_max_abs']:.1e}",
             f"{a['traced_vs_eager_max_abs']:.1e}",
-        )
+        ]
+        if onnx:
+            cells += [
+                f"{a['onnx_int8_max_dev']:.4f}",
+                f"{a['onnx_int8_mean_dev']:.4f}",
+                f"{a['onnx_float_vs_torch_max_abs']:.1e}",
+            ]
+        acc.add_row(*cells)
     console.print(acc)
     for B, pr in profiles.items():
         pt = Table(
@@ -338,11 +381,23 @@ def main() -> None:
         (r["ms_per_person"] for r in rows if r["device"] == "cpu" and r["batch"] == 4),
         default=float("nan"),
     )
-    console.print(
-        f"best CPU time per person at batch 4: {best4:.1f} ms "
-        f"(target ≤ {TARGET_MS_PER_PERSON} ms): "
-        + ("[green]met[/green]" if best4 <= TARGET_MS_PER_PERSON else "[red]not met[/red]")
-    )
+    best_by_threads = {}
+    for th in args.threads:
+        at4 = [r for r in rows if r["device"] == "cpu" and r["batch"] == 4 and r["threads"] == th]
+        if at4:
+            r = min(at4, key=lambda r: r["ms_per_person"])
+            best_by_threads[str(th)] = {"ms_per_person": r["ms_per_person"], "mode": r["mode"]}
+            met = r["ms_per_person"] <= TARGET_MS_PER_PERSON
+            console.print(
+                f"best CPU time per person at batch 4, {th} thread(s): {r['ms_per_person']:.1f} ms"
+                f" ({r['mode']}; target ≤ {TARGET_MS_PER_PERSON} ms): "
+                + ("[green]met[/green]" if met else "[red]not met[/red]")
+            )
+    if not onnx:
+        console.print(
+            "ONNX Runtime rows left out: "
+            + ("--no-onnx" if args.no_onnx else "onnxruntime is not installed (extra `onnx`)")
+        )
     args.out.mkdir(parents=True, exist_ok=True)
     feats = cpu_features()
     console.print(
@@ -362,6 +417,8 @@ def main() -> None:
         "accuracy": {str(k): v for k, v in accuracy.items()},
         "target_ms_per_person_batch4": TARGET_MS_PER_PERSON,
         "best_ms_per_person_batch4": best4,
+        "best_batch4_by_threads": best_by_threads,
+        "onnxruntime": onnx_version() if onnx else None,
         "profiles": profiles,
     }
     (args.out / "atlas.json").write_text(json.dumps(payload, indent=1))

@@ -52,13 +52,15 @@ def _kf_own(s: LiveSetup) -> tuple[Any, Sensors | None]:
     return baseline_predictor(), None
 
 
-def _atlas_with(sigma: str) -> Callable[[LiveSetup], tuple[Any, Sensors | None]]:
+def _atlas_with(
+    sigma: str, backend: str = "torch"
+) -> Callable[[LiveSetup], tuple[Any, Sensors | None]]:
     def build(s: LiveSetup) -> tuple[Any, Sensors | None]:
         from xrdt.prediction.atlas.predictor import ATLASPredictor
         from xrdt.sim.sensing import EgocentricRig
 
         run = atlas_run(s.run)
-        predictor = ATLASPredictor.load(run, sigma=sigma)
+        predictor = ATLASPredictor.load(run, sigma=sigma, backend=backend)
         return predictor, EgocentricRig(s.trial.world, seed=s.seed).observe
 
     return build
@@ -90,6 +92,13 @@ def _check_atlas(run: str | Path | None) -> None:
     load_run(atlas_run(run))  # fails early on an incomplete or damaged run
 
 
+def _check_atlas_onnx(run: str | Path | None) -> None:
+    from xrdt.prediction.atlas.onnxrt import _onnxruntime
+
+    _onnxruntime()  # names the extra when onnxruntime is missing
+    _check_atlas(run)
+
+
 LIVE_PREDICTORS: Registry[LivePredictor] = Registry("predictor")
 LIVE_PREDICTORS.register("kf", LivePredictor(_kf), "Kalman mean + Σ_h(t) measured on walks")
 LIVE_PREDICTORS.register("kf-own", LivePredictor(_kf_own), "Kalman mean + its own Σ(t)")
@@ -97,6 +106,12 @@ LIVE_PREDICTORS.register(
     "atlas",
     LivePredictor(_atlas_with("auto"), _check_atlas),
     "a trained ATLAS run fed by simulated headsets, with its closed-loop Σ_h(t) when measured",
+)
+LIVE_PREDICTORS.register(
+    "atlas-onnx",
+    LivePredictor(_atlas_with("auto", backend="onnx"), _check_atlas_onnx),
+    "`atlas` run by ONNX Runtime on the CPU (float32: the same predictions, 2x faster for the "
+    "shipped model; extra `onnx`)",
 )
 LIVE_PREDICTORS.register(
     "atlas-offline",

@@ -9,6 +9,7 @@
 | `evaluate` | predicting, ADE/FDE, Σ_h(t), `xrdt eval --run` |
 | `run` | the run artifact: files, checksum manifest, loading |
 | `predictor` | `ATLASPredictor`, the planner's predictor fed by headsets |
+| `onnxrt` | `OnnxATLAS`: the same rollout on ONNX Runtime (extra `onnx`), float32 or int8 |
 | `vision` | Mask2Former / ViTPose adapters (extra `vision`), imported on its own |
 """
 

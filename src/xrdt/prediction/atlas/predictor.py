@@ -37,9 +37,12 @@ from xrdt.data.features import (
     to_world,
     walking_yaws,
 )
-from xrdt.prediction.atlas.model import ROBOT_FEATURES, ATLASBatch, quantize_int8
+from xrdt.prediction.atlas.model import ATLAS, ROBOT_FEATURES, ATLASBatch, quantize_int8
+from xrdt.prediction.atlas.onnxrt import OnnxATLAS, cached_onnx
 from xrdt.prediction.atlas.run import Run, load_run
 from xrdt.types import EgoObservation, Prediction
+
+BACKENDS = ("torch", "onnx")  # what runs the network: PyTorch, or ONNX Runtime (`onnxrt`)
 
 
 @dataclass
@@ -62,12 +65,19 @@ class ATLASPredictor:
         max_age: float = 1.0,
         int8: bool = False,
         sigma: str = "auto",
+        backend: str = "torch",
     ) -> None:
         """max_age: s after which an unseen track is dropped; int8: run a dynamically int8-
         quantised copy of the model (CPU only; ≈ 3× faster, positions within a few cm);
-        sigma: which Σ_h(t) of the run ("auto", "offline", "closed-loop"; `Run.sigma`)."""
+        sigma: which Σ_h(t) of the run ("auto", "offline", "closed-loop"; `Run.sigma`);
+        backend: "torch", or "onnx" for ONNX Runtime on the CPU (`OnnxATLAS`, extra `onnx`:
+        the same rollout, exported when the predictor is built, a few seconds)."""
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
         if int8 and torch.device(device).type != "cpu":
             raise ValueError(f"int8 inference runs on the CPU only, not on {device!r}")
+        if backend == "onnx" and torch.device(device).type != "cpu":
+            raise ValueError(f"the ONNX Runtime backend runs on the CPU only, not on {device!r}")
         self.run = run
         self.sigma_h = run.sigma(sigma)  # (T_pred, 2, 2) m², in frame `self.sigma_frame`
         self.sigma_frame = run.frame(sigma)
@@ -85,7 +95,11 @@ class ATLASPredictor:
         self.tracks: dict[int, deque[_Frame]] = {}
         self.stamp = 0.0
         run.model.to(device).eval()
-        self.model = quantize_int8(run.model) if int8 else run.model
+        self.backend = backend
+        if backend == "onnx":
+            self.model: ATLAS | OnnxATLAS = cached_onnx(run.model, int8=int8)
+        else:
+            self.model = quantize_int8(run.model) if int8 else run.model
 
     @classmethod
     def load(
@@ -95,9 +109,10 @@ class ATLASPredictor:
         max_age: float = 1.0,
         int8: bool = False,
         sigma: str = "auto",
+        backend: str = "torch",
     ) -> ATLASPredictor:
         """A predictor from a run folder written by `xrdt train` (see `__init__`)."""
-        return cls(load_run(run, device), device, max_age, int8, sigma)
+        return cls(load_run(run, device), device, max_age, int8, sigma, backend)
 
     def last_poses(self) -> dict[int, np.ndarray]:
         """Each track's last observed pose (x, y, yaw): the frame its Σ_h(t) is given in."""
