@@ -192,6 +192,14 @@ class ATLASBatch:
         return cls(**{k: b[k] for k in INPUTS if k not in OPTIONAL_INPUTS}, R=R, R_mask=R_mask)
 
 
+def prediction_steps(cfg: ATLASConfig, steps: int | None) -> int:
+    """The frames a rollout predicts: `steps`, or T_pred for None (ValueError outside 1..T_pred)."""
+    steps = cfg.pred if steps is None else steps
+    if not 1 <= steps <= cfg.pred:
+        raise ValueError(f"steps must be in 1..{cfg.pred}, got {steps}")
+    return steps
+
+
 def sinusoidal_encoding(length: int, d: int) -> Tensor:
     """(length, d) sinusoidal positional encoding (Vaswani et al. 2017)."""
     pos = torch.arange(length, dtype=torch.float32)[:, None]
@@ -695,10 +703,7 @@ class ATLAS(nn.Module):
         self.__dict__["_traces"] = {}
 
     def _steps(self, steps: int | None) -> int:
-        steps = self.cfg.pred if steps is None else steps
-        if not 1 <= steps <= self.cfg.pred:
-            raise ValueError(f"steps must be in 1..{self.cfg.pred}, got {steps}")
-        return steps
+        return prediction_steps(self.cfg, steps)
 
     def _prelude(self, batch: ATLASBatch) -> tuple[list[tuple[Tensor, Tensor]], Tensor, Tensor]:
         """What every rollout starts from: the decoder layers' memory keys / values, the start

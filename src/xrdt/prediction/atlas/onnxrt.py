@@ -30,7 +30,13 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from xrdt.prediction.atlas.model import ATLAS, ROBOT_FEATURES, ATLASBatch, _DecoderStep
+from xrdt.prediction.atlas.model import (
+    ATLAS,
+    ROBOT_FEATURES,
+    ATLASBatch,
+    _DecoderStep,
+    prediction_steps,
+)
 
 # The prelude's inputs, in the order of ATLASBatch; the exporter drops the ones the model does not
 # read (an ablation without gaze has no G), and `generate` feeds only what the graph asks for.
@@ -112,9 +118,7 @@ class OnnxATLAS:
     ) -> Tensor:
         """`ATLAS.generate`: (B, steps, 3) normalised (use_cache and traced are accepted for the
         same signature; this is always the cached rollout)."""
-        steps = self.cfg.pred if steps is None else steps
-        if not 1 <= steps <= self.cfg.pred:
-            raise ValueError(f"steps must be in 1..{self.cfg.pred}, got {steps}")
+        steps = prediction_steps(self.cfg, steps)
         b = ATLASBatch.of(batch)
         arrays = {n: getattr(b, n).detach().cpu().numpy() for n in _INPUTS}
         out = self.prelude.run(None, {n: arrays[n] for n in self._pre_in})
