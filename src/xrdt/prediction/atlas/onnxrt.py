@@ -226,7 +226,10 @@ def _export(model: ATLAS, folder: Path, int8: bool) -> tuple[Path, Path]:
     from onnxruntime.quantization import QuantType, quantize_dynamic
 
     out = []
-    logging.disable(logging.WARNING)  # its advice to pre-process (shape inference) goes to root
+    # Its advice to pre-process (shape inference) is logged on the root logger: drop only the
+    # records onnxruntime logs there, not the process's other logging.
+    quiet = _NotFrom("onnxruntime")
+    logging.getLogger().addFilter(quiet)
     try:
         for path in (pre, step):
             q = path.with_suffix(".int8.onnx")
@@ -235,5 +238,16 @@ def _export(model: ATLAS, folder: Path, int8: bool) -> tuple[Path, Path]:
             )
             out.append(q)
     finally:
-        logging.disable(logging.NOTSET)
+        logging.getLogger().removeFilter(quiet)
     return out[0], out[1]
+
+
+class _NotFrom(logging.Filter):
+    """Drops the records whose source file lies in a package folder of that name."""
+
+    def __init__(self, package: str) -> None:
+        super().__init__()
+        self.part = package
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return self.part not in Path(record.pathname).parts
