@@ -156,8 +156,8 @@ def measure(
                 results.append(out)
                 if progress is not None:
                     progress(len(results), len(jobs))
-    sums = sum(x["sums"] for x in results)
-    counts = sum(x["counts"] for x in results)
+    sums = np.sum([x["sums"] for x in results], axis=0)
+    counts = np.sum([x["counts"] for x in results], axis=0)
     if counts[0].min() == 0:
         raise ValueError("no prediction of a walking person reached the end of the horizon")
 
