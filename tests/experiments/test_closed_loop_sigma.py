@@ -83,6 +83,16 @@ def test_a_run_without_it_falls_back_and_a_damaged_one_is_an_error(measured, tra
         load_run(run)
 
 
+def test_no_trials_or_no_crowd_is_a_clear_error(trained):
+    from xrdt.experiments.closed_loop_sigma import measure
+
+    with pytest.raises(ValueError, match="trials"):
+        measure(trained[0], trials=0)
+    for peds in ([], [0, 2]):
+        with pytest.raises(ValueError, match="peds must list"):
+            measure(trained[0], peds=peds)
+
+
 def test_sigma_dry_run_writes_nothing(measured, trained, tmp_path, monkeypatch):
     import xrdt.experiments.closed_loop_sigma as cls
 

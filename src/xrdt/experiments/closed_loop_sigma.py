@@ -138,6 +138,8 @@ def measure(
     BENCH_METHODS.check(method)
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
+    if not peds or min(peds) < 1:
+        raise ValueError(f"peds must list crowd sizes >= 1, got {list(peds)}")
     jobs = [
         SigmaJob(str(run), scenario, n, seed + k, method, samples, sigma)
         for n in peds
