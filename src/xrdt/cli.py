@@ -635,7 +635,10 @@ def ablation(
 @app.command()
 @clean_errors
 def sigma(
-    run: Path = typer.Option(..., help="Trained ATLAS run (xrdt train)."),
+    run: Path | None = typer.Option(None, help="Trained ATLAS run (xrdt train)."),
+    predictor: str = typer.Option(
+        "atlas", help="atlas (needs --run) or kf: the Kalman filter, for kf-closed-loop."
+    ),
     scenario: str = typer.Option("corridor", help="Scenario of the closed-loop trials."),
     peds: list[int] = typer.Option([1, 2], help="People per trial (repeatable)."),
     trials: int = typer.Option(10, min=1, help="Trials per crowd size."),
@@ -643,18 +646,40 @@ def sigma(
     method: str = typer.Option("ha-mppi", help="The planner that drives: ha-mppi or ha-mppi-xr."),
     samples: int = typer.Option(1024, min=2, help="MPPI samples K."),
     workers: int = typer.Option(1, min=1, help="Processes (trials are independent)."),
-    dry_run: bool = typer.Option(False, help="Measure and print, but do not write the run."),
+    dry_run: bool = typer.Option(
+        False, help="Measure and print, but do not write the run (nor keep the Kalman filter's)."
+    ),
 ) -> None:
     """Σ_h(t) of an ATLAS run measured in closed loop (HA-MPPI driving with it among simulated
     headset wearers); written to RUN/residuals_closed_loop.json, which the planner then uses
-    by default (`--predictor atlas`; `atlas-offline` keeps the validation split's)."""
+    by default (`--predictor atlas`; `atlas-offline` keeps the validation split's). With
+    `--predictor kf`, the Kalman filter's, kept for `xrdt bench --predictor kf-closed-loop`."""
     from rich.progress import Progress
 
-    from xrdt.experiments.closed_loop_sigma import measure, per_second, write
+    from xrdt.experiments.closed_loop_sigma import (
+        is_kalman_default,
+        kalman_closed_loop_sigma,
+        measure,
+        per_second,
+        write,
+    )
     from xrdt.prediction.atlas.run import load_run
 
-    loaded = load_run(run)
-    offline, offline_frame = loaded.sigma_h, loaded.sigma_frame
+    if predictor == "atlas":
+        if run is None:
+            raise ValueError("--predictor atlas needs --run (a trained ATLAS run)")
+        loaded = load_run(run)
+        offline, offline_frame = loaded.sigma_h, loaded.sigma_frame
+        name = str(run)
+    elif predictor == "kf":
+        if run is not None:
+            raise ValueError("--predictor kf takes no --run (the Kalman filter is not trained)")
+        from xrdt.sim.walks import kalman_residual_covariance
+
+        offline, offline_frame = kalman_residual_covariance(scenario), "walks without a robot"
+        name = "the Kalman filter"
+    else:
+        raise ValueError(f"--predictor must be atlas or kf, got {predictor!r}")
     with Progress(console=console) as prog:
         task = prog.add_task("closed-loop trials", total=None)
         payload = measure(
@@ -667,15 +692,21 @@ def sigma(
             samples=samples,
             workers=workers,
             progress=lambda i, n: prog.update(task, completed=i, total=n),
+            predictor=predictor,
         )
     import numpy as np
 
     dt = payload["dt"]
     closed = np.asarray(payload["sigma_h"])
     table = Table(
-        title=f"Σ_h(t) of {run}: std along / across (m). Offline: the validation split, "
-        f"{offline_frame} frame; closed loop: walking frame of each prediction (heading: the "
-        "same residuals in the last pose's heading frame)"
+        title=f"Σ_h(t) of {name}: std along / across (m). Offline: "
+        + (
+            f"the validation split, {offline_frame} frame"
+            if predictor == "atlas"
+            else "walks without a robot, walking frame"
+        )
+        + "; closed loop: walking frame of each prediction (heading: the same residuals in the "
+        + ("last pose's heading frame)" if predictor == "atlas" else "filter's velocity frame)")
     )
     for col in ("horizon", "offline", "closed loop", "heading", "windows", "arriving",
                 "windows "):  # fmt: skip
@@ -700,8 +731,25 @@ def sigma(
         f"{sum(o.values())} trials ({o['goal']} goal, {o['collision']} collision, "
         f"{o['timeout']} timeout) in {payload['wall_s']:.0f} s"
     )
-    if not dry_run:
+    if dry_run:
+        return
+    if run is not None:
         console.print(f"wrote {write(run, payload)}")
+    elif is_kalman_default(payload, scenario):
+        from xrdt.diskcache import cache_dir
+
+        kalman_closed_loop_sigma(scenario, measured=payload)
+        where = cache_dir()
+        console.print(
+            f"kept in {where} for `xrdt bench --predictor kf-closed-loop`"
+            if where is not None
+            else "not kept (XRDT_CACHE_DIR=off): kf-closed-loop will measure it again"
+        )
+    else:
+        console.print(
+            "not kept: kf-closed-loop uses the defaults (--peds 1 --peds 2, --trials 10, "
+            "--seed 20000, --method ha-mppi, --samples 1024)"
+        )
 
 
 @app.command()

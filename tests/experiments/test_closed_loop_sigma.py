@@ -4,6 +4,7 @@ used by the planner's predictor by default, checked when loaded."""
 import json
 import shutil
 from itertools import pairwise
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -105,3 +106,75 @@ def test_sigma_dry_run_writes_nothing(measured, trained, tmp_path, monkeypatch):
     assert not (run / CLOSED_LOOP_FILE).exists() and "closed loop" in res.output
     res = CliRunner().invoke(app, ["sigma", "--run", str(tmp_path / "none")])
     assert res.exit_code == 2 and "not found" in " ".join(res.output.split())
+
+
+SHORT = str(Path(__file__).parents[1] / "fixtures" / "scenarios" / "short_corridor.yaml")
+
+
+def test_the_kalman_filter_is_measured_the_same_way_and_not_kept_off_its_defaults():
+    args = ["sigma", "--predictor", "kf", "--scenario", SHORT, "--peds", "1", "--trials", "1"]
+    res = CliRunner().invoke(app, [*args, "--samples", "64"])
+    assert res.exit_code == 0, res.output
+    text = " ".join(res.output.split())
+    assert "the Kalman filter" in text and "walks without a robot" in text and "4s" in text
+    assert "1 trials (1 goal" in text and "not kept" in text  # not the defaults kf-closed-loop uses
+
+
+def test_kalman_residuals_in_closed_loop_differ_from_the_walks_spread():
+    from xrdt.experiments.closed_loop_sigma import KF_HORIZON, measure
+    from xrdt.sim.walks import kalman_residual_covariance
+
+    p = measure(None, predictor="kf", scenario=SHORT, peds=[1], trials=1, samples=64)
+    sigma = np.asarray(p["sigma_h"])
+    assert sigma.shape == (KF_HORIZON, 2, 2) and p["dt"] == 0.1
+    assert p["measured_with"]["predictor"] == "kf" and p["outcomes"]["goal"] == 1
+    counts = p["windows_per_step"]
+    assert counts[0] > 50 and all(a >= b for a, b in pairwise(counts))
+    trace = np.trace(sigma, axis1=1, axis2=2)
+    assert 0 < trace[0] < trace[-1]
+    # "heading" is the filter's velocity direction: the same residuals, another frame
+    head = np.asarray(p["heading"]["sigma_h"])
+    np.testing.assert_allclose(np.trace(head, axis1=1, axis2=2), trace, rtol=1e-9)
+    walks = kalman_residual_covariance(SHORT)
+    assert not np.allclose(sigma, walks, rtol=0.1)
+
+
+def test_kf_closed_loop_uses_the_kept_measurement(tmp_path, monkeypatch):
+    from xrdt.experiments.closed_loop_sigma import _measured_with, kalman_closed_loop_sigma
+    from xrdt.experiments.predictors import LIVE_PREDICTORS, LiveSetup
+    from xrdt.sim.scenario import load_scenario
+
+    monkeypatch.setenv("XRDT_CACHE_DIR", str(tmp_path / "cache"))
+    sigma = np.stack([np.diag([0.01 * (k + 1), 0.02 * (k + 1)]) for k in range(40)])
+    default = _measured_with("kf", SHORT, [1, 2], 10, 20_000, "ha-mppi", 1024, "offline")
+    payload = {"sigma_h": sigma.tolist(), "measured_with": default}
+    np.testing.assert_allclose(kalman_closed_loop_sigma(SHORT, measured=payload), sigma)
+    other = {**payload, "measured_with": {**default, "trials": 1}}
+    with pytest.raises(ValueError, match="defaults"):
+        kalman_closed_loop_sigma(SHORT, measured=other)
+    # kept: a later use reads it instead of driving 20 trials (which would raise here)
+    import xrdt.experiments.closed_loop_sigma as cls
+
+    monkeypatch.setattr(cls, "measure", lambda *a, **k: pytest.fail("measured again"))
+    trial = load_scenario(SHORT).sample(0, 1)
+    predictor, sensors = LIVE_PREDICTORS.get("kf-closed-loop").build(LiveSetup(SHORT, trial, 0))
+    assert sensors is None
+    np.testing.assert_allclose(predictor.cov, sigma)
+
+
+def test_sigma_names_a_wrong_predictor_or_run():
+    from xrdt.experiments.closed_loop_sigma import measure
+
+    for args, msg in (
+        (["--predictor", "oracle"], "must be atlas or kf"),
+        (["--predictor", "kf", "--run", "somewhere"], "takes no --run"),
+        ([], "needs --run"),
+    ):
+        res = CliRunner().invoke(app, ["sigma", *args])
+        assert res.exit_code != 0 and msg in " ".join(res.output.split()), res.output
+    with pytest.raises(ValueError, match="one of atlas, kf"):
+        measure(None, predictor="oracle")
+    with pytest.raises(ValueError, match="needs a run"):
+        measure(None)
+    with pytest.raises(ValueError, match="takes no run"):
+        measure("somewhere", predictor="kf")

@@ -48,6 +48,14 @@ def _kf(s: LiveSetup) -> tuple[Any, Sensors | None]:
     return CalibratedPredictor(KalmanPredictor(), kalman_residual_covariance(s.scenario)), None
 
 
+def _kf_closed_loop(s: LiveSetup) -> tuple[Any, Sensors | None]:
+    from xrdt.experiments.closed_loop_sigma import kalman_closed_loop_sigma
+    from xrdt.prediction import KalmanPredictor
+    from xrdt.prediction.residuals import CalibratedPredictor
+
+    return CalibratedPredictor(KalmanPredictor(), kalman_closed_loop_sigma(s.scenario)), None
+
+
 def _kf_own(s: LiveSetup) -> tuple[Any, Sensors | None]:
     return baseline_predictor(), None
 
@@ -101,6 +109,12 @@ def _check_atlas_onnx(run: str | Path | None) -> None:
 
 LIVE_PREDICTORS: Registry[LivePredictor] = Registry("predictor")
 LIVE_PREDICTORS.register("kf", LivePredictor(_kf), "Kalman mean + Σ_h(t) measured on walks")
+LIVE_PREDICTORS.register(
+    "kf-closed-loop",
+    LivePredictor(_kf_closed_loop),
+    "Kalman mean + Σ_h(t) measured in closed loop, as atlas has (`xrdt sigma --predictor kf`; "
+    "measured on first use, a minute or two, then kept on disk)",
+)
 LIVE_PREDICTORS.register("kf-own", LivePredictor(_kf_own), "Kalman mean + its own Σ(t)")
 LIVE_PREDICTORS.register(
     "atlas",

@@ -76,6 +76,10 @@ class _WalkingFrameWrapper:
     def track_ids(self) -> list[int]:
         return self.base.track_ids()
 
+    def last_positions(self) -> dict[int, np.ndarray]:
+        """Each track's last observed position (2,), m."""
+        return {t: self._last[t].copy() for t in self.track_ids() if t in self._last}
+
     def frames(self, mean: np.ndarray) -> list[np.ndarray]:
         """Walking-frame rotations of the tracks, from their predicted mean (H, T, 2)."""
         return [
