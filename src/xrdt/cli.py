@@ -24,6 +24,9 @@ app = typer.Typer(
     help="xrdt: safe, human-aware robot navigation with an extended-reality digital twin.",
     no_args_is_help=True,
     add_completion=False,
+    # Plain help text: rich markup would read "[default: ...]" or "[-0.5, 1]" as a tag and
+    # drop it ("Port of the WebSocket and HTTP .").
+    rich_markup_mode=None,
 )
 console = Console()
 # What a user can cause (bad arguments, files or data): one red line and exit code 2. Anything
@@ -77,7 +80,11 @@ def demo(
     predictor: str = typer.Option(
         "kf", help=f"The planner's predictor: {LIVE_PREDICTORS.describe()}."
     ),
-    atlas_run: Path | None = typer.Option(None, help="Trained ATLAS run folder (xrdt train)."),
+    atlas_run: Path | None = typer.Option(
+        None,
+        help="Trained ATLAS run folder (xrdt train). Default: the shipped model where the "
+        "predictor needs one.",
+    ),
     animate: bool = typer.Option(True, help="Also write demo.gif."),
     seeds: int = typer.Option(
         10, min=1, help="Seeds to run (median and range are reported; the figure is the first)."
@@ -87,7 +94,7 @@ def demo(
         None,
         help="A demo file (e.g. configs/demo.yaml) with any of these settings, MPPI planner "
         "settings and the episode's physics and noise; it replaces the options above (--out and "
-        "--workers still apply).",
+        "--workers still apply). Default: none, the options above.",
     ),
 ) -> None:
     """Closed-loop corridor run: HA-MPPI passes two people who see its plan (w/ XR-DT), over
@@ -179,13 +186,17 @@ def bench(
     seed: int = typer.Option(0, help="First trial seed."),
     animations: bool = typer.Option(True, help="Write one GIF per method."),
     predictor: str = typer.Option("kf", help=f"HA-MPPI's predictor: {LIVE_PREDICTORS.describe()}."),
-    atlas_run: Path | None = typer.Option(None, help="Trained ATLAS run folder (xrdt train)."),
+    atlas_run: Path | None = typer.Option(
+        None,
+        help="Trained ATLAS run folder (xrdt train). Default: the shipped model where the "
+        "predictor needs one.",
+    ),
     config: Path | None = typer.Option(
         None,
         help="An experiment file (e.g. configs/bench_table2.yaml): scenario, peds, trials, "
         "methods, human model, predictor, seed, samples, MPPI planner settings and the "
         "episode's physics and noise; it replaces those options (--out, --workers and "
-        "--animations still apply).",
+        "--animations still apply). Default: none, the options.",
     ),
 ) -> None:
     """Closed-loop benchmark: every method over the same seeded trials; writes results.json,
@@ -346,20 +357,35 @@ def _trial_progress() -> Any:
 def calibrate(
     out: Path = typer.Option(Path("out/calibrate"), help="Output folder."),
     config: Path | None = typer.Option(
-        None, help="A calibration file (experiments/calibrate.py CalibrateConfig fields)."
+        None,
+        help="A calibration file (experiments/calibrate.py CalibrateConfig fields). Default: none, "
+        "CalibrateConfig's defaults.",
     ),
-    trials: int | None = typer.Option(None, min=1, help="Evaluation episodes per row."),
-    fit_trials: int | None = typer.Option(None, min=1, help="Held-out episodes for the fit."),
+    trials: int | None = typer.Option(
+        None, min=1, help="Evaluation episodes per row. Default: the config's (CalibrateConfig)."
+    ),
+    fit_trials: int | None = typer.Option(
+        None, min=1, help="Held-out episodes for the fit. Default: the config's (CalibrateConfig)."
+    ),
     predictors: list[str] | None = typer.Option(
-        None, help=f"HA-MPPI's predictors (repeat): {LIVE_PREDICTORS.describe()}."
+        None,
+        help=f"HA-MPPI's predictors (repeat): {LIVE_PREDICTORS.describe()}. Default: the "
+        "config's (CalibrateConfig).",
     ),
-    sigmas: list[float] | None = typer.Option(None, help="Risk levels σ (repeat)."),
-    atlas_run: Path | None = typer.Option(None, help="Trained ATLAS run (predictor atlas)."),
+    sigmas: list[float] | None = typer.Option(
+        None, help="Risk levels σ (repeat). Default: the config's (CalibrateConfig)."
+    ),
+    atlas_run: Path | None = typer.Option(
+        None, help="Trained ATLAS run (predictor atlas). Default: the shipped model."
+    ),
     workers: int = typer.Option(
         0, min=0, help="Trials at a time (0: one per core, or every CPU of a Ray cluster)."
     ),
     executor: str = typer.Option("local", help=f"Where trials run: {EXECUTORS.describe()}."),
-    address: str | None = typer.Option(None, help="Ray cluster address for --executor ray."),
+    address: str | None = typer.Option(
+        None,
+        help="Ray cluster address for --executor ray. Default: a local Ray started for the run.",
+    ),
 ) -> None:
     """The chance constraint's calibration in closed loop: violation rate among the triples the
     executed plan counted safe, per predictor and σ; reliability diagram; 95%-ellipse coverage;
@@ -494,21 +520,32 @@ def _synthesise(
 @clean_errors
 def train(
     data: Path = typer.Option(..., help="Session folder (with splits.json) or ETH/UCY tree."),
-    config: Path | None = typer.Option(None, help="Training config (YAML, TOML or JSON)."),
+    config: Path | None = typer.Option(
+        None,
+        help="Training config (YAML, TOML or JSON). Default: none, the built-in training settings.",
+    ),
     out: Path = typer.Option(Path("out/atlas"), help="Run folder (the model artifact)."),
     resume: bool = typer.Option(
         False, help="Continue from OUT/checkpoint.pt (the config must be the saved one)."
     ),
     overwrite: bool = typer.Option(False, help="Replace a run already in OUT."),
-    seed: int | None = typer.Option(None, help="Override the config's seed."),
-    epochs: int | None = typer.Option(None, min=1, help="Override the config's epochs."),
+    seed: int | None = typer.Option(
+        None, help="Override the config's seed. Default: the config's."
+    ),
+    epochs: int | None = typer.Option(
+        None, min=1, help="Override the config's epochs. Default: the config's."
+    ),
     d_model: int | None = typer.Option(
-        None, min=8, help="Override the model's size d (paper: 512; a laptop: 64)."
+        None,
+        min=8,
+        help="Override the model's size d (paper: 512; a laptop: 64). Default: the config's.",
     ),
     max_windows: int | None = typer.Option(
-        None, min=1, help="Train on at most this many windows (a random subset)."
+        None, min=1, help="Train on at most this many windows (a random subset). Default: all."
     ),
-    threads: int | None = typer.Option(None, min=1, help="Torch CPU threads."),
+    threads: int | None = typer.Option(
+        None, min=1, help="Torch CPU threads. Default: torch's (all cores)."
+    ),
 ) -> None:
     """Train ATLAS; writes the run artifact (weights, config, normalisation, Σ_h(t), logs,
     checksum manifest). An OUT that holds a run needs --resume or --overwrite."""
@@ -570,9 +607,14 @@ def ablation(
     data: Path = typer.Option(Path("out/ablation/sessions"), help="Session folder."),
     out: Path = typer.Option(Path("out/ablation"), help="Output folder."),
     hours: float = typer.Option(3.0, min=0.05, help="Hours to synthesise if DATA is empty."),
-    config: Path | None = typer.Option(None, help="Training config (YAML, TOML or JSON)."),
+    config: Path | None = typer.Option(
+        None,
+        help="Training config (YAML, TOML or JSON). Default: none, the built-in training settings.",
+    ),
     d_model: int = typer.Option(64, min=8, help="Embedding size d for every configuration."),
-    epochs: int | None = typer.Option(None, min=1, help="Override the config's epochs."),
+    epochs: int | None = typer.Option(
+        None, min=1, help="Override the config's epochs. Default: the config's."
+    ),
     seed: int = typer.Option(0, help="Seed of the synthetic sessions and of training."),
     rows: list[str] = typer.Option(
         [],
@@ -585,9 +627,11 @@ def ablation(
         [],
         help="Another test set NAME=FOLDER[:SPLIT] (repeatable; SPLIT test, val, train or all, "
         "default test), scored with the same models, e.g. robots=out/robot_sessions or "
-        "room=out/room_sessions:all.",
+        "room=out/room_sessions:all. Default: none.",
     ),
-    threads: int | None = typer.Option(None, min=1, help="Torch CPU threads."),
+    threads: int | None = typer.Option(
+        None, min=1, help="Torch CPU threads. Default: torch's (all cores)."
+    ),
 ) -> None:
     """Table I analogue: the five ATLAS configurations + CV and Kalman baselines."""
     from xrdt.experiments.ablation import run_ablation
@@ -635,7 +679,9 @@ def ablation(
 @app.command()
 @clean_errors
 def sigma(
-    run: Path | None = typer.Option(None, help="Trained ATLAS run (xrdt train)."),
+    run: Path | None = typer.Option(
+        None, help="Trained ATLAS run (xrdt train). Default: the shipped model."
+    ),
     predictor: str = typer.Option(
         "atlas", help="atlas (needs --run) or kf: the Kalman filter, for kf-closed-loop."
     ),
@@ -797,7 +843,9 @@ def features(
     session: Path = typer.Option(..., help="Recorded session (.mcap) with a video topic."),
     out: Path = typer.Option(..., help="Output session with segmentation and keypoints."),
     seg_model: Path = typer.Option(..., help="Local Mask2Former weights folder."),
-    pose_model: Path | None = typer.Option(None, help="Local ViTPose weights folder."),
+    pose_model: Path | None = typer.Option(
+        None, help="Local ViTPose weights folder. Default: none, keypoints not extracted."
+    ),
     video_topic: str = typer.Option("/headset/video", help="Topic of the RGB frames."),
     device: str = typer.Option("cpu", help="Torch device."),
 ) -> None:
@@ -836,7 +884,7 @@ def evaluate(
     trajectories: Path | None = typer.Option(
         None,
         help="Your own trajectories: a file or folder of ETH/UCY-style 'frame id x y' text or "
-        "CSV with columns t (s) or frame, id, x, y (m).",
+        "CSV with columns t (s) or frame, id, x, y (m). Default: none, DATA.",
     ),
     dt: float | None = typer.Option(
         None,
@@ -846,11 +894,14 @@ def evaluate(
     obs: int = typer.Option(8, help="With --trajectories: observed frames per window."),
     pred: int = typer.Option(12, help="With --trajectories: predicted frames per window."),
     scene_name: str | None = typer.Option(
-        None, help="With --trajectories: the name of the row (a file) or of the total (a folder)."
+        None,
+        help="With --trajectories: the name of the row (a file) or of the total (a folder). "
+        "Default: the file's or folder's name.",
     ),
-    out: Path | None = typer.Option(None, help="Also write eval.json here."),
+    out: Path | None = typer.Option(None, help="Also write eval.json here. Default: not written."),
     run: Path | None = typer.Option(
-        None, help="An ATLAS run: evaluate it on a split of DATA instead."
+        None,
+        help="An ATLAS run: evaluate it on a split of DATA instead. Default: none, the baselines.",
     ),
     split: str = typer.Option(
         "test", help="Split to evaluate a run on: train, val, test, or all (every session)."
@@ -943,10 +994,31 @@ if __name__ == "__main__":
 # ---- the digital twin (src/xrdt/twin) -----------------------------------------------------
 
 URL_HELP = "Hub address (ws://HOST:PORT or wss://)."
-TOKEN_HELP = "Token to authenticate with (xrdt token new) [env XRDT_TOKEN]."
-CAFILE_HELP = "Certificate to trust for wss:// (the hub's self-signed hub.crt)."
 
-token_app = typer.Typer(help="Tokens for the hub's roles (xrdt serve --tokens FILE).")
+
+def _warn_token_on_command_line(ctx: typer.Context) -> None:
+    """A token given as --token is visible to every user of the machine (ps): say so."""
+    source = ctx.get_parameter_source("token")
+    if ctx.params.get("token") and getattr(source, "name", "") == "COMMANDLINE":
+        typer.echo(
+            "warning: --token on the command line is visible to other users (ps); "
+            "set XRDT_TOKEN in the environment instead",
+            err=True,
+        )
+
+
+TOKEN_HELP = (
+    "Token to authenticate with (xrdt token new); prefer the environment variable XRDT_TOKEN, as a "
+    "command line is visible to others in ps. Default: $XRDT_TOKEN, else none."
+)
+CAFILE_HELP = (
+    "Certificate to trust for wss:// (the hub's self-signed hub.crt). Default: the system's "
+    "certificate authorities."
+)
+
+token_app = typer.Typer(
+    help="Tokens for the hub's roles (xrdt serve --tokens FILE).", rich_markup_mode=None
+)
 app.add_typer(token_app, name="token")
 
 
@@ -956,8 +1028,13 @@ def token_new(
     role: str = typer.Option(..., help="viewer, headset, operator, robot or tracker."),
     tokens: Path = typer.Option(..., help="Token file; only the token's hash is stored."),
     name: str | None = typer.Option(None, help="A name for it (default: ROLE-N)."),
-    headset_id: str | None = typer.Option(None, help="Headset tokens: the only id it may use."),
-    expires_in: str | None = typer.Option(None, help="Expire after 90s, 30m, 12h, 7d, ..."),
+    headset_id: str | None = typer.Option(
+        None,
+        help="Headset tokens: the only id it may use. Default: none, the first id it publishes as.",
+    ),
+    expires_in: str | None = typer.Option(
+        None, help="Expire after 90s, 30m, 12h, 7d, ... Default: never."
+    ),
 ) -> None:
     """Make a token for a role: printed on stdout once, its hash stored in the file."""
     from xrdt.twin.auth import new_token, parse_duration
@@ -1003,24 +1080,43 @@ def token_revoke(
 @clean_errors
 def serve(
     port: int | None = typer.Option(
-        None, min=0, max=65535, help="Port of the WebSocket and HTTP [default: config's, 9090]."
+        None, min=0, max=65535, help="Port of the WebSocket and HTTP. Default: the config's, 9090."
     ),
-    host: str | None = typer.Option(None, help="Address [default: config's, 127.0.0.1]."),
-    config: Path | None = typer.Option(None, help="Hub config file (YAML/TOML; twin.HubConfig)."),
-    record: Path | None = typer.Option(None, help="Record every message to this MCAP file."),
-    duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
-    scenario: str | None = typer.Option(None, help="World the planner plans in (config's)."),
-    seed: int | None = typer.Option(None, help="Planner seed and the scenario trial's."),
+    host: str | None = typer.Option(
+        None, help="Address to listen on. Default: the config's, 127.0.0.1."
+    ),
+    config: Path | None = typer.Option(
+        None,
+        help="Hub config file (YAML/TOML; twin.HubConfig). Default: none, HubConfig's defaults.",
+    ),
+    record: Path | None = typer.Option(
+        None, help="Record every message to this MCAP file. Default: not recorded."
+    ),
+    duration: float | None = typer.Option(
+        None, min=0.0, help="Stop after this many seconds. Default: run until interrupted."
+    ),
+    scenario: str | None = typer.Option(
+        None, help="World the planner plans in. Default: the config's, corridor."
+    ),
+    seed: int | None = typer.Option(
+        None, help="Planner seed and the scenario trial's. Default: the config's, 0."
+    ),
     tokens: Path | None = typer.Option(
-        None, help="Token file (xrdt token new): every client authenticates with a role."
+        None,
+        help="Token file (xrdt token new): every client authenticates with a role. Default: none "
+        "(then --insecure-local is needed).",
     ),
     insecure_local: bool = typer.Option(
         False, help="Development: let unauthenticated clients in (loopback only)."
     ),
-    tls_cert: Path | None = typer.Option(None, help="PEM certificate: serve wss:// and https://."),
-    tls_key: Path | None = typer.Option(None, help="PEM key of --tls-cert."),
+    tls_cert: Path | None = typer.Option(
+        None, help="PEM certificate: serve wss:// and https://. Default: none, ws:// and http://."
+    ),
+    tls_key: Path | None = typer.Option(None, help="PEM key of --tls-cert. Default: none."),
     tls: str | None = typer.Option(
-        None, help="'self-signed': make (or reuse) a certificate in --tls-dir for this host."
+        None,
+        help="'self-signed': make (or reuse) a certificate in --tls-dir for this host. Default: "
+        "none.",
     ),
     tls_dir: Path = typer.Option(
         Path("~/.config/xrdt/tls"), help="Where --tls self-signed keeps it."
@@ -1030,9 +1126,14 @@ def serve(
     ),
     foxglove_port: int = typer.Option(8765, min=0, max=65535, help="Port of the Foxglove view."),
     strategies: Path | None = typer.Option(
-        None, help="Strategy file (twin/strategies.py) beside the shipped four."
+        None,
+        help="Strategy file (twin/strategies.py) beside the shipped four. Default: the shipped "
+        "four only.",
     ),
-    strategy: str | None = typer.Option(None, help="The strategy the planner follows at start."),
+    strategy: str | None = typer.Option(
+        None,
+        help="The strategy the planner follows at start. Default: none, the planner as configured.",
+    ),
     auto_strategy: bool = typer.Option(
         False, "--auto-strategy", help="After each what-if the best-ranked strategy is followed."
     ),
@@ -1088,7 +1189,10 @@ def serve(
 
     def ready(hub: Any) -> None:
         scheme = "wss" if cfg.tls_cert else "ws"
-        fox = f", Foxglove ws://{cfg.host}:{hub.foxglove.port}" if hub.foxglove else ""
+        gate = hub.foxglove_gate
+        fox = ""
+        if gate is not None:
+            fox = f", Foxglove {gate.url}" + ("/?token=TOKEN" if cfg.tokens else "")
         console.print(
             f"xrdt hub: {scheme}://{cfg.host}:{hub.port} (HTTP /health /status /schemas){fox}, "
             f"{cfg.method} K={cfg.samples} at {cfg.tick_hz:g} Hz, predictor {cfg.predictor}, "
@@ -1119,7 +1223,9 @@ def foxglove_layout(
 def foxglove_render(
     file: Path = typer.Argument(..., help="A hub recording (xrdt serve --record)."),
     out: Path = typer.Option(Path("out/foxglove_scene.png"), help="PNG to write."),
-    at: float | None = typer.Option(None, help="Seconds after the first scene [default: middle]."),
+    at: float | None = typer.Option(
+        None, help="Seconds after the first scene. Default: the recording's middle."
+    ),
 ) -> None:
     """A static render of a recording's Foxglove view (scene from above, metric plots)."""
     from xrdt.twin.foxglove_render import render
@@ -1135,12 +1241,18 @@ def whatif(
     strategies: Path | None = typer.Option(
         None, help="Strategy file (default: the hub's, else the shipped four)."
     ),
-    duration: float | None = typer.Option(None, help="Simulated seconds [default: the hub's]."),
-    rollouts: int | None = typer.Option(None, min=2, help="Rollouts per strategy."),
-    threads: int | None = typer.Option(
-        None, min=1, help="Torch threads [default: all; the hub uses one, beside its tick]."
+    duration: float | None = typer.Option(
+        None, help="Simulated seconds. Default: the recorded hub's what-if setting."
     ),
-    out: Path | None = typer.Option(None, help="Write the result as JSON here."),
+    rollouts: int | None = typer.Option(
+        None, min=2, help="Rollouts per strategy. Default: the recorded hub's what-if setting."
+    ),
+    threads: int | None = typer.Option(
+        None, min=1, help="Torch threads. Default: all (the hub uses one, beside its tick)."
+    ),
+    out: Path | None = typer.Option(
+        None, help="Write the result as JSON here. Default: not written."
+    ),
 ) -> None:
     """The what-if service offline: every strategy simulated from a recorded twin, ranked."""
     import json
@@ -1185,9 +1297,13 @@ def whatif(
 @clean_errors
 def replay(
     file: Path = typer.Argument(..., help="A hub recording (xrdt serve --record)."),
-    out: Path | None = typer.Option(None, help="Write the comparison as JSON here."),
+    out: Path | None = typer.Option(
+        None, help="Write the comparison as JSON here. Default: not written."
+    ),
     export_sessions: Path | None = typer.Option(
-        None, help="Also write each headset as a session (data pipeline schema) in this folder."
+        None,
+        help="Also write each headset as a session (data pipeline schema) in this folder. Default: "
+        "not written.",
     ),
 ) -> None:
     """Run a recording's inputs through the same tick code; compare plans and commands."""
@@ -1212,18 +1328,24 @@ def replay(
 @app.command("sim-robot")
 @clean_errors
 def sim_robot(
+    ctx: typer.Context,
     url: str = typer.Option("ws://127.0.0.1:9090", help=URL_HELP),
     scenario: str = typer.Option("corridor", help="Start where this scenario's robot starts."),
     seed: int = typer.Option(0, help="Scenario trial and noise seed."),
-    start: tuple[float, float, float] | None = typer.Option(None, help="x y yaw instead."),
+    start: tuple[float, float, float] | None = typer.Option(
+        None, help="Start pose x y yaw (m, m, rad) instead. Default: the scenario's start."
+    ),
     noise: tuple[float, float] = typer.Option((0.02, 0.05), help="Actuation std (m/s, rad/s)."),
     rate: float = typer.Option(50.0, min=1.0, help="Odometry rate, Hz."),
-    duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
+    duration: float | None = typer.Option(
+        None, min=0.0, help="Stop after this many seconds. Default: run until interrupted."
+    ),
     wait: float = typer.Option(0.0, min=0.0, help="Retry connecting for this many seconds."),
     token: str | None = typer.Option(None, envvar="XRDT_TOKEN", help=TOKEN_HELP),
     cafile: Path | None = typer.Option(None, help=CAFILE_HELP),
 ) -> None:
     """A simulated robot (unicycle with actuation noise) connected to the hub."""
+    _warn_token_on_command_line(ctx)
     from xrdt.twin.clients.sim_robot import run_sim_robot
 
     run_sim_robot(
@@ -1235,49 +1357,80 @@ def sim_robot(
 @app.command("sim-headset")
 @clean_errors
 def sim_headset(
+    ctx: typer.Context,
     url: str = typer.Option("ws://127.0.0.1:9090", help=URL_HELP),
     scenario: str = typer.Option("corridor", help="Scenario whose people walk."),
     seed: int = typer.Option(0, help="Scenario trial seed."),
-    people: int | None = typer.Option(None, "--people", min=0, help="Simulate this many people."),
-    person: int | None = typer.Option(None, help="Stream only this person (index)."),
+    people: int | None = typer.Option(
+        None, "--people", min=0, help="Simulate this many people. Default: the scenario's."
+    ),
+    person: int | None = typer.Option(
+        None, help="Stream only this person (index). Default: every person."
+    ),
     plan_aware: bool = typer.Option(False, help="People see the robot's plan (w/ XR-DT)."),
     human_model: str = typer.Option("social_force", help=f"One of {CROWDS.choices()}."),
-    duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
+    duration: float | None = typer.Option(
+        None, min=0.0, help="Stop after this many seconds. Default: run until interrupted."
+    ),
     wait: float = typer.Option(0.0, min=0.0, help="Retry connecting for this many seconds."),
     token: str | None = typer.Option(None, envvar="XRDT_TOKEN", help=TOKEN_HELP),
     cafile: Path | None = typer.Option(None, help=CAFILE_HELP),
+    tracker: bool = typer.Option(
+        False, help="Every person on /people/tracked, no headsets (a fixed tracker)."
+    ),
+    others: str = typer.Option(
+        "tracked", help="With --person: the others on /people/tracked ('tracked') or not ('none')."
+    ),
 ) -> None:
     """Simulated headset wearers streaming pose, gaze, keypoints, segmentation, camera info."""
+    _warn_token_on_command_line(ctx)
     from xrdt.twin.clients.sim_headset import run_sim_headsets
 
     run_sim_headsets(
         url, scenario, seed, people, person, plan_aware, human_model, duration,
         console=console, wait=wait, token=token, cafile=str(cafile) if cafile else None,
+        tracker=tracker, others=others,
     )  # fmt: skip
 
 
 @app.command("robot-bridge")
 @clean_errors
 def robot_bridge(
+    ctx: typer.Context,
     rosbridge: str = typer.Option(..., help="The robot's rosbridge server, ws://HOST:9090."),
     hub: str = typer.Option("ws://127.0.0.1:9090", help="The twin hub (ws:// or wss://)."),
     token: str | None = typer.Option(None, envvar="XRDT_TOKEN", help=TOKEN_HELP),
     cafile: Path | None = typer.Option(None, help=CAFILE_HELP),
-    config: Path | None = typer.Option(None, help="Bridge config file (twin.bridges.ros2)."),
-    odom_topic: str | None = typer.Option(None, help="[default: /odometry/filtered]"),
-    odom_type: str | None = typer.Option(None, help="[default: nav_msgs/msg/Odometry]"),
-    cmd_topic: str | None = typer.Option(None, help="[default: /cmd_vel]"),
+    config: Path | None = typer.Option(
+        None, help="Bridge config file (twin.bridges.ros2). Default: none, BridgeConfig's defaults."
+    ),
+    odom_topic: str | None = typer.Option(
+        None, help="The robot's odometry topic. Default: /odometry/filtered."
+    ),
+    odom_type: str | None = typer.Option(None, help="Its type. Default: nav_msgs/msg/Odometry."),
+    cmd_topic: str | None = typer.Option(
+        None, help="The robot's velocity command topic. Default: /cmd_vel."
+    ),
     cmd_type: str | None = typer.Option(
-        None, help="geometry_msgs/msg/Twist [default] or geometry_msgs/msg/TwistStamped."
+        None,
+        help="Its type: geometry_msgs/msg/Twist or geometry_msgs/msg/TwistStamped. Default: "
+        "geometry_msgs/msg/Twist.",
     ),
-    frames: str | None = typer.Option(None, help="map←odom: 'static' [default] or 'tf' (/tf)."),
+    frames: str | None = typer.Option(
+        None, help="map←odom: 'static' or 'tf' (/tf). Default: static."
+    ),
     map_from_odom: tuple[float, float, float] | None = typer.Option(
-        None, help="Static map←odom: x y yaw (m, m, rad) [default: 0 0 0]."
+        None, help="Static map←odom: x y yaw (m, m, rad). Default: 0 0 0."
     ),
-    cmd_timeout: float | None = typer.Option(None, help="Stop after this long without a command."),
-    duration: float | None = typer.Option(None, min=0.0, help="Stop after this many seconds."),
+    cmd_timeout: float | None = typer.Option(
+        None, help="Stop the robot after this long without a command, s. Default: 0.5."
+    ),
+    duration: float | None = typer.Option(
+        None, min=0.0, help="Stop after this many seconds. Default: run until interrupted."
+    ),
 ) -> None:
     """Join a ROS 2 robot (through its rosbridge server) to the hub: odometry in, commands out."""
+    _warn_token_on_command_line(ctx)
     import logging
 
     from xrdt.config_files import read_mapping

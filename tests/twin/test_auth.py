@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 from twin_helpers import goal_msg, odom_msg, roslibpy, wait_for
+from twin_helpers import ws_connect as connect
 from typer.testing import CliRunner
-from websockets.sync.client import connect
 
 from xrdt.cli import app
 from xrdt.twin import auth
@@ -51,6 +51,8 @@ def secured(tmp_path_factory, tls):
         tls_cert=str(crt),
         tls_key=str(key),
         rate_limit=1e6,
+        role_rate_limit=1e6,  # the role and total budgets have their own test
+        total_rate_limit=1e6,
         rate_burst=1e6,
         auth_timeout=1.0,
     )
@@ -163,8 +165,10 @@ def test_roslibpy_over_wss_with_a_token_and_a_refused_viewer_command(secured, tl
 
 def test_a_client_that_does_not_trust_the_certificate_cannot_connect(secured):
     h, _, tok = secured
+    from websockets.sync.client import connect as plain_connect
+
     with pytest.raises(ssl.SSLCertVerificationError):
-        connect(f"wss://localhost:{h.port}/?token={tok['viewer']}", open_timeout=5)
+        plain_connect(f"wss://localhost:{h.port}/?token={tok['viewer']}", open_timeout=5)
 
 
 def _pose(ws, hid: str, op_id: str) -> None:

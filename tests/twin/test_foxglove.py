@@ -94,7 +94,7 @@ def test_a_foxglove_client_gets_the_scene_transform_and_metrics(recorded):
     scene = SceneUpdate()
     scene.ParseFromString(got[SCENE][-1])
     ents = {e.id: e for e in scene.entities}
-    assert set(ents) == {"world", "robot", "people", "predictions", "plan"}
+    assert set(ents) == {"world", "robot", "people", "lost", "predictions", "plan"}
     assert all(e.frame_id == "map" for e in ents.values())
     assert len(ents["world"].lines) > 0  # the corridor's walls
     assert len(ents["people"].cylinders) == 1
@@ -134,7 +134,7 @@ def test_the_recording_has_the_same_channels_and_schemas_and_still_replays(recor
     assert len(scenes) >= len(got[SCENE])
     s = SceneUpdate()
     s.ParseFromString(scenes[-1].data)
-    assert {e.id for e in s.entities} == {"world", "robot", "people", "predictions", "plan"}
+    assert {e.id for e in s.entities} == {"world", "robot", "people", "lost", "predictions", "plan"}
     r = read_recording(rec)  # the view channels are not data: the reader skips them
     assert not r.problems and all(x.topic not in (SCENE, TF, METRICS) for x in r.records)
 

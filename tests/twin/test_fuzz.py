@@ -10,7 +10,7 @@ import urllib.request
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from websockets.sync.client import connect as ws_connect
+from twin_helpers import ws_connect
 
 from xrdt.twin.fuzzing import fuzz_frames
 

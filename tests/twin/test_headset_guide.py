@@ -62,7 +62,7 @@ def test_a_replayed_headset_reaches_the_twin_and_cannot_impersonate(recording, t
         assert set(rates) == {f"/headset/quest1/{k}" for k in kinds}
         assert 8.0 < rates["/headset/quest1/pose"] < 12.0  # the sim headsets' 10 Hz
         st = _status(h.port, tok)
-        assert st["rates_hz"]["/headset/quest1/pose"] > 0
+        assert st["messages"]["/headset/quest1/pose"] > 0
         assert st["auth"]["refused"] == {}
         wait_for(lambda: "quest1" in h.call(lambda: set(h.hub.state.arrivals)), 5, "quest1")
         # The same token, another id: refused, and nothing of quest2 reaches the twin.
@@ -72,7 +72,7 @@ def test_a_replayed_headset_reaches_the_twin_and_cannot_impersonate(recording, t
         st = _status(h.port, tok)
         assert st["auth"]["refused"].get("headset", 0) >= 5, st["auth"]
         assert "quest2" not in h.call(lambda: set(h.hub.state.arrivals))
-        assert not any(k.startswith("/headset/quest2/") for k in st["rates_hz"])
+        assert not any(k.startswith("/headset/quest2/") for k in st["messages"])
 
 
 def test_the_guide_names_every_headset_stream_and_the_conversion():

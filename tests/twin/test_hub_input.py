@@ -10,8 +10,7 @@ import time
 import urllib.request
 
 import pytest
-from twin_helpers import OdomFeeder, connect, recv_until, roslibpy, wait_for
-from websockets.sync.client import connect as ws_connect
+from twin_helpers import OdomFeeder, connect, recv_until, roslibpy, wait_for, ws_connect
 
 from xrdt.twin.config import HubConfig
 from xrdt.twin.hub import HubThread

@@ -222,7 +222,11 @@ def test_the_roslibpy_headset_example_streams_to_the_hub(hub):
     assert done.returncode == 0, done.stderr
     assert "plan: " in done.stdout
     status = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{hub.port}/status").read())
-    assert status["rates_hz"].get("/headset/quest1/pose", 0) > 0
+    assert status["messages"].get("/headset/quest1/pose", 0) > 0
+    # the rates are of connected clients only: the example has gone
+    assert "/headset/quest1/pose" not in status["rates_hz"] or any(
+        "/headset/quest1/pose" in c["rates_hz"] for c in status["clients"]
+    )
 
 
 def test_one_wearer_and_the_others_tracked(hub):
@@ -232,5 +236,5 @@ def test_one_wearer_and_the_others_tracked(hub):
 
     run_sim_headsets(f"ws://127.0.0.1:{hub.port}", "corridor", 0, people=2, person=0, duration=2.0)
     status = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{hub.port}/status").read())
-    assert status["rates_hz"].get("/headset/0/pose", 0) > 0
-    assert status["rates_hz"].get("/people/tracked", 0) > 0
+    assert status["messages"].get("/headset/0/pose", 0) > 0
+    assert status["messages"].get("/people/tracked", 0) > 0

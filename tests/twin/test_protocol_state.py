@@ -24,8 +24,11 @@ def test_time_and_quaternion_round_trip():
         assert m.Quaternion.of_yaw(yaw).yaw() == pytest.approx(yaw)
         q = m.Quaternion.of_yaw(yaw, 0.3)
         assert q.yaw() == pytest.approx(yaw) and q.pitch() == pytest.approx(0.3)
-    with pytest.raises(ValueError, match="zero norm"):
-        m.Quaternion(x=0, y=0, z=0, w=0).yaw()
+    for bad in ({"w": 0}, {"x": 0, "y": 0, "z": 0, "w": 0}, {"w": 1.05}, {"x": 0.5, "w": 0.5}):
+        with pytest.raises(ValueError, match="unit quaternion"):
+            m.Quaternion.model_validate(bad)
+    with pytest.raises(ValueError, match="less than or equal"):
+        m.Quaternion.model_validate({"w": 1e200})
 
 
 def test_short_type_names_and_schemas():
@@ -116,8 +119,8 @@ def _odom(t: float, x: float, v: float = 0.0, w: float = 0.0):
     )
 
 
-def test_snapshot_carries_the_robot_forward_and_forgets_people():
-    st = TwinState(max_extrapolation=0.2, forget_after=1.0)
+def test_snapshot_carries_the_robot_forward_and_keeps_lost_people():
+    st = TwinState(max_extrapolation=0.2)
     st.ingest("/robot/odom", "r", _odom(10.0, 1.0, v=1.0), receive=10.0)
     snap = st.snapshot(10.1)
     assert snap.robot is not None and snap.robot[0] == pytest.approx(1.1)
@@ -133,14 +136,17 @@ def test_snapshot_carries_the_robot_forward_and_forgets_people():
     )  # fmt: skip
     st.ingest("/people/tracked", "t", people, receive=10.0)
     snap = st.snapshot(10.2)
-    assert list(snap.people) == [0] and snap.sources[0] == "tracked"
+    assert list(snap.people) == [0] and snap.sources[0] == "tracked" and not snap.lost
     cfg = WatchdogConfig()
     assert hold_reasons(snap, cfg) == []  # no goal needed to be fresh
     late = st.snapshot(10.6, commit=False)
-    assert any("unseen for 600 ms" in x for x in hold_reasons(late, cfg))
+    assert late.people == {} and list(late.lost) == [0]  # unseen for 600 ms: lost
     assert any("odometry 600 ms old" in x for x in hold_reasons(late, cfg))
-    assert st.snapshot(11.5).people == {}  # forgotten after 1 s
-    assert st.tick == 3  # commit=False numbered nothing
+    # Never forgotten on a timer: a minute later they are still lost, their region grown.
+    snaps = [st.snapshot(10.0 + k) for k in range(1, 61)]
+    assert all(list(s.lost) == [0] for s in snaps)
+    assert snaps[-1].lost[0].cells > snaps[0].lost[0].cells
+    assert st.tick == 62  # commit=False numbered nothing
 
 
 def test_operator_loss_and_estop_hold():

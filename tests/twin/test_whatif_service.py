@@ -9,8 +9,16 @@ import json
 import time
 
 import pytest
-from twin_helpers import OdomFeeder, Walkers, connect, goal_msg, recv_until, roslibpy, wait_for
-from websockets.sync.client import connect as ws_connect
+from twin_helpers import (
+    OdomFeeder,
+    Walkers,
+    connect,
+    goal_msg,
+    recv_until,
+    roslibpy,
+    wait_for,
+    ws_connect,
+)
 
 from xrdt.twin import auth
 from xrdt.twin import messages as m

@@ -3,9 +3,12 @@ viewer, and bounded waits."""
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 import threading
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -133,3 +136,15 @@ class Walkers:
     def __exit__(self, *exc: object) -> None:
         self.stop.set()
         self._thread.join()
+
+
+@contextlib.contextmanager
+def ws_connect(url: str, **kw: Any) -> Iterator[Any]:
+    """A raw WebSocket (websockets' sync client) to the hub that asks for `status` ops
+    (rosbridge v2's `set_level`), as a client that wants to know why an op failed does."""
+    from websockets.sync.client import connect as _connect
+
+    with _connect(url, **kw) as ws:
+        with contextlib.suppress(Exception):  # a connection the hub closes at once
+            ws.send(json.dumps({"op": "set_level", "level": "error"}))
+        yield ws

@@ -29,7 +29,7 @@ async function main() {
   const view = new SceneView($("view"));
   const twin = new Twin({ token: params.get("token"), onStatus: (s) => ($("conn").textContent = s) });
   try {
-    view.setWorld(await fetchWorld());
+    view.setWorld(await fetchWorld(params.get("token")));
   } catch (e) {
     log(`world: ${e.message}`);
   }

@@ -14,7 +14,11 @@ export class Twin {
     this.ros = new Ros({ url });
     this.topics = {};
     this.onStatus = onStatus;
-    this.ros.on("connection", () => onStatus("connected"));
+    this.ros.on("connection", () => {
+      // The hub sends `status` ops (why an op was refused) only to clients that ask for them.
+      this.ros.callOnConnection({ op: "set_level", level: "error" });
+      onStatus("connected");
+    });
     this.ros.on("close", () => onStatus("closed"));
     this.ros.on("error", () => onStatus("error"));
   }
@@ -41,8 +45,9 @@ Twin.prototype.call = function (name, serviceType, request = {}) {
   return new Promise((resolve, reject) => srv.callService(request, resolve, reject));
 };
 
-export async function fetchWorld() {
-  const r = await fetch("./world");
+export async function fetchWorld(token) {
+  // /world needs the token as the WebSocket does.
+  const r = await fetch("./world" + (token ? `?token=${encodeURIComponent(token)}` : ""));
   if (!r.ok) throw new Error(`GET /world: ${r.status}`);
   return r.json();
 }

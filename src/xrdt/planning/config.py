@@ -55,7 +55,9 @@ class RiskConfig(BaseModel):
 
         return RISK_EVALUATORS.check(v)
 
-    mc_samples: int = Field(1000, ge=1, description="N_mc residual samples for 'mc' (ours: 1000)")
+    mc_samples: int = Field(
+        1000, ge=1, le=1_000_000, description="N_mc residual samples for 'mc' (ours: 1000)"
+    )
     density_samples: int = Field(
         20_000, ge=1, description="N_mc points per step for 'density' (DRA-MPPI's value)"
     )
@@ -105,14 +107,14 @@ class MPPIConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
-    num_samples: int = Field(1024, ge=2, description="K, sampled control sequences")
-    horizon: int = Field(40, ge=1, description="N, steps (ours: 40)")
+    num_samples: int = Field(1024, ge=2, le=1_000_000, description="K, sampled control sequences")
+    horizon: int = Field(40, ge=1, le=2000, description="N, steps (ours: 40)")
     dt: float = Field(0.1, gt=0, description="step length, s")
     temperature: float = Field(1.0, gt=0, description="λ of the importance weights")
     noise_std: tuple[float, float] = Field(
         (0.3, 0.6), description="standard deviations of δu = (δv, δω): Σ_u = diag(std²)"
     )
-    iterations: int = Field(1, ge=1, description="MPPI updates per control step")
+    iterations: int = Field(1, ge=1, le=100, description="MPPI updates per control step")
     arc_samples: int = Field(
         18,
         ge=0,
@@ -170,6 +172,15 @@ class MPPIConfig(BaseModel):
     sg_window: int = Field(9, ge=0, description="Savitzky–Golay window (odd; 0 disables)")
     sg_order: int = Field(2, ge=0, description="Savitzky–Golay polynomial order")
     u_init: tuple[float, float] = Field((0.0, 0.0), description="control appended after the shift")
+
+    @field_validator("u_init")
+    @classmethod
+    def _u_init_bounded(cls, v: tuple[float, float]) -> tuple[float, float]:
+        # The robot's limits clamp it anyway; 1e308 once gave a NaN control.
+        if any(not abs(x) <= 100 for x in v):
+            raise ValueError(f"u_init must be [v, ω] within ±100 (m/s, rad/s), got {v}")
+        return v
+
     robot_radius: float = Field(0.5, gt=0, description="robot footprint radius, m (Husky)")
     human_radius: float = Field(0.3, gt=0, description="human body radius, m")
     sdf_resolution: float = Field(0.02, gt=0, description="grid resolution of the static SDF, m")
@@ -201,8 +212,10 @@ class MPPIConfig(BaseModel):
     @field_validator("steer_offsets")
     @classmethod
     def _steer_positive(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        if any(not c > 0 for c in v):
-            raise ValueError(f"steer_offsets must be positive yaw rates, rad/s, got {v}")
+        if any(not 0 < c <= 100 for c in v) or len(v) > 64:
+            raise ValueError(
+                f"steer_offsets must be at most 64 positive yaw rates up to 100 rad/s, got {v}"
+            )
         return v
 
     @field_validator("noise_std")

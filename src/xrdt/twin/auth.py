@@ -43,6 +43,13 @@ SERVICE_ROLES: dict[str, frozenset[str]] = {
     "/xrdt/estop": frozenset({"operator", LOCAL}),
     # A what-if costs about a second of CPU: the people who choose strategies ask for one.
     "/xrdt/whatif": frozenset({"operator", "headset", LOCAL}),
+    # Only a person who can see the place confirms that a lost person is gone.
+    "/xrdt/clear_lost": frozenset({"operator", LOCAL}),
+    # rosapi's read-only listings: what any client may see anyway by subscribing
+    **{
+        f"/rosapi/{name}": frozenset({"viewer", "headset", "operator", "robot", "tracker", LOCAL})
+        for name in ("topics", "topic_type", "services", "nodes")
+    },
 }
 #: what the robot publishes: its odometry and its sensing of the world (environment sync)
 ROBOT_TOPICS = ("/robot/odom", "/map", "/scan")
@@ -51,7 +58,12 @@ OPERATOR_TOPICS = ("/xrdt/goal", "/xrdt/strategy")
 
 
 class AuthError(ValueError):
-    """A token the hub refuses: unknown, expired, or a malformed auth op."""
+    """A token the hub refuses: unknown, expired, or a malformed auth op. close: the
+    connection is closed even if it had a role (a second auth op)."""
+
+    def __init__(self, message: str, close: bool = False) -> None:
+        super().__init__(message)
+        self.close = close
 
 
 class TokenEntry(BaseModel):

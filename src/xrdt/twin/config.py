@@ -5,11 +5,13 @@ its safety and input limits."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from xrdt.config_files import load_config
 from xrdt.experiments.config import PlannerName, SetupConfig
+from xrdt.twin.lost import LostConfig
 from xrdt.twin.whatif import WhatIfConfig
 
 
@@ -18,17 +20,26 @@ class WatchdogConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    odom_max_age: float = Field(0.3, gt=0, description="odometry older than this holds, s")
+    odom_max_age: float = Field(0.3, gt=0, le=10, description="odometry older than this holds, s")
     person_max_age: float = Field(
-        0.5, gt=0, description="a tracked person unseen for this long holds, s"
+        0.5, gt=0, le=10, description="a person unseen for this long is lost (twin/lost.py), s"
     )
-    forget_after: float = Field(
-        5.0, gt=0, description="a person unseen this long is dropped and no longer holds, s"
-    )
-    check_hz: float = Field(20.0, gt=0, description="how often freshness is checked")
+    check_hz: float = Field(20.0, ge=1, le=1000, description="how often freshness is checked")
     hold_on_operator_loss: bool = Field(
         True, description="hold when the client that set the goal disconnects"
     )
+    lost: LostConfig = Field(
+        default_factory=LostConfig, description="people whose stream stopped (twin/lost.py)"
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_forgetting(cls, v: Any) -> Any:
+        # Configs and recordings written before lost people existed name `forget_after`: a
+        # person is no longer dropped on a timer, so the value has no use left.
+        if isinstance(v, dict) and "forget_after" in v:
+            v = {k: x for k, x in v.items() if k != "forget_after"}
+        return v
 
 
 class HubConfig(SetupConfig):
@@ -79,13 +90,34 @@ class HubConfig(SetupConfig):
     )
     tls_cert: str | None = Field(None, description="PEM certificate: serve wss:// and https://")
     tls_key: str | None = Field(None, description="PEM private key of tls_cert")
-    max_message_bytes: int = Field(4 << 20, gt=0, description="largest accepted frame, bytes")
-    rate_limit: float = Field(1000.0, gt=0, description="messages per second per client")
-    rate_burst: float = Field(2000.0, gt=0, description="messages a client may send at once")
-    queue_length: int = Field(
-        100, ge=1, description="per-subscription queue when the client asks for 0"
+    max_message_bytes: int = Field(
+        4 << 20, ge=1024, le=1 << 30, description="largest accepted frame, bytes"
     )
-    max_extrapolation: float = Field(0.2, ge=0, description="stream extrapolation to a tick, s")
+    rate_limit: float = Field(1000.0, gt=0, le=1e6, description="messages per second per client")
+    rate_burst: float = Field(
+        2000.0, ge=1, le=1e7, description="messages a client may send at once"
+    )
+    role_rate_limit: float = Field(
+        2000.0, gt=0, le=1e7, description="messages per second of all clients of one role"
+    )
+    total_rate_limit: float = Field(
+        4000.0, gt=0, le=1e7, description="messages per second of all clients together"
+    )
+    max_connections: int = Field(
+        256, ge=1, le=65536, description="open connections at most (more are refused)"
+    )
+    max_people: int = Field(
+        256, ge=1, le=100_000, description="people the twin keeps at most (seen and lost)"
+    )
+    max_people_per_client: int = Field(
+        64, ge=1, le=100_000, description="people one client (a tracker) may feed at most"
+    )
+    queue_length: int = Field(
+        100, ge=1, le=10_000, description="per-subscription queue when the client asks for 0"
+    )
+    max_extrapolation: float = Field(
+        0.2, ge=0, le=2, description="stream extrapolation to a tick, s"
+    )
     align_ticks: bool = Field(
         True,
         description="tick just after the headsets' frames arrive (twin/phase.py) rather than "

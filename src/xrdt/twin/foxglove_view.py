@@ -4,8 +4,8 @@ live view and a recorded file open with one layout (`docs/foxglove_layout.json`)
 
 Topics (all in the `map` frame):
 * `/xrdt/scene` (`foxglove.SceneUpdate`): walls and obstacles, the robot's footprint (red when
-  held), people, each person's predicted mean path with 2σ ellipses along it, the plan, and 32 of
-  the planner's sampled rollouts.
+  held), people, each person's predicted mean path with 2σ ellipses along it, lost people's
+  regions (magenta), the plan, and 32 of the planner's sampled rollouts.
 * `/tf` (`foxglove.FrameTransforms`): map → base_link, the robot's pose.
 * `/xrdt/metrics` (JSON): per tick the largest collision risk, commanded v and ω, distance to the
   nearest person, the tick's compute time and the watchdog state, for the Plot panels.
@@ -202,9 +202,29 @@ class SceneBuilder:
             for _, p in sorted(snap.people.items())
         ]
         ents.append(SceneEntity(timestamp=ts, frame_id="map", id="people", cylinders=people))
+        # Lost people: the outline of where they could be, and a label where last seen.
+        magenta = _color(0.85, 0.1, 0.75, 0.9)
+        lost_lines, lost_texts = [], []
+        for tid, lost in sorted(snap.lost.items()):
+            if len(lost.outline):
+                lost_lines.append(_line(lost.outline, 0.03, magenta, 0.05, "LineLoop"))
+            lost_texts.append(
+                TextPrimitive(
+                    pose=_pose(float(lost.last[0]), float(lost.last[1]), 1.0),
+                    billboard=True,
+                    font_size=12.0,
+                    scale_invariant=True,
+                    color=magenta,
+                    text=f"lost {tid} ({snap.t - lost.since:.0f} s)",
+                )
+            )
+        ents.append(SceneEntity(timestamp=ts, frame_id="map", id="lost", lines=lost_lines,
+                                texts=lost_texts))  # fmt: skip
         pred_lines = []
         orange, faint = _color(1.0, 0.5, 0.05), _color(1.0, 0.5, 0.05, 0.45)
-        for h in range(len(out.track_ids)):
+        for h, tid in enumerate(out.track_ids):
+            if tid in out.lost_ids:
+                continue
             path = out.mean[h]
             if not len(path):
                 continue

@@ -50,7 +50,7 @@ from xrdt.twin import protocol as proto
 from xrdt.twin.config import HubConfig
 from xrdt.twin.phase import shift_to, tick_phase
 from xrdt.twin.record import HubEvent, HubRecorder
-from xrdt.twin.state import TwinState
+from xrdt.twin.state import state_for
 from xrdt.twin.tick import (
     TickEngine,
     TickOutput,
@@ -60,7 +60,7 @@ from xrdt.twin.tick import (
     state_msg,
     twist,
 )
-from xrdt.twin.watchdog import hold_reasons
+from xrdt.twin.watchdog import hold_reasons, speed_limit
 from xrdt.twin.worker import TickProcess
 
 log = logging.getLogger("xrdt.hub")
@@ -112,6 +112,11 @@ class Client:
         self.ident: auth.Identity | None = None
         self.claimed: str | None = None  # the headset id this connection publishes as
         self.refused = 0
+        self.token_auth = False  # authenticated with a token (an auth op or ?token=)
+        # rosbridge v2's `set_level`: status ops reach a client that asked for them (roslibpy
+        # has no handler for them and raises; rosbridge_suite sends none by default)
+        self.status_level: str | None = None
+        self.closing = False
 
     def allow(self, rate: float, burst: float) -> bool:
         now = time.monotonic()
@@ -125,6 +130,13 @@ class Client:
     def reply(self, text: str) -> None:
         self.control.append(text)
         self.wake.set()
+
+    def status(self, message: str, op_id: str | None = None, level: str = "error") -> None:
+        """A `status` op, if the client asked for that level (`set_level`)."""
+        if self.status_level is not None and STATUS_LEVELS.get(level, 0) <= STATUS_LEVELS.get(
+            self.status_level, -1
+        ):
+            self.reply(proto.status(message, level, op_id))
 
     def enqueue(self, out: Outgoing) -> None:
         sub = self.subs.get(out.topic)
@@ -158,9 +170,14 @@ class Hub:
             from xrdt.twin.tls import server_context
 
             self._ssl = server_context(cfg.tls_cert, cfg.tls_key)
-        self.state = TwinState(cfg.max_extrapolation, cfg.watchdog.forget_after)
         from xrdt.robot import ROBOTS
+        from xrdt.sim.scenario import load_scenario
         from xrdt.twin.strategies import by_name, load_strategies
+
+        # The scenario's world: what the planner avoids, where goals may lie, and where a lost
+        # person could walk.
+        self.world = load_scenario(cfg.scenario).sample(cfg.seed, cfg.peds).world
+        self.state = state_for(cfg, self.world)
 
         self.strategies = load_strategies(cfg.strategies)
         if cfg.strategy is not None:
@@ -203,8 +220,16 @@ class Hub:
         self.auth_failures = 0
         self.claims: dict[str, str] = {}  # headset id → client id publishing as it
         self.foxglove: Any = None  # twin.foxglove_view.FoxgloveServer when serving one
-        self.world: Any = None  # the scenario's world (geometry.World), loaded in start()
+        self.foxglove_gate: Any = None  # twin.foxglove_gate.FoxgloveGate in front of it
         self._scene: Any = None
+        self.speed_cap = math.inf  # the lost people's limit on the robot's speed (m/s)
+        self.slow: list[str] = []  # why the robot is capped
+        self.loop_errors = 0  # ticks or watchdog checks whose twin state failed
+        # rate budgets shared by all clients of a role and by every client: (tokens, stamp)
+        self._budgets: dict[str, list[float]] = {}
+        self.refused_connections = 0
+        # per topic, the receive times of the last few seconds, per client (for /status)
+        self._arrivals: dict[tuple[str, str], deque[float]] = {}
 
     # ---- lifecycle ----------------------------------------------------------------------
     async def start(self) -> None:
@@ -228,20 +253,23 @@ class Hub:
         if self._record:
             self.recorder = HubRecorder(self._record, self.cfg)
         self.port = self.server.sockets[0].getsockname()[1] if self.server.sockets else 0
-        from xrdt.sim.scenario import load_scenario
-
-        self.world = load_scenario(self.cfg.scenario).sample(self.cfg.seed, self.cfg.peds).world
         if self.cfg.foxglove_port is not None or self.recorder is not None:
             from xrdt.twin.foxglove_view import FoxgloveServer, SceneBuilder
 
             self._scene = SceneBuilder(self.world, self.radius)
             if self.cfg.foxglove_port is not None:
-                try:
-                    self.foxglove = FoxgloveServer(self.cfg.host, self.cfg.foxglove_port)
+                from xrdt.twin.foxglove_gate import FoxgloveGate
+
+                try:  # on loopback, behind the gate: tokens, TLS, both subprotocols
+                    self.foxglove = FoxgloveServer("127.0.0.1", 0)
                 except Exception as exc:  # the sdk raises its own error types
-                    raise ValueError(
-                        f"cannot serve Foxglove on {self.cfg.host}:{self.cfg.foxglove_port}: {exc}"
-                    ) from exc
+                    raise ValueError(f"cannot start the Foxglove view's server: {exc}") from exc
+                self.foxglove_gate = FoxgloveGate(
+                    self.cfg.host, self.cfg.foxglove_port, self.foxglove.port, self._ssl,
+                    self._http_refusal,
+                )  # fmt: skip
+                await self.foxglove_gate.start()
+                log.info("Foxglove view on %s", self.foxglove_gate.url)
         loop = asyncio.get_running_loop()
         self._tasks = [loop.create_task(self._tick_loop()), loop.create_task(self._watch_loop())]
         if self.cfg.whatif_every is not None:
@@ -261,6 +289,8 @@ class Hub:
         self._whatif_pool.shutdown(wait=True, cancel_futures=True)
         if isinstance(self.engine, TickProcess):
             self.engine.close()
+        if self.foxglove_gate is not None:
+            await self.foxglove_gate.stop()
         if self.foxglove is not None:
             self.foxglove.close()
         if self.recorder is not None:
@@ -270,17 +300,34 @@ class Hub:
     def _http(self, conn: ServerConnection, request: Request) -> Response | None:
         path = request.path.split("?", 1)[0]
         if request.headers.get("Upgrade", "").lower() == "websocket":
-            return None
-        if path == "/health":
-            body: Any = {"ok": True, "uptime_s": time.time() - self.started}
-        elif path == "/status":
-            why = self._http_refusal(conn, request)
-            if why is not None:
+            if len(self.clients) >= self.cfg.max_connections:
+                self.refused_connections += 1
                 return Response(
-                    HTTPStatus.UNAUTHORIZED, "Unauthorized",
-                    Headers({"Content-Type": "text/plain", "WWW-Authenticate": "Bearer"}),
-                    f"xrdt hub: /status {why}\n".encode(),
+                    HTTPStatus.SERVICE_UNAVAILABLE, "Service Unavailable",
+                    Headers({"Content-Type": "text/plain", "Retry-After": "5"}),
+                    f"xrdt hub: {self.cfg.max_connections} connections are open, the most it "
+                    "takes; try again later\n".encode(),
                 )  # fmt: skip
+            return None
+        if path == "/health":  # open: a liveness probe says nothing about the twin
+            body: Any = {"ok": True, "uptime_s": time.time() - self.started}
+            data = json.dumps(body).encode()
+            headers = Headers(
+                {"Content-Type": "application/json", "Content-Length": str(len(data))}
+            )
+            return Response(HTTPStatus.OK, "OK", headers, data)
+        if path.startswith("/assets/"):  # the web client's scripts: public code, no twin data
+            return web_file(path)
+        # Everything else (the twin's status, its world, its schemas, the web client's page)
+        # needs a token, as the WebSocket does; a browser passes it as ?token= in the page's URL.
+        why = self._http_refusal(conn, request)
+        if why is not None:
+            return Response(
+                HTTPStatus.UNAUTHORIZED, "Unauthorized",
+                Headers({"Content-Type": "text/plain", "WWW-Authenticate": "Bearer"}),
+                f"xrdt hub: {path} {why}\n".encode(),
+            )  # fmt: skip
+        if path == "/status":
             body = self.status()
         elif path == "/schemas":
             body = msgs.json_schemas()
@@ -350,7 +397,21 @@ class Hub:
                 "refused": dict(sorted(self.refused.items())),
             },
             "internal_errors": self.internal_errors,
-            "rates_hz": {k: v / up for k, v in sorted(self.topic_counts.items())},
+            "rates_hz": self.rates(),
+            "messages": dict(sorted(self.topic_counts.items())),  # accepted since start
+            "rate_window_s": RATE_WINDOW,
+            "refused_connections": self.refused_connections,
+            "loop_errors": self.loop_errors,
+            "speed_limit": None if not self.slow else self.speed_cap,
+            "lost": [
+                {
+                    "id": tid,
+                    "source": v.source,
+                    "unseen_s": time.time() - v.since,
+                    "distance": v.distance if math.isfinite(v.distance) else None,
+                }
+                for tid, v in sorted(self._lost_now().items())
+            ],
             "recording": None if self.recorder is None else str(self.recorder.path),
             "clients": [
                 {
@@ -363,6 +424,7 @@ class Hub:
                     "role": c.ident.role if c.ident else None,
                     "token": c.ident.name if c.ident else None,
                     "refused": c.refused,
+                    "rates_hz": self.rates(c.id),
                     "clock_offset_s": (
                         self.state.clocks[c.id].offset if c.id in self.state.clocks else None
                     ),
@@ -376,6 +438,29 @@ class Hub:
             ],
         }
 
+    def rates(self, client: str | None = None) -> dict[str, float]:
+        """Messages per second per topic over the last `RATE_WINDOW` s, from connected
+        clients (one client's, if named); a topic nobody sent on in the window is left out."""
+        now = time.time()
+        out: dict[str, float] = {}
+        for (topic, cid), times in list(self._arrivals.items()):
+            if cid not in self.clients:
+                del self._arrivals[(topic, cid)]  # a client that left is not a rate
+                continue
+            if client is not None and cid != client:
+                continue
+            while times and now - times[0] > RATE_WINDOW:
+                times.popleft()
+            if times:
+                out[topic] = out.get(topic, 0.0) + len(times) / RATE_WINDOW
+        return dict(sorted(out.items()))
+
+    def _lost_now(self) -> dict[int, Any]:
+        try:
+            return self.state.snapshot(time.time(), commit=False).lost
+        except Exception:
+            return {}
+
     # ---- connections ------------------------------------------------------------------
     async def _connection(self, ws: ServerConnection) -> None:
         cid = str(self._next_client)
@@ -386,7 +471,12 @@ class Hub:
         c.sender = asyncio.get_running_loop().create_task(self._sender(c))
         gate: asyncio.TimerHandle | None = None
         try:
-            self._authenticate_url(c, ws)
+            try:
+                self._authenticate_url(c, ws)
+            except auth.AuthError as exc:  # a bad ?token= closes with 1008 and says why
+                self.auth_failures += 1
+                await self._close(c, 1008, str(exc))
+                return
             if c.ident is None:
                 gate = asyncio.get_running_loop().call_later(
                     self.cfg.auth_timeout, self._auth_timeout, c
@@ -397,23 +487,23 @@ class Hub:
                 except auth.AuthError as exc:
                     self.auth_failures += 1
                     c.errors += 1
-                    c.reply(proto.status(str(exc), op_id=None))
-                    if c.ident is None:  # a client with a role keeps it after a failed auth
+                    c.status(str(exc))
+                    if c.ident is None or exc.close:  # a failed auth or a second one
                         await self._close(c, 1008, str(exc))
                 except Refused as exc:
                     role = c.ident.role if c.ident else "unauthenticated"
                     self.refused[role] = self.refused.get(role, 0) + 1
                     c.refused += 1
                     c.errors += 1
-                    c.reply(proto.status(str(exc), op_id=exc.op_id))
+                    c.status(str(exc), exc.op_id)
                 except proto.ProtocolError as exc:
                     self.bad_messages += 1
                     c.errors += 1
-                    c.reply(proto.status(str(exc), op_id=exc.op_id))
+                    c.status(str(exc), exc.op_id)
                 except Exception as exc:  # a bug must not take the hub down
                     self.internal_errors += 1
                     log.exception("internal error on a message of client %s", cid)
-                    c.reply(proto.status(f"internal error: {type(exc).__name__}: {exc}"))
+                    c.status(f"internal error: {type(exc).__name__}: {exc}")
         except ConnectionClosed:
             pass
         finally:
@@ -440,9 +530,20 @@ class Hub:
             c.ident = auth.Identity(auth.LOCAL, "insecure-local")
 
     def _auth(self, c: Client, token: object) -> None:
+        """One token per connection: a second auth op on a connection that authenticated with
+        a token, right or wrong, is refused and the connection closed (1008), so a client can
+        neither change its role nor guess tokens on an open connection."""
+        if c.token_auth:
+            role = c.ident.role if c.ident else "none"
+            raise auth.AuthError(
+                f"auth: this connection is already authenticated (role {role}); "
+                "re-authentication is refused: open a new connection",
+                close=True,
+            )
         if self.tokens is None:
             raise auth.AuthError("auth: this hub has no token file (--insecure-local only)")
         c.ident = self.tokens.identify(token, time.time())
+        c.token_auth = True
         if c.claimed is not None and c.ident.headset_id not in (None, c.claimed):
             c.claimed = None
 
@@ -450,7 +551,7 @@ class Hub:
         if c.ident is None and c.id in self.clients:
             self.auth_failures += 1
             msg = f"auth: no auth op within {self.cfg.auth_timeout:g} s"
-            c.reply(proto.status(msg))
+            c.status(msg)
             asyncio.get_running_loop().create_task(self._close(c, 1008, msg))
 
     async def _close(self, c: Client, code: int, reason: str) -> None:
@@ -510,7 +611,13 @@ class Hub:
                             soonest = min(soonest, due)
                             continue
                         out = sub.queue.popleft()
-                        for frame in out.encoded(sub.compression, sub.fragment_size):
+                        try:
+                            frames = out.encoded(sub.compression, sub.fragment_size)
+                        except Exception:  # one message that cannot be encoded, not the client
+                            self.internal_errors += 1
+                            log.exception("cannot encode a message on %s", out.topic)
+                            continue
+                        for frame in frames:
                             await c.ws.send(frame)
                         c.sent += 1
                         sub.last_sent = time.monotonic()
@@ -535,13 +642,42 @@ class Hub:
                 f"rate limit: more than {self.cfg.rate_limit:g} messages/s "
                 f"(burst {self.cfg.rate_burst:g}); message dropped"
             )
+        # Budgets shared by every client of a role, and by all: many connections of one
+        # token (or of many) cannot add up to more than the hub takes.
+        role = c.ident.role if c.ident else "unauthenticated"
+        for key, rate in ((f"role {role}", self.cfg.role_rate_limit),
+                          ("all clients", self.cfg.total_rate_limit)):  # fmt: skip
+            if not self._spend(key, rate):
+                raise proto.ProtocolError(
+                    f"rate limit: {key} together send more than {rate:g} messages/s; "
+                    "message dropped"
+                )
         self._handle(c, proto.parse(raw), time.time())
+
+    def _spend(self, key: str, rate: float) -> bool:
+        """One message from the token bucket `key` (rate per s, a burst of one second's)."""
+        now = time.monotonic()
+        bucket = self._budgets.setdefault(key, [rate, now])
+        bucket[0] = min(rate, bucket[0] + (now - bucket[1]) * rate)
+        bucket[1] = now
+        if bucket[0] < 1.0:
+            return False
+        bucket[0] -= 1.0
+        return True
 
     def _handle(self, c: Client, op: proto.Op, now: float) -> None:
         if isinstance(op, proto.Auth):
             self._auth(c, op.token)
             return
-        if not isinstance(op, proto.Fragment | proto.Png | proto.SetLevel):
+        if isinstance(op, proto.SetLevel):  # before auth too: a client may ask why it fails
+            if op.level not in STATUS_LEVELS:
+                raise proto.ProtocolError(
+                    f"set_level: level {op.level!r} is not one of {', '.join(STATUS_LEVELS)}",
+                    op.id,
+                )
+            c.status_level = op.level
+            return
+        if not isinstance(op, proto.Fragment | proto.Png):
             self._check_rights(c, op)  # fragments and png are checked as the ops they carry
         elif c.ident is None:
             self._check_rights(c, op)
@@ -569,7 +705,6 @@ class Hub:
             if isinstance(inner, proto.Png | proto.Fragment):
                 raise proto.ProtocolError("a png op may not carry png or fragment ops", op.id)
             self._handle(c, inner, now)
-        # set_level needs no answer
 
     def _advertise(self, c: Client, op: proto.Advertise) -> None:
         tname = msgs.normalise_type(op.type)
@@ -596,7 +731,10 @@ class Hub:
             )
         if known is not None and known[1] == "hub":
             raise proto.ProtocolError(f"{op.topic} is published by the hub only", op.id)
-        msg = proto.validate_msg(tname, op.msg, f"publish {op.topic}")
+        try:
+            msg = proto.validate_msg(tname, op.msg, f"publish {op.topic}")
+        except proto.ProtocolError as exc:  # the reply names the op it answers
+            raise proto.ProtocolError(str(exc), op.id) from None
         if op.topic == "/xrdt/strategy":
             from xrdt.twin.strategies import by_name
 
@@ -605,16 +743,44 @@ class Hub:
                 by_name(self.strategies, msg.name)
             except ValueError as exc:
                 raise proto.ProtocolError(f"publish /xrdt/strategy: {exc}", op.id) from None
+        if op.topic == "/xrdt/goal":
+            self._check_goal(msg, op.id)
         sent = msg.header.stamp.to_sec() if hasattr(msg, "header") else now
-        if self.recorder is not None:
-            self.recorder.inbound(op.topic, tname, c.id, proto.dumps(op.msg).encode(), now, sent)
-        self.topic_counts[op.topic] = self.topic_counts.get(op.topic, 0) + 1
         if known is not None:
-            self.state.ingest(op.topic, c.id, msg, now)
-        self._fan_out(op.topic, op.msg, exclude=c)
+            try:
+                self.state.ingest(op.topic, c.id, msg, now)
+            except ValueError as exc:  # the twin cannot use it; ingest changed nothing
+                raise proto.ProtocolError(f"publish {op.topic}: {exc}", op.id) from None
+        # What goes on is the validated message written anew, never the client's bytes: a
+        # CBOR value of a type JSON lacks (bytes, Decimal) once stopped every JSON subscriber.
+        clean = msg.model_dump(mode="json", exclude_none=True)
+        if self.recorder is not None:
+            self.recorder.inbound(op.topic, tname, c.id, proto.dumps(clean).encode(), now, sent)
+        self.topic_counts[op.topic] = self.topic_counts.get(op.topic, 0) + 1
+        self._arrivals.setdefault((op.topic, c.id), deque(maxlen=4096)).append(now)
+        self._fan_out(op.topic, clean, exclude=c)
         if op.topic == "/xrdt/strategy":
             self.decision_auto = False
             self._publish_decision(now)
+
+    def _check_goal(self, msg: Any, op_id: str | None) -> None:
+        """A goal must lie within the world's bounds (ProtocolError naming both otherwise):
+        a finite but huge one made every tick fail and stopped planning until a new goal."""
+        p = msg.pose.position
+        x0, y0, x1, y1 = self.goal_bounds()
+        if not (x0 <= p.x <= x1 and y0 <= p.y <= y1):
+            raise proto.ProtocolError(
+                f"publish /xrdt/goal: goal ({p.x:.6g}, {p.y:.6g}) lies outside the world's "
+                f"bounds x {x0:g}..{x1:g}, y {y0:g}..{y1:g} m; refused",
+                op_id,
+            )
+
+    def goal_bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) where goals may lie, m: the world's polygons' bounds, or
+        ±`OPEN_WORLD` m in a world without any."""
+        if self.world is None or not self.world.polygons:
+            return (-OPEN_WORLD, -OPEN_WORLD, OPEN_WORLD, OPEN_WORLD)
+        return self.world.bounds()
 
     def _subscribe(self, c: Client, op: proto.Subscribe) -> None:
         known = proto.topic_type(op.topic)
@@ -647,10 +813,33 @@ class Hub:
                 return
             self._whatif_task = asyncio.get_running_loop().create_task(self._whatif(req_w, respond))
             return
+        if op.service == "/xrdt/clear_lost":
+            req_c = proto.validate_msg("xrdt_msgs/srv/ClearLost_Request", op.args or {}, op.service)
+            assert isinstance(req_c, msgs.ClearLostRequest)
+            who = c.ident.name if c.ident else c.id
+            try:
+                cleared = self.state.clear_lost(req_c.ids, now, f"cleared by {who}")
+            except ValueError as exc:
+                respond({"success": False, "message": str(exc), "cleared": []}, False)
+                return
+            log.warning("lost people %s cleared by %s (client %s)", cleared, who, c.id)
+            self._event(HubEvent(kind="clear_lost", t=now, client=c.id, name=who, ids=cleared))
+            text = f"cleared {len(cleared)} lost: {cleared}" if cleared else "nobody was lost"
+            respond({"success": True, "message": text, "cleared": cleared}, True)
+            return
+        if op.service.startswith("/rosapi/"):
+            from xrdt.twin.rosapi import answer
+
+            try:
+                values = answer(op.service, op.args, self._topics_now())
+            except ValueError as exc:
+                respond(str(exc), False)
+                raise proto.ProtocolError(str(exc), op.id) from None
+            respond(values, True)
+            return
         if op.service != "/xrdt/estop":
-            respond(
-                f"unknown service {op.service!r}; the hub offers /xrdt/estop, /xrdt/whatif", False
-            )
+            offered = ", ".join(sorted(proto.SERVICES))
+            respond(f"unknown service {op.service!r}; the hub offers {offered}", False)
             raise proto.ProtocolError(f"unknown service {op.service!r}", op.id)
         req = proto.validate_msg("std_srvs/srv/SetBool_Request", op.args or {}, op.service)
         assert isinstance(req, msgs.SetBoolRequest)
@@ -659,6 +848,18 @@ class Hub:
         if req.data:
             self._hold(["estop"], now)
         respond({"success": True, "message": "holding" if req.data else "released"}, True)
+
+    def _topics_now(self) -> dict[str, str]:
+        """Every topic with a publisher now, by type: the contract's hub topics and what the
+        connected clients advertised or publish (rosapi's view)."""
+        out = {t: ty for t, ty, who in proto.TOPICS if who == "hub" and "<" not in t}
+        for c in self.clients.values():
+            out.update(c.advertised)
+        for topic, _ in self._arrivals:
+            known = proto.topic_type(topic)
+            if known is not None:
+                out.setdefault(topic, known[0])
+        return dict(sorted(out.items()))
 
     # ---- what-if (VR-DT) and decision (MR-DT) --------------------------------------------
     async def _whatif(self, req: Any = None, respond: Any = None) -> Any:
@@ -767,13 +968,42 @@ class Hub:
             reasons = self._reasons(now)
             if reasons:
                 self._hold(reasons, now)
+            self._close_expired(now)
+
+    def _close_expired(self, now: float) -> None:
+        """A connection whose token expired is told so and closed (1008) at once, not at its
+        next op: it would otherwise keep receiving what it subscribed to."""
+        for c in list(self.clients.values()):
+            ident = c.ident
+            if ident is not None and ident.expired(now) and not c.closing:
+                c.closing = True
+                self.auth_failures += 1
+                msg = f"auth: token {ident.name!r} expired"
+                c.status(msg)
+                c.ident = None
+                c.subs.clear()  # nothing more reaches it
+                asyncio.get_running_loop().create_task(self._close(c, 1008, msg))
 
     def _reasons(self, now: float) -> list[str]:
-        """The watchdog's view now, from the state without numbering a tick."""
-        snap = self.state.snapshot(now, commit=False)
+        """The watchdog's view now, from the state without numbering a tick; a robot driving
+        faster than a lost person nearby allows is held until the next tick slows it."""
+        try:
+            snap = self.state.snapshot(now, commit=False)
+        except Exception as exc:  # a state that cannot be read is a hold, never silence
+            return [self._state_failed(exc)]
         last = self._last_out
         missed = last is not None and last.compute_ms > 1e3 * self.cfg.deadline
-        return hold_reasons(snap, self.cfg.watchdog, missed)
+        reasons = hold_reasons(snap, self.cfg.watchdog, missed)
+        cap, why = speed_limit(snap, self.cfg.watchdog, self.radius)
+        if abs(float(self.last_command[0])) > cap + 1e-9:
+            reasons += [f"{w} (driving at {float(self.last_command[0]):.2f} m/s)" for w in why]
+        return reasons
+
+    def _state_failed(self, exc: BaseException) -> str:
+        self.internal_errors += 1
+        self.loop_errors += 1
+        log.exception("the twin state failed; holding", exc_info=exc)
+        return f"twin state failed: {type(exc).__name__}: {exc}"[:200]
 
     def _phase_shift(self, next_t: float) -> float:
         """How far to move the tick due at monotonic time next_t so that it starts just after
@@ -802,20 +1032,31 @@ class Hub:
                 delay = next_t - time.monotonic()
             await asyncio.sleep(delay)
             t = time.time()
-            snap = self.state.snapshot(t)
+            try:
+                snap = self.state.snapshot(t)
+            except Exception as exc:  # the loop goes on: a hold with its reason, every tick
+                self._hold([self._state_failed(exc)], time.time())
+                continue
             self._event(HubEvent(kind="tick", t=t, tick=snap.tick))
             try:
                 if isinstance(self.engine, TickProcess):
                     out = await self.engine.step_async(snap)
                 else:
                     out = await loop.run_in_executor(self._pool, self.engine.step, snap)
-            except Exception:
+            except Exception as exc:
                 self.internal_errors += 1
+                self.loop_errors += 1
                 log.exception("tick %d failed; holding", snap.tick)
-                self._hold([f"tick {snap.tick} failed"], time.time())
+                self._hold([f"tick {snap.tick} failed: {type(exc).__name__}: {exc}"[:200]],
+                           time.time())  # fmt: skip
                 continue
             self._last_out = out
-            await self._publish_tick(out, snap)
+            try:
+                await self._publish_tick(out, snap)
+            except Exception as exc:
+                self._hold([f"tick {snap.tick}: publishing failed: {exc}"[:200]], time.time())
+                self.internal_errors += 1
+                log.exception("tick %d: publishing failed; holding", snap.tick)
 
     async def _publish_tick(self, out: TickOutput, snap: Any) -> None:
         self.ticks += 1
@@ -831,12 +1072,16 @@ class Hub:
         # during the tick wins over its command.
         now = time.time()
         reasons = hold_reasons(snap, self.cfg.watchdog, missed) or self._reasons(now)
+        cap, slow = speed_limit(snap, self.cfg.watchdog, self.radius)
         if reasons:
             self._hold(reasons, now)
             command = np.zeros(2)
         else:
             self.held, self.reasons = False, []
-            command = out.planned
+            command = out.planned.copy()
+            if abs(command[0]) > cap:  # near a lost person: creep either way, turning as planned
+                command[0] = math.copysign(cap, command[0])
+        self.speed_cap, self.slow = cap, slow
         self.last_command = command
         dt = self.dt
         # The command first, then what the headsets draw (the latency people see) and the
@@ -851,7 +1096,16 @@ class Hub:
         self.publish("/xrdt/overlays", overlays, now)
         self.publish(
             "/xrdt/state",
-            state_msg(out, snap, command, reasons, out.compute_ms, self.misses),
+            state_msg(
+                out,
+                snap,
+                command,
+                reasons,
+                out.compute_ms,
+                self.misses,
+                slow,
+                None if not slow else cap,
+            ),
             now,
         )
         await asyncio.sleep(0)
@@ -894,6 +1148,11 @@ def web_file(path: str) -> Response:
     return Response(
         HTTPStatus.NOT_FOUND, "Not Found", Headers({"Content-Type": "text/plain"}), text.encode()
     )
+
+
+OPEN_WORLD = 1000.0  # m: where goals may lie in a world without walls
+STATUS_LEVELS = {"none": -1, "error": 0, "warning": 1, "info": 2}
+RATE_WINDOW = 5.0  # s: /status reports the rates of this last window
 
 
 class Refused(proto.ProtocolError):

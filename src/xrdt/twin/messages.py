@@ -12,9 +12,20 @@ from __future__ import annotations
 
 import base64
 import math
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+#: Bounds on what a client may send: finite is not enough, a coordinate of 1e200 m overflows
+#: the arithmetic that follows (a norm, a yaw) and 1e308 m goals make every plan NaN.
+COORD = 1e6  # m (and px, m/s): far beyond any map, headset image or robot
+Coord = Annotated[float, Field(ge=-COORD, le=COORD)]
+#: ROS 2 `int32 sec` (negative allowed) up to ROS 1's `uint32 secs`.
+Sec = Annotated[int, Field(ge=-(2**31), le=2**32 - 1)]
+#: ids on the wire: a signed 64-bit integer, as a ROS int64 field.
+Id64 = Annotated[int, Field(ge=-(2**63), le=2**63 - 1)]
+#: how far a quaternion's norm may be from 1 (float32 clients normalise to 1e-7)
+QUATERNION_TOLERANCE = 1e-2
 
 
 class Msg(BaseModel):
@@ -26,7 +37,7 @@ class Msg(BaseModel):
 class Time(Msg):
     """builtin_interfaces/msg/Time."""
 
-    sec: int = 0
+    sec: Sec = 0
     nanosec: int = Field(0, ge=0, lt=1_000_000_000)
 
     @model_validator(mode="before")
@@ -52,20 +63,33 @@ class Time(Msg):
 class Header(Msg):
     stamp: Time = Field(default_factory=Time)
     frame_id: str = "map"
-    seq: int | None = Field(None, description="ROS 1 only; ignored")
+    seq: Id64 | None = Field(None, description="ROS 1 only; ignored")
 
 
 class Vector3(Msg):
-    x: float = 0.0
-    y: float = 0.0
-    z: float = 0.0
+    x: Coord = 0.0
+    y: Coord = 0.0
+    z: Coord = 0.0
 
 
 class Quaternion(Msg):
-    x: float = 0.0
-    y: float = 0.0
-    z: float = 0.0
-    w: float = 1.0
+    """A unit quaternion (norm within 1 % of 1): a zero or absurd one names no orientation,
+    and the twin could not take a yaw from it."""
+
+    x: float = Field(0.0, ge=-1.1, le=1.1)
+    y: float = Field(0.0, ge=-1.1, le=1.1)
+    z: float = Field(0.0, ge=-1.1, le=1.1)
+    w: float = Field(1.0, ge=-1.1, le=1.1)
+
+    @model_validator(mode="after")
+    def _unit(self) -> Quaternion:
+        n = math.sqrt(self.x**2 + self.y**2 + self.z**2 + self.w**2)
+        if abs(n - 1.0) > QUATERNION_TOLERANCE:
+            raise ValueError(
+                f"orientation must be a unit quaternion, its norm is {n:.4g} "
+                "(the identity is x = y = z = 0, w = 1)"
+            )
+        return self
 
     def yaw(self) -> float:
         """Rotation about z (rad), from a quaternion that need not be normalised."""
@@ -217,15 +241,15 @@ class LaserScan(Msg):
     are no return)."""
 
     header: Header = Field(default_factory=Header)
-    angle_min: float
-    angle_max: float
-    angle_increment: float = Field(gt=0)
-    time_increment: float = 0.0
-    scan_time: float = 0.0
+    angle_min: float = Field(ge=-4 * math.pi, le=4 * math.pi)
+    angle_max: float = Field(ge=-4 * math.pi, le=4 * math.pi)
+    angle_increment: float = Field(gt=0, le=2 * math.pi)
+    time_increment: Coord = 0.0
+    scan_time: Coord = 0.0
     range_min: float = Field(ge=0)
     range_max: float = Field(gt=0, le=100)
-    ranges: list[float | None] = Field(max_length=8192)
-    intensities: list[float] = Field(default_factory=list, max_length=8192)
+    ranges: list[Coord | None] = Field(max_length=8192)
+    intensities: list[Coord] = Field(default_factory=list, max_length=8192)
 
 
 class RegionOfInterest(Msg):
@@ -243,10 +267,10 @@ class CameraInfo(Msg):
     height: int = Field(gt=0)
     width: int = Field(gt=0)
     distortion_model: str = "plumb_bob"
-    d: list[float] = Field(default_factory=list)
-    k: list[float] = Field(min_length=9, max_length=9)
-    r: list[float] = Field(default_factory=lambda: [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0])
-    p: list[float] = Field(default_factory=lambda: [0.0] * 12)
+    d: list[Coord] = Field(default_factory=list, max_length=16)
+    k: list[Coord] = Field(min_length=9, max_length=9)
+    r: list[Coord] = Field(default_factory=lambda: [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0])
+    p: list[Coord] = Field(default_factory=lambda: [0.0] * 12)
     binning_x: int = 0
     binning_y: int = 0
     roi: RegionOfInterest = Field(default_factory=RegionOfInterest)
@@ -267,8 +291,8 @@ class EyeGaze(Msg):
     origin: Vector3 = Field(default_factory=Vector3)
     direction: Vector3 = Field(default_factory=lambda: Vector3(x=1.0))
     valid: bool = True
-    u: float | None = None
-    v: float | None = None
+    u: Coord | None = None
+    v: Coord | None = None
 
     @model_validator(mode="after")
     def _unit(self) -> EyeGaze:
@@ -280,13 +304,13 @@ class EyeGaze(Msg):
 
 
 class Keypoint(Msg):
-    x: float
-    y: float
+    x: Coord
+    y: Coord
     score: float = Field(1.0, ge=0, le=1)
 
 
 class PersonKeypoints(Msg):
-    id: int
+    id: Id64
     keypoints: list[Keypoint] = Field(min_length=17, max_length=17)
 
 
@@ -298,7 +322,7 @@ class Keypoints2D(Msg):
 
 
 class TrackedPerson(Msg):
-    id: int
+    id: Id64
     position: Vector3
     velocity: Vector3 = Field(default_factory=Vector3)
 
@@ -371,8 +395,29 @@ class TwinPerson(Msg):
 
 
 class Watchdog(Msg):
-    state: Literal["ok", "hold"]
+    state: Literal["ok", "slow", "hold"] = Field(
+        description="hold: zero velocity; slow: capped near a lost person; ok"
+    )
     reasons: list[str] = Field(default_factory=list)
+    speed_limit: float | None = Field(None, description="the cap while slow, m/s")
+
+
+class LostPerson(Msg):
+    """A person whose stream stopped (twin/lost.py): kept until their region is observed
+    empty or an operator clears them (`/xrdt/clear_lost`)."""
+
+    id: int
+    source: str = Field(description="headset/<id> or tracked")
+    x: float = Field(description="where they were last seen, m (map)")
+    y: float
+    since: float = Field(description="hub time they were last seen, s")
+    unseen_s: float = Field(description="s since then, at the tick")
+    distance: float = Field(
+        description="robot centre to the nearest place they could be, m (-1: no robot)"
+    )
+    region: list[list[float]] = Field(
+        default_factory=list, description="(V, 2) outline of where they could be, m (map)"
+    )
 
 
 class TwinState(Msg):
@@ -382,6 +427,7 @@ class TwinState(Msg):
     tick: int
     robot: TwinRobot | None = None
     people: list[TwinPerson] = Field(default_factory=list)
+    lost: list[LostPerson] = Field(default_factory=list, description="people the twin has lost")
     goal: list[float] | None = None
     risk: list[float] = Field(default_factory=list, description="per person, the planner's")
     command: list[float] = Field(description="[v, ω] published")
@@ -401,6 +447,19 @@ class SetBoolRequest(Msg):
 class SetBoolResponse(Msg):
     success: bool
     message: str = ""
+
+
+class ClearLostRequest(Msg):
+    """xrdt_msgs/srv/ClearLost request (`/xrdt/clear_lost`, operator): the lost people the
+    operator confirms are gone, by track id (empty: every lost person)."""
+
+    ids: list[Id64] = Field(default_factory=list, max_length=4096)
+
+
+class ClearLostResponse(Msg):
+    success: bool
+    message: str = ""
+    cleared: list[int] = Field(default_factory=list)
 
 
 class StrategyChoice(Msg):
@@ -504,6 +563,8 @@ SCHEMAS: dict[str, type[Msg]] = {
     "xrdt_msgs/srv/WhatIf_Request": WhatIfRequest,
     "std_srvs/srv/SetBool_Request": SetBoolRequest,
     "std_srvs/srv/SetBool_Response": SetBoolResponse,
+    "xrdt_msgs/srv/ClearLost_Request": ClearLostRequest,
+    "xrdt_msgs/srv/ClearLost_Response": ClearLostResponse,
 }
 
 

@@ -56,6 +56,12 @@ TOPICS: tuple[tuple[str, str, str], ...] = (
 SERVICES: dict[str, str] = {
     "/xrdt/estop": "std_srvs/srv/SetBool",
     "/xrdt/whatif": "xrdt_msgs/srv/WhatIf",
+    "/xrdt/clear_lost": "xrdt_msgs/srv/ClearLost",
+    # rosapi's read-only services (twin/rosapi.py), as rosbridge_suite answers them
+    "/rosapi/topics": "rosapi_msgs/srv/Topics",
+    "/rosapi/topic_type": "rosapi_msgs/srv/TopicType",
+    "/rosapi/services": "rosapi_msgs/srv/Services",
+    "/rosapi/nodes": "rosapi_msgs/srv/Nodes",
 }
 
 _ID = r"[A-Za-z0-9_]{1,64}"

@@ -18,8 +18,9 @@ INTRO = """# The xrdt live twin protocol
 The hub (`xrdt serve`, default `ws://127.0.0.1:9090`) speaks the
 [rosbridge v2 protocol](https://github.com/RobotWebTools/rosbridge_suite/blob/ros2/ROSBRIDGE_PROTOCOL.md)
 over WebSocket, so roslibpy, roslibjs and ROS# clients connect unchanged. HTTP on the same port:
-`/health`, `/status` (clients, rates, tick timings, watchdog) and `/schemas` (the JSON schemas
-below). Every pose is in the `map` frame (x along the corridor, y to the left, z up; SI units).
+`/health` (open), and, with a token as the WebSocket needs one, `/status` (clients, message rates
+over the last 5 s per connected client, tick timings, watchdog, lost people), `/world` (the
+planner's obstacles), `/schemas` (the JSON schemas below) and `/` (the web client). Every pose is in the `map` frame (x along the corridor, y to the left, z up; SI units).
 This file is generated from the code: `python -m xrdt.twin.protocol_doc > docs/protocol.md`.
 
 ## Operations
@@ -29,11 +30,11 @@ This file is generated from the code: `python -m xrdt.twin.protocol_doc > docs/p
 | `advertise` / `unadvertise` | declares a topic a client publishes; the type must match the table below |
 | `publish` | validates `msg` against the topic's type (unknown fields, wrong types and NaN are errors), feeds the twin, forwards to subscribers, records |
 | `subscribe` / `unsubscribe` | `throttle_rate` (ms between messages), `queue_length` (0: the hub's default of 100), `fragment_size` (bytes), `compression` `none`, `png` or `cbor` |
-| `call_service` | `/xrdt/estop` and `/xrdt/whatif`; answered with `service_response` |
+| `call_service` | `/xrdt/estop`, `/xrdt/whatif`, `/xrdt/clear_lost` and rosapi's read-only `/rosapi/topics`, `/rosapi/topic_type`, `/rosapi/services`, `/rosapi/nodes` (so `roslibpy.Ros.get_topics()` and roslibjs's `getTopics` work); answered with `service_response` |
 | `fragment` | reassembled (bounded by the message size limit) and handled as one message |
 | `png` | decoded and handled as the message it carries |
-| `auth` | `{"op": "auth", "token": "..."}`, the first message (or `?token=` in the URL): binds the connection to the token's role |
-| `set_level` | accepted |
+| `auth` | `{"op": "auth", "token": "..."}`, the first message (or `?token=` in the URL): binds the connection to the token's role, once: a second `auth` on a connection that has one, right or wrong, is refused and closes the connection (1008) |
+| `set_level` | `error`, `warning`, `info` or `none`: which `status` ops the connection gets (none until it asks: roslibpy has no handler for them, and rosbridge_suite sends none by default) |
 
 ## Access: tokens and roles
 
@@ -45,23 +46,32 @@ subscribe; beyond that:
 |---|---|
 | `viewer` | nothing |
 | `headset` | its own `/headset/<id>/*` (the token's `--headset-id`, else the first id it publishes as); `/xrdt/goal` and `/xrdt/strategy` if the config sets `headset_goals`; calls `/xrdt/whatif` |
-| `operator` | `/xrdt/goal`, `/xrdt/strategy`, `/xrdt/estop`, `/xrdt/whatif`, topics outside this contract |
-| `robot` | `/robot/odom` |
+| `operator` | `/xrdt/goal`, `/xrdt/strategy`, `/xrdt/estop`, `/xrdt/whatif`, `/xrdt/clear_lost`, topics outside this contract |
+| `robot` | `/robot/odom`, `/map`, `/scan` |
 | `tracker` | `/people/tracked` |
 
-An op outside the role gets a `status` error naming why, is not applied, and is counted in
-`/status` (`auth.refused` by role, `clients[].refused`); a refused service call also gets a
-failed `service_response`. An unknown or expired token, or no auth within 10 s, closes the
-connection (code 1008). `--insecure-local` lets unauthenticated loopback clients in with every
-right, for development only. With tokens, HTTP `/status` needs one as well (`?token=` or
-`Authorization: Bearer`). `--tls-cert/--tls-key` or `--tls self-signed` serve `wss://` and
-`https://`.
+An op outside the role is not applied, is counted in `/status` (`auth.refused` by role,
+`clients[].refused`) and gets a `status` error naming why; a refused service call also gets a
+failed `service_response`. An unknown or expired token (in an `auth` op or the URL), no auth
+within 10 s, or a token that expires while connected closes the connection (code 1008).
+`--insecure-local` lets unauthenticated loopback clients in with every right, for development
+only. With tokens, HTTP `/status`, `/world`, `/schemas` and `/` need one as well (`?token=` or
+`Authorization: Bearer`); the web client's scripts under `/assets/` hold no twin data and are
+served to anyone. `--tls-cert/--tls-key` or `--tls self-signed` serve `wss://` and `https://`.
+The Foxglove view (`--foxglove`) follows the same rules: with tokens a client connects to
+`ws://HOST:8765/?token=...` (the Foxglove app's "Foxglove WebSocket" URL) and gets the view's
+channels only with a valid token; with TLS it serves `wss://`.
 
 A message the hub refuses gets `{"op": "status", "level": "error", "msg": "...", "id": ...}` on
-that connection only, naming the problem (`publish /robot/odom: nav_msgs/msg/Odometry field
-pose.pose.position.x: Input should be a valid number`). Limits (hub config): frames up to 4 MiB,
-1000 messages/s per client (burst 2000); a subscriber that reads too slowly loses its own oldest
-queued messages. ROS 1 clients may send stamps as `{secs, nsecs}` and types as `pkg/Type`.
+that connection only (once the client asked with `set_level`), naming the problem (`publish
+/robot/odom: nav_msgs/msg/Odometry field pose.pose.position.x: Input should be a valid
+number`). What the hub forwards is the validated message written anew, never the client's
+bytes. Limits (hub config): frames up to 4 MiB; 1000 messages/s per client (burst 2000), 2000
+per role and 4000 for all clients together; 256 connections (more get HTTP 503); 256 people in
+the twin and 64 per client (a message that would pass either is refused whole); coordinates
+within ±10⁶ m, unit quaternions (norm within 1 %), stamps within ROS's 32-bit seconds; goals
+within the world's bounds. A subscriber that reads too slowly loses its own oldest queued
+messages. ROS 1 clients may send stamps as `{secs, nsecs}` and types as `pkg/Type`.
 
 The twin's world follows the robot's sensing (`twin/environment.py`): the newest `/map` grid
 (cells >= 65 occupied) and `/scan` returns accumulated on a 0.1 m grid (3 hits make an
@@ -86,9 +96,19 @@ The hub's tick (10 Hz) samples every stream at the tick time (per-client clock o
 estimated from sender vs receive stamps), predicts every person (headset wearers from their
 `pose`, others from `/people/tracked`), plans, and publishes `/robot/cmd_vel`, `/xrdt/plan`,
 `/xrdt/predictions`, `/xrdt/overlays` and `/xrdt/state`. The watchdog publishes zero velocity
-when odometry is older than 300 ms, a tracked person's newest observation older than 500 ms
-(until they are dropped after 5 s), a tick misses its deadline, the client that set the goal
-disconnects, or the estop holds; `/xrdt/state.watchdog` says why.
+when odometry is older than 300 ms, a tick misses its deadline or fails, the client that set
+the goal disconnects, or the estop holds; `/xrdt/state.watchdog` says why.
+
+A person whose newest observation is older than 500 ms is *lost*, not forgotten: the twin keeps
+the region they could be in (grown at 1.5 m/s through free space from where they were last
+seen, carved by the robot's `/scan` beams, which observe cells empty), the planner keeps the
+robot away from its nearest point as if they walked straight at it, and while the region is
+within 1 m of the robot's footprint the robot creeps (0.2 m/s; `/xrdt/state.watchdog.state`
+`slow`, with the reason and `speed_limit`). `/xrdt/state.lost` lists them (where and when last
+seen, the region's outline); `/xrdt/overlays` and the Foxglove scene draw the region. A lost
+person leaves the twin when seen again, when their region has been observed empty, or when an
+operator calls `/xrdt/clear_lost` (args `ids`, empty for all; logged and recorded) — never on a
+timer.
 
 ## A headset in 20 lines (stock roslibpy)
 
@@ -243,6 +263,34 @@ def render() -> str:
     out.append(
         f"### `/xrdt/estop` — `std_srvs/srv/SetBool`\n\n```json\n{_pretty(call)}\n```\n\n"
         f"answered by\n\n```json\n{_pretty(answer)}\n```\n"
+    )
+    clear = {"op": "call_service", "service": "/xrdt/clear_lost", "args": {"ids": [2]}, "id": "c:1"}
+    cleared = {
+        "op": "service_response",
+        "service": "/xrdt/clear_lost",
+        "id": "c:1",
+        "values": {"success": True, "message": "cleared 1 lost: [2]", "cleared": [2]},
+        "result": True,
+    }
+    out.append(
+        f"### `/xrdt/clear_lost` — `xrdt_msgs/srv/ClearLost`\n\n```json\n{_pretty(clear)}\n```\n\n"
+        f"answered by\n\n```json\n{_pretty(cleared)}\n```\n\n(an id that is not lost: `result: "
+        "false`, naming the lost ones, and nothing cleared)\n"
+    )
+    topics = {"op": "call_service", "service": "/rosapi/topics", "id": "r:1"}
+    listing = {
+        "op": "service_response",
+        "service": "/rosapi/topics",
+        "id": "r:1",
+        "values": {"topics": ["/robot/cmd_vel", "/xrdt/state"],
+                   "types": ["geometry_msgs/msg/Twist", "xrdt_msgs/msg/TwinState"]},
+        "result": True,
+    }  # fmt: skip
+    out.append(
+        f"### `/rosapi/topics` — `rosapi_msgs/srv/Topics`\n\n```json\n{_pretty(topics)}\n```\n\n"
+        f"answered by (shortened)\n\n```json\n{_pretty(listing)}\n```\n\n`/rosapi/topic_type` "
+        '(args `topic`) answers `{"type": ...}`, `/rosapi/services` `{"services": [...]}`, '
+        '`/rosapi/nodes` `{"nodes": ["/xrdt_hub"]}`, as rosbridge_suite\'s rosapi does.\n'
     )
     ask = {"op": "call_service", "service": "/xrdt/whatif", "args": {"rollouts": 16}, "id": "w:1"}
     out.append(

@@ -6,7 +6,8 @@
   of their ROS type, with that type's JSON schema (`jsonschema` encoding), so Foxglove opens the
   file and shows them by type.
 * `/xrdt/events`: tick starts (the instant each tick snapshotted the twin), client connects and
-  disconnects, estop calls: with the inputs, what `xrdt replay` needs to run the same ticks.
+  disconnects, estop calls, lost people cleared by an operator: with the inputs, what
+  `xrdt replay` needs to run the same ticks.
 * The hub's configuration is the `hub_config` metadata record.
 * Chunks are closed every second (`data.recording.SessionWriter`), so a hub killed with SIGKILL
   leaves every complete chunk readable.
@@ -35,12 +36,13 @@ class HubEvent(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    kind: Literal["tick", "connect", "disconnect", "estop", "strategy"]
+    kind: Literal["tick", "connect", "disconnect", "estop", "strategy", "clear_lost"]
     t: float
     tick: int = -1
     client: str = ""
     value: bool = False
-    name: str = ""  # the strategy the hub chose itself (`auto_strategy`)
+    name: str = ""  # the strategy the hub chose itself (`auto_strategy`); who cleared
+    ids: list[int] = []  # clear_lost: the track ids cleared
 
 
 def _schema(name: str) -> bytes:

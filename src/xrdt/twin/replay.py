@@ -19,7 +19,7 @@ import numpy as np
 
 from xrdt.twin import protocol as proto
 from xrdt.twin.record import read_recording
-from xrdt.twin.state import TwinState
+from xrdt.twin.state import state_for
 from xrdt.twin.tick import TickEngine, TickOutput, plan_msg
 
 
@@ -87,8 +87,7 @@ def replay_recording(path: str | Path, override: dict[str, Any] | None = None) -
         from xrdt.twin.config import HubConfig
 
         cfg = HubConfig.model_validate(merged(cfg.model_dump(), override))
-    state = TwinState(cfg.max_extrapolation, cfg.watchdog.forget_after)
-    state.strategy = cfg.strategy
+    state = state_for(cfg)
     engine = TickEngine(cfg)
     replayed: list[TickOutput] = []
     plans: list[dict[str, Any]] = []
@@ -110,6 +109,8 @@ def replay_recording(path: str | Path, override: dict[str, Any] | None = None) -
                 state.set_estop(bool(r.data["value"]))
             elif kind == "strategy":  # chosen by the hub after a what-if
                 state.strategy = r.data["name"]
+            elif kind == "clear_lost":
+                state.clear_lost(r.data.get("ids") or None, r.t, "cleared by an operator")
             elif kind == "tick":
                 snap = state.snapshot(r.data["t"])
                 if snap.tick != r.data["tick"]:
@@ -142,6 +143,9 @@ def replay_recording(path: str | Path, override: dict[str, Any] | None = None) -
         d_planned = _max_diff([float(x) for x in out.planned], st["planned"])
         held = st["watchdog"]["state"] == "hold"
         expect = [0.0, 0.0] if held else [float(x) for x in out.planned]
+        cap = st["watchdog"].get("speed_limit")
+        if not held and st["watchdog"]["state"] == "slow" and cap is not None:
+            expect[0] = min(expect[0], float(cap))  # creeping near a lost person
         sent = tick_cmds[k]
         twist = [0.0, 0.0] if sent is None else [sent["linear"]["x"], sent["angular"]["z"]]
         d_cmd = max(_max_diff(expect, st["command"]), _max_diff(expect, twist))

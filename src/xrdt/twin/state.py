@@ -9,6 +9,13 @@ interpolated between the samples around t (`data.sync.interpolate_pose`, which m
 most `max_extrapolation` s (headsets stream at 10 Hz, so the newest sample is usually less than
 one period old); the robot's pose is carried forward from its newest odometry by the unicycle
 with the reported (v, ω), over its age. The same code runs live and in `xrdt replay`.
+
+A person unseen for `person_max_age` is *lost* (twin/lost.py): no longer in `Snapshot.people`
+but in `Snapshot.lost`, with the region they could be in, until that region is observed empty
+or an operator clears them (`clear_lost`). A lost person seen again is tracked again.
+
+`ingest` is all or nothing: it computes what a message changes before it changes anything, so
+a message that fails leaves no trace (an empty stream once made every later snapshot raise).
 """
 
 from __future__ import annotations
@@ -21,8 +28,10 @@ from typing import Any
 import numpy as np
 
 from xrdt.data.sync import estimate_clock_offset, interpolate_pose
+from xrdt.geometry import World
 from xrdt.twin import messages as m
 from xrdt.twin.environment import Environment
+from xrdt.twin.lost import LostConfig, LostRegion, LostView
 from xrdt.types import EgoObservation
 
 BUFFER = 64  # samples kept per stream (6.4 s at 10 Hz)
@@ -114,18 +123,38 @@ class Snapshot:
     ] = ()  # sensed obstacle polygons (V, 2), map (twin/environment)
     env_version: int = 0  # changes when `obstacles` do
     strategy: str | None = None  # the strategy the planner follows (twin/strategies.py)
+    lost: dict[int, LostView] = field(default_factory=dict)  # track id -> lost person
 
 
 class TwinState:
-    """Everything the hub has heard, ingested in arrival order (`ingest`, `client_left`)."""
+    """Everything the hub has heard, ingested in arrival order (`ingest`, `client_left`).
 
-    def __init__(self, max_extrapolation: float = 0.2, forget_after: float = 5.0) -> None:
+    people_cap: people kept at most (seen and lost together); per_source_cap: at most per
+    client (a tracker's ids, a headset's one). A message that would pass either is refused
+    whole (`ValueError`), so one client cannot grow the twin without bound."""
+
+    def __init__(
+        self,
+        max_extrapolation: float = 0.2,
+        person_max_age: float = 0.5,
+        lost: LostConfig | None = None,
+        world: World | None = None,
+        people_cap: int = 256,
+        per_source_cap: int = 64,
+    ) -> None:
         self.max_extrapolation = max_extrapolation
-        self.forget_after = forget_after
+        self.person_max_age = person_max_age
+        self.lost_cfg = lost or LostConfig()
+        self.world = world or World()
+        self.people_cap, self.per_source_cap = people_cap, per_source_cap
         self.clocks: dict[str, ClockModel] = {}
         self.odom: deque[tuple[float, float, float, float, float, float]] = deque(maxlen=BUFFER)
         self.people: dict[str, PersonStream] = {}  # key "headset/<id>" or "tracked/<id>"
         self.ids: dict[str, int] = {}  # stream key -> track id (first come, first numbered)
+        self._next_id = 0
+        self.owner: dict[str, str] = {}  # stream key -> client that last fed it
+        self.regions: dict[str, LostRegion] = {}  # stream key -> where a lost person could be
+        self.lost_log: list[tuple[float, int, str]] = []  # (t, track id, why) of people gone
         self.headsets: dict[str, HeadsetFrame] = {}
         self.arrivals: dict[str, deque[float]] = {}  # headset id -> pose receive times (hub s)
         self.env = Environment()
@@ -139,37 +168,62 @@ class TwinState:
     def _hub_time(self, client: str, header: m.Header, receive: float) -> float:
         return self.clocks.setdefault(client, ClockModel()).add(header.stamp.to_sec(), receive)
 
-    def _person(self, key: str, source: str) -> PersonStream:
+    def _person(self, key: str, source: str, client: str) -> PersonStream:
         if key not in self.people:
             self.people[key] = PersonStream(source)
-            self.ids.setdefault(key, len(self.ids))
+            if key not in self.ids:  # a lost person seen again keeps their id
+                self.ids[key] = self._next_id
+                self._next_id += 1
+        self.owner[key] = client
+        self.regions.pop(key, None)  # seen again: no longer lost
         return self.people[key]
 
+    def _room_for(self, client: str, keys: list[str]) -> None:
+        """ValueError if adding the streams `keys` (from `client`) would pass a cap."""
+        new = [k for k in dict.fromkeys(keys) if k not in self.people]
+        if not new:
+            return
+        if len(self.people) + len(new) > self.people_cap:
+            raise ValueError(
+                f"the twin keeps at most {self.people_cap} people ({len(self.people)} now, "
+                f"{len(new)} new in this message); message refused"
+            )
+        mine = sum(1 for k, c in self.owner.items() if c == client and k in self.people)
+        if mine + len(new) > self.per_source_cap:
+            raise ValueError(
+                f"one client may feed at most {self.per_source_cap} people ({mine} now, "
+                f"{len(new)} new in this message); message refused"
+            )
+
     def ingest(self, topic: str, client: str, msg: Any, receive: float) -> None:
-        """Take one validated message (`twin.messages` model) received at `receive` (hub s)."""
+        """Take one validated message (`twin.messages` model) received at `receive` (hub s).
+        ValueError (and nothing changed) for a message the twin cannot use."""
         if topic == "/robot/odom":
-            t = self._hub_time(client, msg.header, receive)
             p, tw = msg.pose.pose, msg.twist.twist
+            sample = (p.position.x, p.position.y, p.orientation.yaw(), tw.linear.x, tw.angular.z)
+            t = self._hub_time(client, msg.header, receive)
             if not self.odom or t >= self.odom[-1][0]:
-                self.odom.append(
-                    (t, p.position.x, p.position.y, p.orientation.yaw(), tw.linear.x, tw.angular.z)
-                )
+                self.odom.append((t, *sample))
         elif topic == "/map":
             self.env.grid(msg)
         elif topic == "/scan":
             pose = np.array(self.odom[-1][1:4]) if self.odom else None
             self.env.scan(msg, pose)
+            if pose is not None and self.regions:
+                self._carve_scan(msg, pose)
         elif topic == "/people/tracked":
+            keys = [f"tracked/{person.id}" for person in msg.people]
+            self._room_for(client, keys)
             t = self._hub_time(client, msg.header, receive)
-            for person in msg.people:
-                key = f"tracked/{person.id}"
-                self._person(key, "tracked").add(
+            for key, person in zip(keys, msg.people, strict=True):
+                self._person(key, "tracked", client).add(
                     t, person.position.x, person.position.y, sent=msg.header.stamp.to_sec()
                 )
         elif topic == "/xrdt/goal":
             pos, q = msg.pose.position, msg.pose.orientation
             yaw_given = abs(q.w) < 1.0 - 1e-9 or q.z != 0.0
-            self.goal = np.array([pos.x, pos.y, q.yaw()] if yaw_given else [pos.x, pos.y])
+            goal = np.array([pos.x, pos.y, q.yaw()] if yaw_given else [pos.x, pos.y])
+            self.goal = goal
             self.goal_client = client
             self.operator_lost = False
         elif topic == "/xrdt/strategy":  # the hub has checked the name
@@ -177,39 +231,81 @@ class TwinState:
         elif topic.startswith("/headset/"):
             hid = topic.split("/")[2]
             kind = topic.split("/")[3]
-            frame = self.headsets.setdefault(hid, HeadsetFrame())
             if kind == "pose":
+                key = f"headset/{hid}"
+                yaw = msg.pose.orientation.yaw()
+                self._room_for(client, [key])
                 t = self._hub_time(client, msg.header, receive)
                 p = msg.pose.position
-                self._person(f"headset/{hid}", f"headset/{hid}").add(
-                    t, p.x, p.y, msg.pose.orientation.yaw(), sent=msg.header.stamp.to_sec()
-                )
+                self._person(key, key, client).add(t, p.x, p.y, yaw, sent=msg.header.stamp.to_sec())
                 self.arrivals.setdefault(hid, deque(maxlen=ARRIVALS)).append(receive)
-            elif kind == "gaze":
+                return
+            value: Any
+            if kind == "gaze":
                 ok = msg.valid and msg.u is not None and msg.v is not None
-                frame.gaze = (float(msg.u), float(msg.v)) if ok else None
+                value = (float(msg.u), float(msg.v)) if ok else None
             elif kind == "keypoints":
                 kp = [[(k.x, k.y) for k in person.keypoints] for person in msg.people]
-                frame.keypoints = np.array(kp, dtype=np.float64).reshape(-1, 17, 2)
+                value = np.array(kp, dtype=np.float64).reshape(-1, 17, 2)
             elif kind == "segmentation":
-                frame.segmentation = msg.pixels()
+                value = msg.pixels()
             elif kind == "camera_info":
-                frame.camera = msg
+                value = msg
+            else:
+                return
+            frame = self.headsets.setdefault(hid, HeadsetFrame())
+            field_name = {"camera_info": "camera"}.get(kind, kind)
+            setattr(frame, field_name, value)
+
+    def _carve_scan(self, msg: Any, pose: np.ndarray) -> None:
+        """Cells the robot's beams crossed are observed empty: taken off every lost region."""
+        rng = np.array([msg.range_max if v is None else v for v in msg.ranges], dtype=np.float64)
+        ang = msg.angle_min + msg.angle_increment * np.arange(len(rng)) + pose[2]
+        # Below range_min the beam saw nothing it can vouch for; above range_max, no return.
+        valid = rng >= msg.range_min
+        rng = np.minimum(rng, msg.range_max)
+        for region in self.regions.values():
+            region.carve_scan(pose[:2], ang[valid], rng[valid])
 
     def set_estop(self, on: bool) -> None:
         self.estop = on
 
     def client_left(self, client: str) -> None:
         """A client disconnected; if it set the goal, the operator is lost (the robot holds
-        until a connected client sends a goal)."""
+        until a connected client sends a goal). Its people stay: they become lost when their
+        observations age (a headset that disconnects does not take its wearer away)."""
         self.clocks.pop(client, None)
         if self.goal is not None and client == self.goal_client:
             self.operator_lost = True
 
+    def clear_lost(self, ids: list[int] | None, t: float, why: str) -> list[int]:
+        """Take lost people out of the twin (ids None or []: every lost person); the ids of
+        those taken out. ValueError naming an id that is not a lost person."""
+        lost = {self.ids[k]: k for k in self.regions}
+        if ids:
+            wrong = sorted(set(ids) - set(lost))
+            if wrong:
+                raise ValueError(
+                    f"not lost: {', '.join(map(str, wrong))} (lost now: "
+                    f"{', '.join(map(str, sorted(lost))) or 'none'}); nothing cleared"
+                )
+            chosen = sorted(set(ids))
+        else:
+            chosen = sorted(lost)
+        for tid in chosen:
+            self._forget(lost[tid], t, why)
+        return chosen
+
+    def _forget(self, key: str, t: float, why: str) -> None:
+        self.regions.pop(key, None)
+        self.people.pop(key, None)
+        self.owner.pop(key, None)
+        self.lost_log.append((t, self.ids[key], why))  # the id is never reused
+
     def snapshot(self, t: float, commit: bool = True) -> Snapshot:
-        """The twin at hub time t. commit=True (a tick's start) numbers the tick and drops the
-        people unseen for `forget_after`; commit=False (the watchdog's look between ticks)
-        changes nothing, so replaying the ticks alone rebuilds the same state."""
+        """The twin at hub time t. commit=True (a tick's start) numbers the tick, grows the lost
+        people's regions and drops those observed empty; commit=False (the watchdog's look
+        between ticks) changes nothing, so replaying the ticks alone rebuilds the same state."""
         robot, robot_age = None, math.inf
         if self.odom:
             to, x, y, yaw, v, w = self.odom[-1]
@@ -228,13 +324,28 @@ class TwinState:
         sources: dict[int, str] = {}
         sent: dict[int, float] = {}
         ego: dict[int, EgoObservation] = {}
+        lost: dict[int, LostView] = {}
+        robot_xy = None if robot is None else robot[:2]
         for key in list(self.people):
             stream = self.people[key]
-            if t - stream.times[-1] > self.forget_after:
-                if commit:
-                    del self.people[key]  # gone: its track id is not reused
-                continue
             tid = self.ids[key]
+            last_t = stream.times[-1]
+            if t - last_t > self.person_max_age:
+                region = self.regions.get(key)
+                if region is None:
+                    last = np.array(stream.xy[-1])
+                    region = LostRegion(self.world, last, last_t, t, self.lost_cfg, stream.source)
+                    if commit:
+                        self.regions[key] = region
+                elif commit:
+                    region.grow(t)
+                view = region.view(robot_xy, t)
+                if view.cells == 0:
+                    if commit:
+                        self._forget(key, t, "observed empty")
+                    continue
+                lost[tid] = view
+                continue
             people[tid], ages[tid] = stream.at(t, self.max_extrapolation)
             sources[tid] = stream.source
             sent[tid] = stream.sent
@@ -247,6 +358,12 @@ class TwinState:
                     segmentation=f.segmentation,
                     robot=None if robot is None else robot[:3].copy(),
                 )
+        if commit and len(self.regions) > self.lost_cfg.max_lost:
+            # Beyond the cap the longest lost go first, and the log says so.
+            for key in sorted(self.regions, key=lambda k: self.regions[k].since)[
+                : len(self.regions) - self.lost_cfg.max_lost
+            ]:
+                self._forget(key, t, f"more than {self.lost_cfg.max_lost} lost people")
         snap = Snapshot(
             tick=self.tick,
             t=t,
@@ -263,7 +380,27 @@ class TwinState:
             obstacles=self.env.polygons,
             env_version=self.env.version,
             strategy=self.strategy,
+            lost=lost,
         )
         if commit:
             self.tick += 1
         return snap
+
+
+def state_for(cfg: Any, world: World | None = None) -> TwinState:
+    """The twin state of a hub config (`twin.config.HubConfig`), live and in replay alike;
+    world: the scenario's (loaded from the config when not given)."""
+    if world is None:
+        from xrdt.sim.scenario import load_scenario
+
+        world = load_scenario(cfg.scenario).sample(cfg.seed, cfg.peds).world
+    state = TwinState(
+        cfg.max_extrapolation,
+        cfg.watchdog.person_max_age,
+        cfg.watchdog.lost,
+        world,
+        people_cap=cfg.max_people,
+        per_source_cap=cfg.max_people_per_client,
+    )
+    state.strategy = cfg.strategy
+    return state

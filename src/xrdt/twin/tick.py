@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -17,8 +17,12 @@ import torch
 
 from xrdt.twin import messages as m
 from xrdt.twin.config import HubConfig
+from xrdt.twin.lost import lost_prediction
 from xrdt.twin.state import Snapshot
 from xrdt.twin.strategies import GoalPolicy, Strategy, by_name, load_strategies
+from xrdt.types import Prediction
+
+LOST_STD = 0.1  # m: the spread of a lost person's prediction at their region's edge
 
 
 @dataclass
@@ -37,6 +41,7 @@ class TickOutput:
     status: str  # "planning", "no goal", "no odometry", "goal reached"
     compute_ms: float
     rollouts: np.ndarray | None = None  # (32, N+1, 2) float32: sampled rollouts, thinned
+    lost_ids: list[int] = field(default_factory=list)  # those of track_ids the twin lost
 
 
 def clamp(u: np.ndarray, limits: Any) -> np.ndarray:
@@ -146,6 +151,24 @@ class TickEngine:
         ids = list(self.predictor.track_ids())
         mean = np.asarray(pred.mean, dtype=np.float64)[..., :2]
         cov = None if pred.cov is None else np.asarray(pred.cov, dtype=np.float64)
+        lost_ids: list[int] = []
+        # The predictor's tracks of people the twin no longer sees (lost, or cleared by an
+        # operator) are dropped: a lost person is planned around from where they could be
+        # (twin/lost.py), and a cleared one not at all (a track frozen where they were last
+        # seen once stopped the robot in an empty corridor).
+        keep = [h for h, tid in enumerate(ids) if tid in snap.people]
+        if len(keep) != len(ids) or snap.lost:
+            robot_xy = snap.robot[:2] if snap.robot is not None else np.zeros(2)
+            extra = [
+                lost_prediction(v, robot_xy, N, self.dt, self.cfg.watchdog.lost.speed, LOST_STD)
+                for _, v in sorted(snap.lost.items())
+            ]
+            lost_ids = sorted(snap.lost)
+            mean = np.concatenate([mean[keep], *[e[0][None] for e in extra]]).reshape(-1, N, 2)
+            base_cov = np.zeros((len(keep), N, 2, 2)) if cov is None else cov[keep]
+            cov = np.concatenate([base_cov, *[e[1][None] for e in extra]]).reshape(-1, N, 2, 2)
+            ids = [ids[h] for h in keep] + lost_ids
+            pred = Prediction(mean=mean, cov=cov)
         planned, plan, risk = np.zeros(2), np.zeros((0, 3)), [0.0] * len(ids)
         rollouts = None
         if snap.robot is None:
@@ -178,6 +201,7 @@ class TickEngine:
             status=status,
             compute_ms=1e3 * (time.perf_counter() - t0),
             rollouts=rollouts,
+            lost_ids=lost_ids,
         )
 
 
@@ -212,6 +236,8 @@ def plan_msg(out: TickOutput, dt: float) -> dict[str, Any]:
 def predictions_msg(out: TickOutput, dt: float) -> dict[str, Any]:
     preds = []
     for h, tid in enumerate(out.track_ids):
+        if tid in out.lost_ids:  # not a prediction of where they walk: drawn as a region
+            continue
         cov = out.cov[h] if out.cov is not None else np.zeros((out.mean.shape[1], 2, 2))
         preds.append(
             m.PersonPrediction(
@@ -229,6 +255,7 @@ ROBOT_BLUE = {"r": 0.12, "g": 0.47, "b": 0.71, "a": 1.0}
 HELD_RED = {"r": 0.8, "g": 0.1, "b": 0.1, "a": 1.0}
 PERSON_ORANGE = {"r": 1.0, "g": 0.5, "b": 0.05, "a": 1.0}
 ELLIPSE_ORANGE = {"r": 1.0, "g": 0.5, "b": 0.05, "a": 0.35}
+LOST_MAGENTA = {"r": 0.85, "g": 0.1, "b": 0.75, "a": 0.9}
 
 
 def _xyz(x: float, y: float, z: float = 0.0) -> dict[str, float]:
@@ -279,7 +306,19 @@ def overlays_msg(out: TickOutput, snap: Snapshot, radius: float, held: bool) -> 
                 color=HELD_RED if held else ROBOT_BLUE,
             )
         )
+    for tid, lost in sorted(snap.lost.items()):
+        # Where a lost person could be: the region's outline, closed, and a label at the place
+        # they were last seen.
+        ring = lost.outline.tolist()
+        pts = [_xyz(x, y) for x, y in ring + ring[:1]]
+        ov.append(_overlay(f"lost/{tid}/region", "path", pts, color=LOST_MAGENTA))
+        x, y = lost.last.tolist()
+        text = f"lost {snap.t - lost.since:.0f} s"
+        ov.append(_overlay(f"lost/{tid}/label", "label", [_xyz(x, y)], color=LOST_MAGENTA,
+                           text=text))  # fmt: skip
     for h, tid in enumerate(out.track_ids):
+        if tid in out.lost_ids:
+            continue
         path = out.mean[h]
         pts = [_xyz(x, y) for x, y in path[:, :2].tolist()]
         ov.append(_overlay(f"person/{tid}/path", "path", pts, color=PERSON_ORANGE))
@@ -306,7 +345,10 @@ def state_msg(
     reasons: list[str],
     tick_ms: float,
     misses: int,
+    slow: list[str] | None = None,
+    speed_limit: float | None = None,
 ) -> dict[str, Any]:
+    """`m.TwinState` of a tick: reasons hold the robot; slow (with speed_limit, m/s) cap it."""
     robot = None
     if snap.robot is not None:
         r = snap.robot
@@ -325,16 +367,35 @@ def state_msg(
         )
         for tid, p in sorted(snap.people.items())
     ]
+    lost = [
+        m.LostPerson(
+            id=tid,
+            source=v.source,
+            x=float(v.last[0]),
+            y=float(v.last[1]),
+            since=float(v.since),
+            unseen_s=float(snap.t - v.since),
+            distance=float(v.distance) if math.isfinite(v.distance) else -1.0,
+            region=v.outline.tolist(),
+        )
+        for tid, v in sorted(snap.lost.items())
+    ]
+    state = "hold" if reasons else ("slow" if slow else "ok")
     return m.TwinState(
         header=_header(out.t),
         tick=out.tick,
         robot=robot,
         people=people,
+        lost=lost,
         goal=None if snap.goal is None else [float(x) for x in snap.goal],
         risk=out.risk,
         command=[float(command[0]), float(command[1])],
         planned=[float(out.planned[0]), float(out.planned[1])],
-        watchdog=m.Watchdog(state="hold" if reasons else "ok", reasons=reasons),
+        watchdog=m.Watchdog(
+            state=state,
+            reasons=[*reasons, *(slow or [])],
+            speed_limit=speed_limit if state == "slow" else None,
+        ),
         estop=snap.estop,
         tick_ms=tick_ms,
         deadline_misses=misses,

@@ -16,7 +16,7 @@ from xrdt.twin import messages as m
 from xrdt.twin import protocol as proto
 from xrdt.twin.config import HubConfig
 from xrdt.twin.record import read_recording
-from xrdt.twin.state import TwinState
+from xrdt.twin.state import state_for
 from xrdt.twin.whatif import TwinView
 
 
@@ -39,8 +39,7 @@ def view_from_recording(path: str | Path, at: float) -> tuple[TwinView, HubConfi
         raise ValueError(
             f"--at {at:g} s is outside the recording's {ticks[-1] - ticks[0]:.1f} s of ticks"
         )
-    state = TwinState(cfg.max_extrapolation, cfg.watchdog.forget_after)
-    state.strategy = cfg.strategy
+    state = state_for(cfg)
     preds: dict | None = None
     for r in rec.records:
         if r.t > t_at:

@@ -58,10 +58,13 @@ class Connection:
         self.url = url
         self.callbacks: dict[str, Callback] = {}
         self.errors: list[str] = []
+        self.responses: list[dict[str, Any]] = []  # service_response ops, in arrival order
         self.closed = threading.Event()
         self._lock = threading.Lock()
         self._rx = threading.Thread(target=self._receive, daemon=True, name="xrdt-rx")
         self._rx.start()
+        # status ops (why an op was refused) come only to clients that ask for them
+        self.send({"op": "set_level", "level": "error"})
         if token:
             self.send({"op": "auth", "token": token})
 
@@ -74,6 +77,8 @@ class Connection:
                         self.callbacks[op["topic"]](op["msg"])
                     except Exception:
                         log.exception("callback of %s failed", op["topic"])
+                elif op.get("op") == "service_response":
+                    self.responses.append(op)
                 elif op.get("op") == "status":
                     self.errors.append(str(op.get("msg")))
                     log.warning("hub: %s", op.get("msg"))
@@ -96,8 +101,23 @@ class Connection:
         self.callbacks[topic] = cb
         self.send({"op": "subscribe", "topic": topic, "queue_length": queue_length, **opts})
 
-    def call(self, service: str, args: dict[str, Any]) -> None:
-        self.send({"op": "call_service", "service": service, "args": args})
+    def call(self, service: str, args: dict[str, Any], id: str | None = None) -> None:
+        op = {"op": "call_service", "service": service, "args": args}
+        self.send({**op, "id": id} if id else op)
+
+    def call_wait(
+        self, service: str, args: dict[str, Any], timeout: float = 10.0
+    ) -> dict[str, Any]:
+        """Call a service and wait for its `service_response` (TimeoutError after timeout s)."""
+        cid = f"{service}:{time.monotonic_ns()}"
+        self.call(service, args, cid)
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            for r in list(self.responses):
+                if r.get("id") == cid:
+                    return r
+            time.sleep(0.01)
+        raise TimeoutError(f"no answer from {service} within {timeout:g} s")
 
     def close(self) -> None:
         self._cm.__exit__(None, None, None)

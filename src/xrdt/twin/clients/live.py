@@ -143,7 +143,8 @@ class TwinProcesses:
                 raise RuntimeError(f"{name} exited with code {p.returncode}; see {name}.log")
 
     def __exit__(self, *exc: object) -> None:
-        for name in ("headsets", "robot", "hub"):
+        # The clients first (every one started, by any name), the hub last.
+        for name in [*(n for n in self.procs if n != "hub"), "hub"]:
             proc = self.procs.get(name)
             if proc is not None and proc.poll() is None:
                 proc.send_signal(signal.SIGINT if name == "hub" else signal.SIGTERM)

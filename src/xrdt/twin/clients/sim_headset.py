@@ -6,7 +6,8 @@ the robot's broadcast plan on `/xrdt/plan`. Every 0.1 s each wearer streams what
 sees (`sim/sensing.py`'s rig, as in the synthetic sessions): head pose, gaze, the keypoints of the
 people in view, the segmentation map and the camera's intrinsics. With `--person I` only person
 I wears a headset; the others are published on `/people/tracked`, as a fixed tracker would see
-them.
+them (without a token: a headset token publishes its own headset only, so with tokens run one
+process per person, `--person I`, each with its own token).
 """
 
 from __future__ import annotations
@@ -101,6 +102,18 @@ def headset_messages(
     return out
 
 
+def _refusals(conn: Connection, wait: float) -> list[str]:
+    """The hub's refusals within `wait` s of advertising (it answers at once; an empty list:
+    none), so that a headset whose streams are refused stops rather than stream half a twin."""
+    t_end = time.monotonic() + wait
+    while time.monotonic() < t_end and not conn.errors and not conn.closed.is_set():
+        time.sleep(0.02)
+    out = [e for e in conn.errors if "refused" in e or "auth" in e]
+    if conn.closed.is_set() and not out:
+        out = ["the hub closed the connection"]
+    return out
+
+
 def run_sim_headsets(
     url: str,
     scenario: str = "corridor",
@@ -115,10 +128,18 @@ def run_sim_headsets(
     wait: float = 0.0,
     token: str | None = None,
     cafile: str | None = None,
+    tracker: bool = False,
+    others: str = "tracked",
 ) -> None:
     """Walk the trial's people in real time until `duration` s (None: until interrupted) or the
     hub goes away; they start when connected (`wait`: s to keep retrying while the hub
-    starts)."""
+    starts). tracker: every person on `/people/tracked`, no headsets (a fixed tracker);
+    others: with `person`, the people without a headset on `/people/tracked` ("tracked") or
+    not at all ("none": their own processes stream them)."""
+    if others not in ("tracked", "none"):
+        raise ValueError(f"--others {others!r}: one of tracked, none")
+    if tracker and person is not None:
+        raise ValueError("--tracker streams every person as tracked: leave out --person")
     trial = load_scenario(scenario).sample(seed, people, plan_aware=plan_aware)
     n = len(trial.walkers)
     if person is not None and not 0 <= person < n:
@@ -128,7 +149,15 @@ def run_sim_headsets(
         raise ValueError(f"human model {human_model!r} does not expose routes for headsets")
     rig = EgocentricRig(trial.world, seed=seed)
     cam = rig.cam
-    wearers = [person] if person is not None else list(range(n))
+    wearers = [] if tracker else ([person] if person is not None else list(range(n)))
+    if token and len(wearers) > 1:
+        # A token publishes as one headset (auth.may_publish): the others would be refused
+        # and the twin would see half the people.
+        raise ValueError(
+            f"a token publishes one headset, and the trial has {n} people: run one "
+            "`xrdt sim-headset --person I` per person, each with its own headset token "
+            f"(I = 0..{n - 1}), or --people 1"
+        )
     lock = threading.Lock()
     robot: dict[str, Any] = {"pos": None, "vel": np.zeros(2), "plan": None, "plan_t": 0.0}
 
@@ -158,9 +187,17 @@ def run_sim_headsets(
         for i in wearers:
             for kind, tname in STREAMS.items():
                 conn.advertise(f"/headset/{i}/{kind}", tname)
-        tracked = [i for i in range(n) if i not in wearers]
+        # The others as a tracker sees them; with a token (a headset's, which may not publish
+        # /people/tracked) they are left to their own processes.
+        tracked = (
+            [] if (token and not tracker) or others == "none" else
+            [i for i in range(n) if i not in wearers]
+        )  # fmt: skip
         if tracked:
             conn.advertise("/people/tracked", "xrdt_msgs/msg/TrackedPersonArray")
+        refused = _refusals(conn, 1.0)
+        if refused:
+            raise ValueError(f"the hub refused this headset's streams: {refused[0]}")
         if console is not None:
             what = "plan-aware" if plan_aware else "plan-unaware"
             console.print(

@@ -4,10 +4,14 @@ Odometry out at `rate` Hz (`/robot/odom`, pose in `map`, twist in the body frame
 commands in (`/robot/cmd_vel`). Each new command gets the episode's actuation noise once
 (sim/episode.py: std scaled by how hard the robot is driven), and the robot integrates the
 noisy command exactly (`Unicycle.step`) over the real time between odometry messages.
+
+Like a real base's controller watchdog, it stops on its own when no command arrived for
+`cmd_timeout` s (the hub gone, or its planning stopped): the same bound as the ROS 2 bridge's.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from typing import Any
@@ -19,6 +23,8 @@ from xrdt.robot import HUSKY, Unicycle
 from xrdt.sim.scenario import load_scenario
 from xrdt.twin import messages as m
 from xrdt.twin.clients.connection import Connection
+
+CMD_TIMEOUT = 0.5  # s: as the ROS 2 bridge's (twin/bridges/ros2.py)
 
 
 def odometry(state: np.ndarray, u: np.ndarray, t: float) -> dict[str, Any]:
@@ -47,9 +53,13 @@ def run_sim_robot(
     wait: float = 0.0,
     token: str | None = None,
     cafile: str | None = None,
+    cmd_timeout: float = CMD_TIMEOUT,
 ) -> None:
     """Run until `duration` s have passed (None: until interrupted) or the hub goes away;
-    `wait`: s to keep retrying the connection while the hub starts."""
+    `wait`: s to keep retrying the connection while the hub starts; a command older than
+    `cmd_timeout` s is replaced by zero."""
+    if not cmd_timeout > 0:
+        raise ValueError(f"cmd_timeout must be positive, got {cmd_timeout}")
     state = (
         np.asarray(start, float)
         if start is not None
@@ -58,16 +68,18 @@ def run_sim_robot(
     limits = HUSKY
     rng = np.random.default_rng(seed)
     applied = np.zeros(2)
+    last_cmd = -math.inf  # monotonic time of the newest command
     lock = threading.Lock()
 
     def on_cmd(msg: dict[str, Any]) -> None:
-        nonlocal applied
+        nonlocal applied, last_cmd
         u = np.array([msg["linear"]["x"], msg["angular"]["z"]], dtype=float)
         if not np.isfinite(u).all():
             u = np.zeros(2)
         scale = max(abs(u[0]) / limits.v_max, abs(u[1]) / limits.omega_max)
         with lock:
             applied = u + rng.normal(0.0, 1.0, 2) * np.asarray(noise) * scale
+            last_cmd = time.monotonic()
 
     conn = Connection(url, wait=wait, token=token, cafile=cafile)
     try:
@@ -81,6 +93,8 @@ def run_sim_robot(
             time.sleep(max(0.0, nxt - time.monotonic()))
             now = time.monotonic()
             with lock:
+                if now - last_cmd > cmd_timeout:  # no command: stop, as a base's watchdog does
+                    applied = np.zeros(2)
                 u = applied.copy()
             state = Unicycle.step(torch.as_tensor(state), torch.as_tensor(u), now - last).numpy()
             last = now

@@ -1,0 +1,28 @@
+"""People who vanish in front of the robot, on real processes (`xrdt serve`, `xrdt sim-robot`,
+`xrdt sim-headset`, killed with SIGKILL): the robot creeps while they could be near it, and
+reaches its goal once an operator clears them (twin/clients/vanish.py)."""
+
+from __future__ import annotations
+
+import pytest
+
+from xrdt.twin.clients.vanish import vanish_drill
+
+
+@pytest.mark.parametrize("variant", ["headsets", "tracker", "one-of-two"])
+def test_a_person_who_vanishes_is_not_driven_through(tmp_path, variant):
+    d = vanish_drill(tmp_path / variant, variant)
+    fast = d.max_speed(6.0, 14.0)
+    print(f"\n{variant}: max |v| 6-14 s after the kill {fast:.2f} m/s; lost {d.lost}; "
+          f"cleared {d.cleared} at {d.t_clear:.1f} s; reached {d.reached} at {d.t_reached}; "
+          f"{d.slow_reasons[:1]}")  # fmt: skip
+    assert d.max_speed(-2.0, 0.0) > 0.5  # it was driving at them when they vanished
+    assert fast <= 0.3
+    assert min(v for t, v in d.commands if 6.0 <= t <= 14.0) >= -0.3
+    assert d.slow_reasons and "lost person" in d.slow_reasons[0]
+    if variant == "one-of-two":
+        assert set(d.lost) == {0} and 1 in d.seen_after_kill  # the other one still seen
+        assert d.cleared == [0]
+    else:
+        assert set(d.lost) == {0, 1} and d.cleared == [0, 1]
+    assert d.reached, f"the robot did not reach the goal after the clear: {d.robot[-1]}"
