@@ -20,9 +20,11 @@ def test_a_person_who_vanishes_is_not_driven_through(tmp_path, variant):
     assert fast <= 0.3
     assert min(v for t, v in d.commands if 6.0 <= t <= 14.0) >= -0.3
     assert d.slow_reasons and "lost person" in d.slow_reasons[0]
-    if variant == "one-of-two":
-        assert set(d.lost) == {0} and 1 in d.seen_after_kill  # the other one still seen
-        assert d.cleared == [0]
+    if variant == "one-of-two":  # track ids are first come, first numbered: match by source
+        assert set(d.lost.values()) == {"headset/0"}
+        (lost_id,) = d.lost
+        assert d.seen_after_kill - {lost_id}  # the other one is still seen
+        assert d.cleared == [lost_id]
     else:
-        assert set(d.lost) == {0, 1} and d.cleared == [0, 1]
+        assert len(d.lost) == 2 and d.cleared == sorted(d.lost)
     assert d.reached, f"the robot did not reach the goal after the clear: {d.robot[-1]}"
