@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -238,3 +240,68 @@ def test_sigkill_loses_at_most_one_second_of_data(tmp_path):
         # One more message may have been written but not yet printed when the kill came.
         losses.append(written[-1] + 1 / 30 - got[-1].stamp)
     assert max(losses) <= 1.0, losses
+
+
+def _record_offsets(data: bytes) -> list[tuple[int, int, int]]:
+    """(offset, opcode, length) of the data section's top-level records."""
+    import struct
+
+    out, pos = [], 8
+    while pos + 9 <= len(data):
+        op, length = struct.unpack_from("<BQ", data, pos)
+        out.append((pos, op, length))
+        if op == 0x0F:
+            break
+        pos += 9 + length
+    return out
+
+
+def test_a_chunk_whose_opcode_reads_as_a_footer_or_data_end_is_a_problem(tmp_path):
+    """One flipped bit (a chunk's 0x06 to 0x02, a footer; or 0x0F, the data end) once ended the
+    read with no problem and no message."""
+    data, poses = _session_bytes(tmp_path)
+    first = _chunk_offsets(data)[0]
+    bad = tmp_path / "op.mcap"
+    for op in (0x02, 0x0F):
+        b = bytearray(data)
+        b[first] = op
+        bad.write_bytes(bytes(b))
+        s = read_session(bad)
+        got = s.messages.get("/headset/pose", [])
+        assert s.problems and any(f"damaged record at byte {first}" in p for p in s.problems)
+        assert 0 < len(got) < len(poses) and all(m in poses for m in got)
+
+
+def test_a_message_index_read_as_a_message_is_not_returned(tmp_path):
+    """A message index (0x07) whose opcode reads 0x05 (a message) once gave a made-up message
+    on the raw path."""
+    path = tmp_path / "raw.mcap"
+    with SessionWriter(path, META, chunk_size=300, flush_interval=None) as w:
+        for k in range(40):
+            w.write_json("/xrdt/state", "xrdt_msgs/msg/TwinState", lambda: b"{}",
+                         json.dumps({"k": k}).encode(), 1.0 + 0.1 * k, 1.0 + 0.1 * k)  # fmt: skip
+    data = path.read_bytes()
+    indexes = [pos for pos, op, _ in _record_offsets(data) if op == 0x07]
+    assert indexes
+    b = bytearray(data)
+    b[indexes[0]] = 0x05
+    bad = tmp_path / "idx.mcap"
+    bad.write_bytes(bytes(b))
+    s = read_session(bad, keep_raw=True)
+    written = {json.dumps({"k": k}).encode() for k in range(40)}
+    assert all(r.data in written for r in s.raw), "a message that was never written"
+    assert len(s.raw) == 40
+    assert any("outside the chunks" in p for p in s.problems), s.problems
+
+
+def test_a_duplicated_chunk_returns_its_messages_once(tmp_path):
+    data, poses = _session_bytes(tmp_path)
+    recs = _record_offsets(data)
+    pos, _, length = next(r for r in recs if r[1] == 0x06)
+    chunk = data[pos : pos + 9 + length]
+    dup = tmp_path / "dup.mcap"
+    dup.write_bytes(data[: pos + 9 + length] + chunk + data[pos + 9 + length :])
+    s = read_session(dup)
+    got = s.messages["/headset/pose"]
+    assert got == poses  # each once, in order
+    assert any("repeats the chunk" in p for p in s.problems), s.problems

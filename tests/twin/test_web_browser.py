@@ -217,3 +217,37 @@ def test_the_whatif_panel_and_the_decision_in_chromium(tmp_path):
     x, y, _ = res["labelPx"]
     patch = a[max(0, int(y) - 12) : int(y) + 12, max(0, int(x) - 60) : int(x) + 60]
     assert a.std() > 10 and (patch.min(-1) > 200).any(), "no label text at the crossing"
+
+
+LOST_DRIVER = ROOT / "web" / "tests" / "lost_region.mjs"
+LOST_MAGENTA = np.array([0.85, 0.1, 0.75]) * 255
+
+
+def test_the_web_client_draws_a_lost_persons_region(tmp_path):
+    """A tracker's person who stops being reported: the page (a viewer) draws where they could
+    be, in the lost colour."""
+    _needs()
+    with _twin(tmp_path, ()) as (h, _, tracked):
+        viewer = auth.new_token(tmp_path / "tokens.json", "viewer", "page")
+        for _ in range(10):  # seen for a second, ahead of the robot, then never again
+            t = time.time()
+            tracked.publish(roslibpy.Message({
+                "header": {"stamp": {"sec": int(t), "nanosec": int((t % 1) * 1e9)}},
+                "people": [{"id": 5, "position": {"x": 9.0, "y": 0.3, "z": 0.0}}],
+            }))  # fmt: skip
+            time.sleep(0.1)
+        wait_for(lambda: h.call(lambda: bool(h.hub.state.regions)), 5, "the person to be lost")
+        url = f"http://127.0.0.1:{h.port}/?token={viewer}"
+        done = subprocess.run(["node", str(LOST_DRIVER), url, str(tmp_path)], capture_output=True,
+                              text=True, timeout=120, cwd=ROOT)  # fmt: skip
+    res = json.loads(done.stdout.strip().splitlines()[-1]) if done.stdout.strip() else {}
+    assert res and "failure" not in res, (
+        res.get("failure"),
+        res.get("console"),
+        done.stderr[-1500:],
+    )
+    assert any(i.startswith("lost/") for i in res["overlayIds"]), res["overlayIds"]
+    a = np.asarray(Image.open(tmp_path / "lost.png").convert("RGB"), dtype=float)
+    magenta = (np.abs(a - LOST_MAGENTA).max(-1) < 60).sum()
+    print(f"\nlost region drawn: {magenta} magenta pixels in lost.png; ids {res['overlayIds']}")
+    assert magenta > 100

@@ -38,12 +38,18 @@ async function main() {
     window.xrdt.states += 1;
     robot = s.robot;
     const held = s.watchdog.state === "hold";
-    $("watchdog").innerHTML = held ? `<span class="hold">HOLD</span>` : `<span class="ok">ok</span>`;
+    const slow = s.watchdog.state === "slow";
+    $("watchdog").innerHTML = held
+      ? `<span class="hold">HOLD</span>`
+      : slow
+        ? `<span class="hold">slow ${s.watchdog.speed_limit.toFixed(1)} m/s</span>`
+        : `<span class="ok">ok</span>`;
     $("watchdog").title = s.watchdog.reasons.join("; ");
     $("tick").textContent = `${s.tick} (${s.tick_ms.toFixed(1)} ms)`;
     $("risk").textContent = s.risk.length ? Math.max(...s.risk).toFixed(3) : "–";
     $("speed").textContent = `${s.command[0].toFixed(2)} m/s`;
-    $("people").textContent = `${s.people.length} people`;
+    const lost = (s.lost || []).length;
+    $("people").textContent = `${s.people.length} people` + (lost ? `, ${lost} lost` : "");
     view.setPeople(s.people, `headset/${params.get("headset") || "web"}`);
   });
   twin.subscribe("/xrdt/overlays", "xrdt_msgs/msg/OverlayArray", (msg) => {

@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import mmap
@@ -32,7 +33,16 @@ import numpy as np
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
+from mcap.records import (
+    Channel,
+    Chunk,
+    DataEnd,
+    Footer,
+    Message,
+    Metadata,
+    Schema,
+    Statistics,
+)
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 from pydantic import BaseModel, ValidationError
@@ -347,9 +357,34 @@ class _McapScan:
         self.buf, self.s = buf, session
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
+        self.chunks_seen: dict[bytes, int] = {}  # digest of a chunk's body -> its byte offset
+        self.chunked = False  # messages come in chunks: a top-level message is misplaced
+        self.messages_seen = 0  # message records read, kept or not (for the summary's count)
+        self._in_chunk = False
+
+    def _channels_from_summary(self) -> None:
+        """Schemas and channels from the summary section, where the footer points: a chunk
+        that defined them may be damaged, and the later chunks' messages need them."""
+        buf, n = self.buf, len(self.buf)
+        foot = n - len(MAGIC) - _RECORD_HEAD.size - 20
+        if foot < len(MAGIC) or buf[n - len(MAGIC) :] != MAGIC or buf[foot] != Opcode.FOOTER:
+            return
+        (start,) = struct.unpack_from("<Q", buf, foot + _RECORD_HEAD.size)
+        if not len(MAGIC) <= start < foot:
+            return
+        try:
+            reader = StreamReader(io.BytesIO(bytes(buf[start:foot])), skip_magic=True)
+            for rec in reader.records:
+                if isinstance(rec, Schema):
+                    self.schemas.setdefault(rec.id, rec)
+                elif isinstance(rec, Channel):
+                    self.channels.setdefault(rec.id, rec)
+        except Exception:  # a damaged summary: the data section's own records serve
+            return
 
     def run(self) -> None:
         buf, n, s = self.buf, len(self.buf), self.s
+        self._channels_from_summary()
         pos = len(MAGIC)
         chunk_failures = 0
         while pos < n:
@@ -370,11 +405,24 @@ class _McapScan:
                 pos = nxt
                 continue
             body = buf[pos + _RECORD_HEAD.size : end]
-            if opcode == Opcode.DATA_END:
-                self._data_end(body, pos, chunk_failures)
+            if opcode in (Opcode.DATA_END, Opcode.FOOTER):
+                # Either ends the data; an intact chunk after it means this one is a damaged
+                # record (one flipped opcode once ended a read with no problem and no message).
+                nxt = self._resync(end)
+                if nxt is not None:
+                    chunk_failures += 1
+                    name = "data end" if opcode == Opcode.DATA_END else "footer"
+                    s.problems.append(
+                        f"damaged record at byte {pos}: a {name} record (opcode 0x{opcode:02x}) "
+                        f"with intact chunks after it; skipped {nxt - pos} bytes to the next "
+                        f"chunk at byte {nxt}"
+                    )
+                    pos = nxt
+                    continue
+                if opcode == Opcode.DATA_END:
+                    self._data_end(body, pos, chunk_failures)
+                    self._summary(end)
                 return  # the summary section repeats what the data section holds
-            if opcode == Opcode.FOOTER:
-                return
             if opcode in _KNOWN_OPCODES and opcode != Opcode.CHUNK:
                 self._plain(opcode, body, pos)
                 pos = end
@@ -489,9 +537,43 @@ class _McapScan:
         records = self._decode_chunk(pos)
         if isinstance(records, str):
             return f"chunk {records}"
-        for rec in records:
-            self._use(rec)
+        self.chunked = True
+        _, length = _RECORD_HEAD.unpack_from(self.buf, pos)
+        key = hashlib.blake2b(
+            self.buf[pos : pos + _RECORD_HEAD.size + length], digest_size=16
+        ).digest()
+        if key in self.chunks_seen:  # a copy: its messages are never returned twice
+            self.s.problems.append(
+                f"chunk at byte {pos} repeats the chunk at byte {self.chunks_seen[key]} byte "
+                "for byte; its messages were read once"
+            )
+            return None
+        self.chunks_seen[key] = pos
+        self._in_chunk = True
+        try:
+            for rec in records:
+                if isinstance(rec, Message):
+                    self.messages_seen += 1
+                self._use(rec)
+        finally:
+            self._in_chunk = False
         return None
+
+    def _summary(self, start: int) -> None:
+        """The summary section's statistics: fewer messages read than it counts is a problem
+        (a record that hid messages), never a clean short read."""
+        try:
+            reader = StreamReader(io.BytesIO(bytes(self.buf[start:])), skip_magic=True)
+            for rec in reader.records:
+                if isinstance(rec, Statistics):
+                    if rec.message_count > self.messages_seen:
+                        self.s.problems.append(
+                            f"the file's summary counts {rec.message_count} messages; "
+                            f"{self.messages_seen} were found (the others were lost to damage)"
+                        )
+                    return
+        except Exception:  # a damaged summary: the data section was read on its own
+            return
 
     def _plain(self, opcode: int, body: bytes, pos: int) -> None:
         raw = _RECORD_HEAD.pack(opcode, len(body)) + bytes(body)
@@ -541,6 +623,14 @@ class _McapScan:
         elif isinstance(rec, Metadata):
             s.extra[rec.name] = dict(rec.metadata)
         elif isinstance(rec, Message):
+            if self.chunked and not self._in_chunk:
+                # This writer puts every message in a chunk: a top-level one is a damaged
+                # record read as a message (a message index's flipped opcode once was).
+                s.problems.append(
+                    f"a message record outside the chunks (channel {rec.channel_id}, "
+                    f"{rec.log_time / 1e9:.3f} s): damaged, skipped"
+                )
+                return
             _decode(rec, self.channels, self.schemas, s)
         elif isinstance(rec, Footer):
             pass
@@ -569,6 +659,11 @@ def _decode(
         return
     model: type[BaseModel] | None = MESSAGE_TYPES.get(name)
     if model is None and s.keep_raw and ch.message_encoding == "json":
+        try:
+            json.loads(rec.data)
+        except ValueError as exc:
+            s.problems.append(f"malformed JSON on {ch.topic} at {t:.3f} s: {exc}; kept out")
+            return
         s.raw.append(
             RawMessage(
                 ch.topic,

@@ -3,9 +3,11 @@
 Where they could be is kept as a set of cells of a grid over the world's free space (`LostRegion`):
 at first the disc they could have walked since they were last seen, then grown at walking speed
 through free space (a person does not walk through walls), and carved by what is observed empty
-since (the robot's own `/scan`: the cells its beams cross before their return). A person leaves
-the twin only when their region is empty or an operator clears them (`/xrdt/clear_lost`), never
-on a timer.
+since: the robot's own `/scan` (the cells its beams cross before their return), another
+headset that sees nobody (its camera's field of view out to `view_range`, stopped by walls), and
+a tracker that says what area it covers (`TrackedPersonArray.coverage`, less a margin round each
+person it reports). A person leaves the twin only when their region is empty or an operator
+clears them (`/xrdt/clear_lost`), never on a timer.
 
 The planner sees a lost person like any other (twin/tick.py): a prediction at the point of their
 region nearest to the robot, walking at the robot at `speed` over the horizon, so the chance
@@ -51,6 +53,13 @@ class LostConfig(BaseModel):
         25.0, gt=0, le=500, description="half-size of the grid in a world without walls, m"
     )
     max_lost: int = Field(64, ge=1, le=4096, description="lost people kept at most")
+    view_range: float = Field(
+        5.0, ge=0, le=50,
+        description="how far a headset that sees nobody vouches that its view is empty, m",
+    )  # fmt: skip
+    keep_radius: float = Field(
+        0.6, ge=0, le=5, description="a tracker's reported person keeps this much of a region, m"
+    )
 
 
 @dataclass(frozen=True)
@@ -164,6 +173,50 @@ class LostRegion:
         i, j = self._index(pts[inside])
         self.cells[i, j] = False
         return before - int(self.cells.sum())
+
+    def carve_view(self, origin: np.ndarray, yaw: float, fov: float, reach: float) -> int:
+        """Remove the cells a camera at `origin` (2,) looking along `yaw` (rad) sees: a fan of
+        `fov` rad, out to `reach` m or the first wall (cells outside free space stop a ray).
+        Returns the number of cells removed."""
+        if not self.cells.any():
+            return 0
+        n = max(2, math.ceil(math.degrees(fov)))  # a ray per degree
+        angles = yaw + np.linspace(-fov / 2, fov / 2, n)
+        s = np.arange(0.0, reach, self.res / 2)
+        pts = (
+            origin[None, None, :]
+            + s[None, :, None] * np.stack([np.cos(angles), np.sin(angles)], -1)[:, None, :]
+        )  # (B, S, 2)
+        inside = (
+            (pts[..., 0] >= self.origin[0])
+            & (pts[..., 1] >= self.origin[1])
+            & (pts[..., 0] < self.xs[-1] + self.res / 2)
+            & (pts[..., 1] < self.ys[-1] + self.res / 2)
+        )
+        i, j = self._index(pts.reshape(-1, 2))
+        i, j = i.reshape(pts.shape[:2]), j.reshape(pts.shape[:2])
+        # A ray sees up to its first cell that is a wall (or off the grid), not beyond.
+        blocked = ~(self.free[i, j] & inside)
+        seen = np.cumsum(blocked, axis=1) == 0
+        before = int(self.cells.sum())
+        self.cells[i[seen], j[seen]] = False
+        return before - int(self.cells.sum())
+
+    def carve_area(self, polygon: np.ndarray, keep: np.ndarray, keep_radius: float) -> int:
+        """Remove the cells inside `polygon` (V, 2), the area a tracker observes, except those
+        within `keep_radius` m of the people it reports there, `keep` (P, 2)."""
+        from matplotlib.path import Path as MplPath
+
+        ii, jj = np.nonzero(self.cells)
+        if not len(ii) or len(polygon) < 3:
+            return 0
+        pts = np.stack([self.xs[ii], self.ys[jj]], -1)
+        gone = MplPath(polygon).contains_points(pts)
+        if len(keep):
+            d = np.linalg.norm(pts[:, None, :] - keep[None, :, :], axis=-1).min(1)
+            gone &= d > keep_radius
+        self.cells[ii[gone], jj[gone]] = False
+        return int(gone.sum())
 
     def view(self, robot_xy: np.ndarray | None, t: float) -> LostView:
         """The region at time t (grown conservatively since the last `grow`)."""

@@ -332,6 +332,12 @@ class TrackedPersonArray(Msg):
 
     header: Header = Field(default_factory=Header)
     people: list[TrackedPerson] = Field(default_factory=list, max_length=1024)
+    coverage: list[Vector3] = Field(
+        default_factory=list,
+        max_length=256,
+        description="the area the tracker observes, a polygon in map (empty: not said); the "
+        "twin counts it empty but for the people listed",
+    )
 
 
 class PersonPrediction(Msg):

@@ -219,6 +219,11 @@ class TwinState:
                 self._person(key, "tracked", client).add(
                     t, person.position.x, person.position.y, sent=msg.header.stamp.to_sec()
                 )
+            if msg.coverage and self.regions:
+                area = np.array([[v.x, v.y] for v in msg.coverage])
+                seen = np.array([[q.position.x, q.position.y] for q in msg.people]).reshape(-1, 2)
+                for region in self.regions.values():
+                    region.carve_area(area, seen, self.lost_cfg.keep_radius)
         elif topic == "/xrdt/goal":
             pos, q = msg.pose.position, msg.pose.orientation
             yaw_given = abs(q.w) < 1.0 - 1e-9 or q.z != 0.0
@@ -239,6 +244,8 @@ class TwinState:
                 p = msg.pose.position
                 self._person(key, key, client).add(t, p.x, p.y, yaw, sent=msg.header.stamp.to_sec())
                 self.arrivals.setdefault(hid, deque(maxlen=ARRIVALS)).append(receive)
+                if self.regions:
+                    self._carve_view(hid, np.array([p.x, p.y]), yaw)
                 return
             value: Any
             if kind == "gaze":
@@ -256,6 +263,20 @@ class TwinState:
             frame = self.headsets.setdefault(hid, HeadsetFrame())
             field_name = {"camera_info": "camera"}.get(kind, kind)
             setattr(frame, field_name, value)
+
+    def _carve_view(self, hid: str, xy: np.ndarray, yaw: float) -> None:
+        """A headset that sees nobody (its newest keypoints list no one) vouches that its field
+        of view is empty, out to `view_range`; one that sees people vouches for nothing, as it
+        does not say where they stand."""
+        frame = self.headsets.get(hid)
+        if frame is None or frame.camera is None or frame.keypoints is None:
+            return  # what it sees is not known yet
+        if len(frame.keypoints):
+            return
+        cam = frame.camera
+        fov = 2.0 * math.atan(cam.width / (2.0 * cam.k[0]))
+        for region in self.regions.values():
+            region.carve_view(xy, yaw, fov, self.lost_cfg.view_range)
 
     def _carve_scan(self, msg: Any, pose: np.ndarray) -> None:
         """Cells the robot's beams crossed are observed empty: taken off every lost region."""
@@ -300,7 +321,9 @@ class TwinState:
         self.regions.pop(key, None)
         self.people.pop(key, None)
         self.owner.pop(key, None)
-        self.lost_log.append((t, self.ids[key], why))  # the id is never reused
+        # The stream's id stays its own: the same headset or tracker track seen again later
+        # is tracked under it again.
+        self.lost_log.append((t, self.ids[key], why))
 
     def snapshot(self, t: float, commit: bool = True) -> Snapshot:
         """The twin at hub time t. commit=True (a tick's start) numbers the tick, grows the lost
