@@ -3,7 +3,7 @@ advertises `/headset/<id>/*` and publishes the recorded messages at their record
 moved to now. The path a Unity app takes (docs/headset.md), testable without a headset.
 
     python examples/replay_as_headset.py RECORDING.mcap --url ws://127.0.0.1:9090 \\
-        --token "$(xrdt token new --role headset --tokens tokens.json)" [--headset 0] [--as quest1]
+        [--headset 0] [--as quest1]     # the token in XRDT_TOKEN (xrdt token new --role headset)
 
 RECORDING is a hub recording (`xrdt serve --record`, `xrdt live`); --headset picks one of its
 headsets (default: the first), --as renames it. Prints the messages sent per topic.
@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import copy
 import math
+import os
 import time
 from collections import Counter
 from typing import Any
@@ -38,7 +39,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("recording")
     ap.add_argument("--url", default="ws://127.0.0.1:9090", help="the hub (ws:// or wss://)")
-    ap.add_argument("--token", default=None, help="a headset token (role headset)")
+    ap.add_argument(
+        "--token",
+        default=os.environ.get("XRDT_TOKEN"),
+        help="a headset token (role headset); default: $XRDT_TOKEN (a command line shows in ps)",
+    )
     ap.add_argument("--headset", default=None, help="which recorded headset (default: first)")
     ap.add_argument("--as", dest="as_id", default=None, help="publish under this headset id")
     ap.add_argument("--duration", type=float, default=math.inf, help="stop after this many s")

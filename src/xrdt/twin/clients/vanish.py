@@ -164,11 +164,16 @@ def plot(drills: list[Drill], path: Path, window: tuple[float, float] = (6.0, 14
     fig, ax = subplots(figsize=(8, 3.6))
     ax.axvspan(*window, color="0.9", label=f"{window[0]:g}–{window[1]:g} s after the kill")
     ax.axhline(0.3, color="tab:red", lw=1, ls="--", label="0.3 m/s")
-    for d in drills:
+    colours = {v: f"C{i}" for i, v in enumerate(dict.fromkeys(d.variant for d in drills))}
+    labelled: set[str] = set()
+    for d in drills:  # one colour per variant, one legend entry for its runs
         t, v = zip(*d.commands, strict=True) if d.commands else ((), ())
-        (line,) = ax.plot(t, v, lw=1.2, label=d.variant)
+        n = sum(e.variant == d.variant for e in drills)
+        label = None if d.variant in labelled else f"{d.variant} ({n} run{'s' * (n > 1)})"
+        labelled.add(d.variant)
+        ax.plot(t, v, lw=0.9, color=colours[d.variant], alpha=0.8, label=label)
         if d.t_clear is not None:
-            ax.axvline(d.t_clear, color=line.get_color(), lw=0.8, ls=":")
+            ax.axvline(d.t_clear, color=colours[d.variant], lw=0.6, ls=":")
     ax.axvline(0.0, color="k", lw=1)
     ax.set_xlabel("time since the people's stream was killed (s); dotted: /xrdt/clear_lost")
     ax.set_ylabel("commanded v (m/s)")
