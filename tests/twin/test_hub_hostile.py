@@ -4,6 +4,7 @@ with a reason, leaves no state behind, and the hub goes on planning or holds say
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 import urllib.request
@@ -262,3 +263,73 @@ def test_sim_headset_with_a_token_refuses_more_than_one_person():
                                    "--token", "xrdt_x"])  # fmt: skip
     assert res.exit_code != 0
     assert "one `xrdt sim-headset --person I` per person" in " ".join(res.output.split())
+
+
+def test_a_400_digit_stamp_and_a_1e200_gaze_are_refused_not_internal_errors(h):
+    errors = _status(h)["internal_errors"]
+    with ws_connect(f"ws://127.0.0.1:{h.port}") as ws:
+        huge = {"header": {"stamp": {"sec": 10**400, "nanosec": 0}}, "pose": {}}
+        gaze = {"direction": {"x": 1e200, "y": 0.0, "z": 0.0}}
+        for i, (topic, msg) in enumerate((("/headset/g/pose", huge), ("/headset/g/gaze", gaze))):
+            ws.send(json.dumps({"op": "publish", "topic": topic, "msg": msg, "id": f"h{i}"}))
+            why = _reply(ws, f"h{i}")
+            print(f"\n{topic}: {why}")
+            assert "less than or equal" in why and "internal error" not in why
+    assert _status(h)["internal_errors"] == errors
+
+
+def test_status_ops_only_after_set_level():
+    """roslibpy has no handler for `status` and raised on each: a client gets them only once
+    it asks (rosbridge v2's set_level)."""
+    from websockets.sync.client import connect as plain
+
+    cfg = HubConfig(port=0, peds=0, tick_process=False, insecure_local=True)
+    with HubThread(cfg) as hub, plain(f"ws://127.0.0.1:{hub.port}") as ws:
+        bad = json.dumps({"op": "publish", "topic": "/robot/odom", "msg": {"x": 1}, "id": "b"})
+        ws.send(bad)
+        ws.send(json.dumps({"op": "call_service", "service": "/rosapi/nodes", "id": "n"}))
+        first = json.loads(ws.recv(timeout=5))
+        assert first["op"] == "service_response"  # no status op came before the answer
+        ws.send(json.dumps({"op": "set_level", "level": "error"}))
+        ws.send(bad)
+        assert json.loads(ws.recv(timeout=5))["op"] == "status"
+        assert (
+            json.loads(urllib.request.urlopen(f"http://127.0.0.1:{hub.port}/status").read())[
+                "bad_messages"
+            ]
+            == 2
+        )
+
+
+def test_many_clients_of_one_role_share_its_budget():
+    """Three clients at their own limit each: the role's budget (and the total) holds them."""
+    from websockets.sync.client import connect as plain
+
+    cfg = HubConfig(port=0, peds=0, tick_process=False, insecure_local=True,
+                    rate_limit=1e6, rate_burst=1e6, role_rate_limit=300.0,
+                    total_rate_limit=1e6)  # fmt: skip
+    msg = json.dumps({"op": "subscribe", "topic": "/xrdt/state", "throttle_rate": 100000})
+    with HubThread(cfg) as hub:
+        socks = [plain(f"ws://127.0.0.1:{hub.port}") for _ in range(3)]
+        try:
+            for ws in socks:
+                ws.send(json.dumps({"op": "set_level", "level": "error"}))
+            t0 = time.monotonic()
+            for _ in range(400):
+                for ws in socks:
+                    ws.send(msg)
+            elapsed = time.monotonic() - t0
+            time.sleep(0.5)
+            limited = 0
+            for ws in socks:
+                with contextlib.suppress(TimeoutError):
+                    while True:
+                        op = json.loads(ws.recv(timeout=0.5))
+                        limited += op.get("op") == "status" and "role local" in op.get("msg", "")
+        finally:
+            for ws in socks:
+                ws.close()
+    print(f"\n1200 ops from 3 clients of one role in {elapsed:.2f} s: {limited} over its budget")
+    # No client is over its own limit (10⁶/s) nor all over the total: only the role's budget
+    # (300/s, a burst of 300) refuses, and 1200 sent at once cannot all fit in it.
+    assert limited > 0

@@ -247,6 +247,8 @@ def test_the_web_client_draws_a_lost_persons_region(tmp_path):
         done.stderr[-1500:],
     )
     assert any(i.startswith("lost/") for i in res["overlayIds"]), res["overlayIds"]
+    print(f"\nroslibjs getTopics(): {res['topics']}")
+    assert "/xrdt/state" in res["topics"]["topics"], res["topics"]
     a = np.asarray(Image.open(tmp_path / "lost.png").convert("RGB"), dtype=float)
     magenta = (np.abs(a - LOST_MAGENTA).max(-1) < 60).sum()
     print(f"\nlost region drawn: {magenta} magenta pixels in lost.png; ids {res['overlayIds']}")

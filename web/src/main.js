@@ -28,6 +28,7 @@ async function main() {
   }
   const view = new SceneView($("view"));
   const twin = new Twin({ token: params.get("token"), onStatus: (s) => ($("conn").textContent = s) });
+  window.xrdtRos = twin.ros; // roslibjs's Ros, for tools and tests (e.g. getTopics over rosapi)
   try {
     view.setWorld(await fetchWorld(params.get("token")));
   } catch (e) {

@@ -15,5 +15,9 @@ await drive(async (page, result) => {
   await page.evaluate(() => (window.xrdt.freeze = true));
   await page.waitForTimeout(500); // a few frames of the frozen picture
   result.overlayIds = await page.evaluate(() => window.xrdt.overlayIds);
+  // roslibjs's own introspection, through the hub's rosapi services
+  result.topics = await page.evaluate(
+    () => new Promise((ok) => window.xrdtRos.getTopics(ok, (e) => ok({ error: String(e) }))),
+  );
   await page.screenshot({ path: `${out}/lost.png` });
 });

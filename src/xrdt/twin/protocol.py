@@ -216,6 +216,12 @@ def parse(raw: str | bytes) -> Op:
         e = exc.errors()[0]
         loc = ".".join(str(p) for p in e["loc"]) or name
         raise ProtocolError(f"op {name}: field {loc}: {e['msg']}", op_id) from None
+    # A relative ROS name is resolved in the root namespace, as rosbridge does: roslibjs asks
+    # for `rosapi/topics`, roslibpy for `/rosapi/topics`.
+    for name_field in ("topic", "service"):
+        value = getattr(op, name_field, None)
+        if isinstance(value, str) and not value.startswith("/"):
+            setattr(op, name_field, "/" + value)
     if isinstance(op, Subscribe) and op.compression not in COMPRESSIONS:
         raise ProtocolError(
             f"subscribe: compression {op.compression!r} is not supported (use one of "
