@@ -119,6 +119,7 @@ class LostRegion:
             self.cells[i[0], j[0]] = True
         self.grown_to = t
         self._budget = 0.0
+        self._cache: tuple[int, np.ndarray, np.ndarray] | None = None
 
     def _index(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ij = np.floor((pts - self.origin) / self.res).astype(np.int64)
@@ -218,12 +219,21 @@ class LostRegion:
         self.cells[ii[gone], jj[gone]] = False
         return int(gone.sum())
 
+    def _points(self) -> tuple[np.ndarray, np.ndarray]:
+        """The region's cell centres (M, 2) and outline (V, 2), computed again only when its
+        cells changed: a snapshot is taken 30 times a second, the cells change at most 10."""
+        key = hash(self.cells.tobytes())
+        if self._cache is None or self._cache[0] != key:
+            ii, jj = np.nonzero(self.cells)
+            pts = np.stack([self.xs[ii], self.ys[jj]], -1) if len(ii) else np.zeros((0, 2))
+            self._cache = (key, pts, outline(pts, self.res))
+        return self._cache[1], self._cache[2]
+
     def view(self, robot_xy: np.ndarray | None, t: float) -> LostView:
         """The region at time t (grown conservatively since the last `grow`)."""
-        ii, jj = np.nonzero(self.cells)
-        cells = len(ii)
+        pts, ring = self._points()
+        cells = len(pts)
         nearest, dist = None, math.inf
-        pts = np.stack([self.xs[ii], self.ys[jj]], -1) if cells else np.zeros((0, 2))
         if cells and robot_xy is not None:
             d = np.hypot(pts[:, 0] - robot_xy[0], pts[:, 1] - robot_xy[1])
             k = int(d.argmin())
@@ -237,7 +247,7 @@ class LostRegion:
             cells=cells,
             nearest=nearest,
             distance=dist,
-            outline=outline(pts, self.res),
+            outline=ring,
         )
 
 
