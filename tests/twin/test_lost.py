@@ -157,3 +157,28 @@ def test_the_planner_sees_a_lost_person_and_the_watchdog_slows_the_robot():
     assert cap == pytest.approx(0.2) and "lost person 0" in why[0]
     mean, _ = lost_prediction(snap.lost[0], snap.robot[:2], 40, 0.1, 1.5, 0.1)
     assert mean.shape == (40, 2)
+
+
+def test_the_foxglove_scene_draws_a_lost_persons_region():
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+    from xrdt.twin.foxglove_view import SCENE, SceneBuilder
+
+    cfg = HubConfig(
+        scenario="corridor", peds=0, samples=256, tick_process=False, insecure_local=True
+    )
+    st = state_for(cfg)
+    engine = TickEngine(cfg)
+    st.ingest("/robot/odom", "r", _odom(10.0, 2.0), receive=10.0)
+    st.ingest("/people/tracked", "t", _tracked(10.0, {1: (9.0, 0.0)}), receive=10.0)
+    st.snapshot(10.0)
+    st.ingest("/robot/odom", "r", _odom(11.5, 2.0), receive=11.5)
+    snap = st.snapshot(11.5)
+    out = engine.step(snap)
+    view = SceneBuilder(st.world, 0.5).messages(out, snap, np.zeros(2), False)
+    scene = SceneUpdate.FromString(next(v.data for v in view if v.topic == SCENE))
+    lost = next(e for e in scene.entities if e.id == "lost")
+    assert len(lost.lines) == 1 and len(lost.lines[0].points) >= 4
+    xs = [p.x for p in lost.lines[0].points]
+    assert min(xs) < 9.0 < max(xs)  # round where they were last seen
+    assert lost.texts[0].text.startswith("lost 0")
