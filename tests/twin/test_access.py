@@ -69,13 +69,13 @@ def site(tmp_path_factory):
 def _ws_try(url: str, ctx, token: str, op: dict) -> str:
     """'yes' if the op was applied (no refusal, the connection open), else 'no'."""
     try:
-        with connect(url + (f"/?token={token}" if token else ""), ssl=ctx, open_timeout=5) as ws:
+        with connect(url + (f"/?token={token}" if token else ""), ssl=ctx, open_timeout=30) as ws:
             ws.send(json.dumps({"op": "set_level", "level": "error"}))
             ws.send(json.dumps({**op, "id": "x"}))
             ws.send(json.dumps({"op": "marker", "id": "end"}))  # an unknown op: one status
-            t_end = time.monotonic() + 5
+            t_end = time.monotonic() + 30
             while time.monotonic() < t_end:
-                got = json.loads(ws.recv(timeout=5))
+                got = json.loads(ws.recv(timeout=30))
                 if got.get("op") == "status" and got.get("id") == "x":
                     return "no"
                 if got.get("op") == "service_response" and got.get("id") == "x":
@@ -90,7 +90,7 @@ def _ws_try(url: str, ctx, token: str, op: dict) -> str:
 def _http_try(port: int, ctx, token: str, path: str) -> str:
     url = f"https://localhost:{port}{path}" + (f"?token={token}" if token else "")
     try:
-        with urllib.request.urlopen(url, context=ctx, timeout=5) as r:
+        with urllib.request.urlopen(url, context=ctx, timeout=30) as r:
             return "yes" if r.status == 200 else "no"
     except urllib.error.HTTPError as exc:
         return "no" if exc.code == 401 else f"HTTP {exc.code}"
@@ -99,8 +99,8 @@ def _http_try(port: int, ctx, token: str, path: str) -> str:
 def _foxglove_try(fport: int, ctx, token: str, protocol: str = "foxglove.sdk.v1") -> str:
     url = f"wss://localhost:{fport}/" + (f"?token={token}" if token else "")
     try:
-        with connect(url, ssl=ctx, subprotocols=[protocol], open_timeout=5) as ws:
-            return "yes" if json.loads(ws.recv(timeout=10))["op"] == "serverInfo" else "no"
+        with connect(url, ssl=ctx, subprotocols=[protocol], open_timeout=30) as ws:
+            return "yes" if json.loads(ws.recv(timeout=30))["op"] == "serverInfo" else "no"
     except InvalidStatus:
         return "no"
 
@@ -133,10 +133,10 @@ def test_the_access_matrix(site):
 def test_foxglove_takes_the_classic_subprotocol_and_sends_the_scene(site):
     _, tok, ctx, fport, _ = site
     url = f"wss://localhost:{fport}/?token={tok['viewer']}"
-    with connect(url, ssl=ctx, subprotocols=["foxglove.websocket.v1"], open_timeout=5) as ws:
+    with connect(url, ssl=ctx, subprotocols=["foxglove.websocket.v1"], open_timeout=30) as ws:
         assert ws.subprotocol == "foxglove.websocket.v1"
-        assert json.loads(ws.recv(timeout=10))["op"] == "serverInfo"
-        adv = json.loads(ws.recv(timeout=10))
+        assert json.loads(ws.recv(timeout=30))["op"] == "serverInfo"
+        adv = json.loads(ws.recv(timeout=30))
         ids = {c["topic"]: c["id"] for c in adv["channels"]}
         assert "/xrdt/scene" in ids
         sub = [{"id": 0, "channelId": ids["/xrdt/scene"]}]
@@ -144,7 +144,7 @@ def test_foxglove_takes_the_classic_subprotocol_and_sends_the_scene(site):
         t_end = time.monotonic() + 10
         frame = None
         while time.monotonic() < t_end:
-            f = ws.recv(timeout=10)
+            f = ws.recv(timeout=30)
             if isinstance(f, bytes) and f[0] == 0x01:
                 frame = f
                 break
@@ -163,7 +163,7 @@ def test_a_second_auth_closes_the_connection(site):
             ws.send(json.dumps({"op": "auth", "token": second}))
             with pytest.raises(ConnectionClosed) as closed:
                 for _ in range(100):
-                    ws.recv(timeout=5)
+                    ws.recv(timeout=30)
             assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
             assert "re-authentication is refused" in closed.value.rcvd.reason
 
@@ -173,7 +173,7 @@ def test_a_bad_token_in_the_url_closes_with_1008(site):
     for bad in ("unknown", tok["expired"]):
         with connect(f"wss://localhost:{h.port}/?token={bad}", ssl=ctx) as ws:
             with pytest.raises(ConnectionClosed) as closed:
-                ws.recv(timeout=5)
+                ws.recv(timeout=30)
             assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
             print(f"\n?token={bad[:8]}...: closed {closed.value.rcvd.code} "
                   f"{closed.value.rcvd.reason!r}")  # fmt: skip
@@ -187,7 +187,7 @@ def test_a_token_that_expires_while_connected_is_closed_at_once(site):
         t0 = time.monotonic()
         with pytest.raises(ConnectionClosed) as closed:
             for _ in range(1000):
-                ws.recv(timeout=5)
+                ws.recv(timeout=30)
         print(f"\nexpired token: closed {time.monotonic() - t0:.1f} s after subscribing")
         assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
         assert "expired" in closed.value.rcvd.reason

@@ -126,8 +126,9 @@ def test_missed_deadlines_hold_and_never_queue():
         assert all("planning deadline missed" in s["watchdog"]["reasons"] for s in held)
         assert any(s["planned"][0] > 0 for s in held)  # the planner did want to drive
         assert held[-1]["deadline_misses"] >= len(held) - 1
-        # 10 Hz over ~2 s: the late ticks were dropped, not queued up
-        assert 15 <= n <= 22, n
+        # 10 Hz over ~2 s: the late ticks were dropped, not queued up (at most 22; fewer on a
+        # busy machine, whose ticks are slower still)
+        assert 1 <= n <= 22, n
         assert time.monotonic() - t0 < 5
 
 

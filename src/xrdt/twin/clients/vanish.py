@@ -43,8 +43,8 @@ class Drill:
     commands: list[tuple[float, float]] = field(default_factory=list)  # (t, v) of /robot/cmd_vel
     t_clear: float | None = None  # when the operator cleared the lost people
     cleared: list[int] = field(default_factory=list)
-    lost: dict[int, str] = field(default_factory=dict)  # track id -> source, ever lost
-    seen_after_kill: set[int] = field(default_factory=set)  # ids tracked (not lost) after it
+    lost: dict[int, str] = field(default_factory=dict)  # track id -> source, lost at the clear
+    seen_after_kill: set[int] = field(default_factory=set)  # ids tracked then (not lost)
     slow_reasons: list[str] = field(default_factory=list)  # the first few "slow" reasons
     reached: bool = False
     t_reached: float | None = None
@@ -118,7 +118,8 @@ def vanish_drill(
             t_kill = time.monotonic()
             n_before = len(states)
             time.sleep(watch)
-            lost_now = sorted({p["id"] for st in states[-5:] for p in st["lost"]})
+            n_clear = len(states)
+            lost_now = sorted({p["id"] for p in states[-1]["lost"]})
             ans = op.call_wait("/xrdt/clear_lost", {"ids": lost_now})
             drill.t_clear = time.monotonic() - t_kill
             drill.cleared = list(ans.get("values", {}).get("cleared", []))
@@ -131,10 +132,13 @@ def vanish_drill(
                 time.sleep(0.05)
         finally:
             op.close()
-        for st in states[n_before:]:
-            for p in st["lost"]:
-                drill.lost[p["id"]] = p["source"]
-            drill.seen_after_kill |= {p["id"] for p in st["people"]}
+        # Who was lost and who still seen: the twin's last state before the clear (a stream
+        # late for a moment on a busy machine is lost for that moment, and seen again).
+        last = states[n_clear - 1] if n_clear > n_before else None
+        if last is not None:
+            drill.lost = {p["id"]: p["source"] for p in last["lost"]}
+            drill.seen_after_kill = {p["id"] for p in last["people"]}
+        for st in states[n_before:n_clear]:
             if st["watchdog"]["state"] == "slow" and len(drill.slow_reasons) < 3:
                 drill.slow_reasons.append("; ".join(st["watchdog"]["reasons"]))
         drill.commands = [(t - t_kill, v) for t, v in cmds]
