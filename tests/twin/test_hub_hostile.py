@@ -224,7 +224,7 @@ def test_the_sim_robot_stops_on_its_own_when_commands_stop(h):
 
     url = f"ws://127.0.0.1:{h.port}"
     t = threading.Thread(target=run_sim_robot, args=(url,), kwargs={"start": (1.0, 0.0, 0.0),
-                         "duration": 20.0}, daemon=True)  # fmt: skip
+                         "duration": 12.0}, daemon=True)  # fmt: skip
     ros = connect(h.port)
     odom: list[tuple[float, float]] = []
     roslibpy.Topic(ros, "/robot/odom", "nav_msgs/msg/Odometry").subscribe(

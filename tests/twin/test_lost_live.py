@@ -11,7 +11,7 @@ from xrdt.twin.clients.vanish import VARIANTS, vanish_drill
 
 def test_a_person_who_vanishes_is_not_driven_through(tmp_path):
     for variant in VARIANTS:
-        d = vanish_drill(tmp_path / variant, variant)
+        d = vanish_drill(tmp_path / variant, variant)  # the goal (16, 0), beyond the people
         fast = d.max_speed(6.0, 14.0)
         print(f"\n{variant}: max v 6-14 s after the kill {fast:.2f} m/s; lost {d.lost}; "
               f"cleared {d.cleared} at {d.t_clear:.1f} s; reached {d.reached} at {d.t_reached}; "

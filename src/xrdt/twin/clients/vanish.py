@@ -73,8 +73,10 @@ def vanish_drill(
     watch: float = 14.0,
     reach_timeout: float = 45.0,
     drive_speed: float = 0.5,
+    goal: tuple[float, float] | None = None,
 ) -> Drill:
-    """Run the drill (see the module's text); out: the processes' logs and config."""
+    """Run the drill (see the module's text); out: the processes' logs and config; goal:
+    (x, y) m instead of the corridor trial's (16, 0)."""
     if variant not in VARIANTS:
         raise ValueError(f"variant {variant!r}: one of {', '.join(VARIANTS)}")
     trial = load_scenario("corridor").sample(seed, 2)
@@ -102,13 +104,13 @@ def vanish_drill(
                 return bool(states) and len(states[-1]["people"]) == 2 and bool(states[-1]["robot"])
 
             _until(ready, 90, "both people and the robot", tw)
-            goal = np.asarray(trial.goal, float)
-            drill.goal = goal[:2].tolist()
+            goal_xy = np.asarray(trial.goal if goal is None else goal, float)[:2]
+            drill.goal = goal_xy.tolist()
             op.publish(
                 "/xrdt/goal",
                 m.PoseStamped(
                     header=m.Header(stamp=m.Time.of(time.time())),
-                    pose=m.Pose(position=m.Vector3(x=float(goal[0]), y=float(goal[1]))),
+                    pose=m.Pose(position=m.Vector3(x=float(goal_xy[0]), y=float(goal_xy[1]))),
                 ).model_dump(exclude_none=True),
             )
             _until(lambda: bool(cmds) and cmds[-1][1] > drive_speed, 30, "the robot to drive", tw)
@@ -127,7 +129,7 @@ def vanish_drill(
             while time.monotonic() < t_end and not drill.reached:
                 st = states[-1]
                 r = st["robot"]
-                if r is not None and np.hypot(r["x"] - goal[0], r["y"] - goal[1]) < 0.35:
+                if r is not None and np.hypot(r["x"] - goal_xy[0], r["y"] - goal_xy[1]) < 0.35:
                     drill.reached, drill.t_reached = True, time.monotonic() - t_kill
                 time.sleep(0.05)
         finally:
