@@ -64,6 +64,8 @@ async def fuzz_connection(url: str, frames: list[str | bytes], rate: float) -> d
     """Send `frames` at `rate` per second, count the status replies until the end marker's."""
     replies = 0
     async with connect(url, max_size=None) as ws:
+        # status ops (the replies counted) come to clients that ask for them
+        await ws.send(json.dumps({"op": "set_level", "level": "error"}))
         finished = asyncio.Event()
 
         async def reader() -> None:
