@@ -135,20 +135,26 @@ def test_a_failed_ingest_leaves_nothing_behind():
     st.snapshot(1.5)  # still readable
 
 
-def test_the_planner_sees_a_lost_person_and_the_watchdog_slows_the_robot():
+def _planned_with_a_lost_person(robot_x: float, person_x: float, t_lost: float):
+    """A corridor twin and tick engine: the robot at robot_x, a tracked person at person_x seen
+    at t = 10 s only, a goal at 15 m; the snapshot and tick at t_lost, with them lost."""
     cfg = HubConfig(
         scenario="corridor", peds=0, samples=256, tick_process=False, insecure_local=True
     )
     st = state_for(cfg)
     engine = TickEngine(cfg)
-    st.ingest("/robot/odom", "r", _odom(10.0, 5.0), receive=10.0)
-    st.ingest("/people/tracked", "t", _tracked(10.0, {1: (7.0, 0.0)}), receive=10.0)
+    st.ingest("/robot/odom", "r", _odom(10.0, robot_x), receive=10.0)
+    st.ingest("/people/tracked", "t", _tracked(10.0, {1: (person_x, 0.0)}), receive=10.0)
     goal = m.PoseStamped.model_validate({"pose": {"position": {"x": 15.0}}})
     st.ingest("/xrdt/goal", "op", goal, receive=10.0)
     engine.step(st.snapshot(10.0))
-    st.ingest("/robot/odom", "r", _odom(12.0, 5.0), receive=12.0)
-    snap = st.snapshot(12.0)
-    out = engine.step(snap)
+    st.ingest("/robot/odom", "r", _odom(t_lost, robot_x), receive=t_lost)
+    snap = st.snapshot(t_lost)
+    return st, engine, snap, engine.step(snap)
+
+
+def test_the_planner_sees_a_lost_person_and_the_watchdog_slows_the_robot():
+    _, engine, snap, out = _planned_with_a_lost_person(5.0, 7.0, 12.0)
     assert out.lost_ids == [0] and 0 in out.track_ids
     assert predictions_msg(out, engine.dt)["predictions"] == []  # drawn as a region instead
     h = out.track_ids.index(0)
@@ -164,17 +170,7 @@ def test_the_foxglove_scene_draws_a_lost_persons_region():
 
     from xrdt.twin.foxglove_view import SCENE, SceneBuilder
 
-    cfg = HubConfig(
-        scenario="corridor", peds=0, samples=256, tick_process=False, insecure_local=True
-    )
-    st = state_for(cfg)
-    engine = TickEngine(cfg)
-    st.ingest("/robot/odom", "r", _odom(10.0, 2.0), receive=10.0)
-    st.ingest("/people/tracked", "t", _tracked(10.0, {1: (9.0, 0.0)}), receive=10.0)
-    st.snapshot(10.0)
-    st.ingest("/robot/odom", "r", _odom(11.5, 2.0), receive=11.5)
-    snap = st.snapshot(11.5)
-    out = engine.step(snap)
+    st, _, snap, out = _planned_with_a_lost_person(2.0, 9.0, 11.5)
     view = SceneBuilder(st.world, 0.5).messages(out, snap, np.zeros(2), False)
     scene = SceneUpdate.FromString(next(v.data for v in view if v.topic == SCENE))
     lost = next(e for e in scene.entities if e.id == "lost")

@@ -82,10 +82,16 @@ def wait_for(pred: Any, timeout: float = 5.0, what: str = "condition") -> None:
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
-def drive(ros: Any, goal: tuple[float, float] = (12.0, 0.0)) -> tuple[OdomFeeder, list]:
-    """A robot at (5, 0) publishing odometry, a goal sent, and the robot seen being driven:
-    the feeder and the list of (monotonic time, commanded v) the hub sends."""
-    feeder = OdomFeeder(ros, 5.0, 0.0).start()
+def drive(
+    ros: Any,
+    goal: tuple[float, float] = (12.0, 0.0),
+    start: tuple[float, float] = (5.0, 0.0),
+    timeout: float = 5.0,
+) -> tuple[OdomFeeder, list]:
+    """A robot at `start` publishing odometry, a goal sent, and the robot seen being driven
+    (within `timeout` s): the feeder and the list of (monotonic time, commanded v) the hub
+    sends."""
+    feeder = OdomFeeder(ros, *start).start()
     cmds: list[tuple[float, float]] = []
     roslibpy.Topic(ros, "/robot/cmd_vel", "geometry_msgs/msg/Twist").subscribe(
         lambda m: cmds.append((time.monotonic(), m["linear"]["x"]))
@@ -94,7 +100,7 @@ def drive(ros: Any, goal: tuple[float, float] = (12.0, 0.0)) -> tuple[OdomFeeder
     topic.advertise()
     time.sleep(0.3)
     topic.publish(roslibpy.Message(goal_msg(*goal)))
-    wait_for(lambda: cmds and cmds[-1][1] > 0.2, 5, "the robot to be driven")
+    wait_for(lambda: cmds and cmds[-1][1] > 0.2, timeout, "the robot to be driven")
     return feeder, cmds
 
 
