@@ -8,10 +8,11 @@ import contextlib
 import json
 import time
 import urllib.request
+from pathlib import Path
 
 import cbor2
 import pytest
-from twin_helpers import OdomFeeder, connect, goal_msg, roslibpy, wait_for, ws_connect
+from twin_helpers import OdomFeeder, connect, drive, goal_msg, roslibpy, wait_for, ws_connect
 from websockets.exceptions import InvalidStatus
 
 from xrdt.twin.config import HubConfig
@@ -49,16 +50,7 @@ def _forget_everyone(h) -> None:
 def _driving(h):
     """A roslibpy robot at (2, 0) with a goal ahead, seen being driven; (ros, feeder, cmds)."""
     ros = connect(h.port)
-    feeder = OdomFeeder(ros, 2.0, 0.0).start()
-    cmds: list[tuple[float, float]] = []
-    roslibpy.Topic(ros, "/robot/cmd_vel", "geometry_msgs/msg/Twist").subscribe(
-        lambda m: cmds.append((time.monotonic(), m["linear"]["x"]))
-    )
-    goal = roslibpy.Topic(ros, "/xrdt/goal", "geometry_msgs/msg/PoseStamped")
-    goal.advertise()
-    time.sleep(0.3)
-    goal.publish(roslibpy.Message(goal_msg(12.0, 0.0)))
-    wait_for(lambda: cmds and cmds[-1][1] > 0.2, 10, "the robot to be driven")
+    feeder, cmds = drive(ros, (12.0, 0.0), start=(2.0, 0.0), timeout=10.0)
     return ros, feeder, cmds
 
 
@@ -333,3 +325,45 @@ def test_many_clients_of_one_role_share_its_budget():
     # No client is over its own limit (10⁶/s) nor all over the total: only the role's budget
     # (300/s, a burst of 300) refuses, and 1200 sent at once cannot all fit in it.
     assert limited > 0
+
+
+def test_wrong_input_to_the_new_ops_and_services_is_named(h):
+    errors = _status(h)["internal_errors"]
+    with ws_connect(f"ws://127.0.0.1:{h.port}") as ws:
+        ws.send(json.dumps({"op": "set_level", "level": "loud", "id": "l"}))
+        assert "set_level: level 'loud' is not one of" in _reply(ws, "l")
+        calls = {
+            "c1": ("/xrdt/clear_lost", {"ids": [424242]}, "not lost: 424242"),
+            "c2": ("/xrdt/clear_lost", {"ids": "all"}, "ids"),
+            "c3": ("/rosapi/topic_type", {"name": "/x"}, 'args must be {"topic"'),
+            "c4": ("/rosapi/params", {}, "unknown rosapi service '/rosapi/params'"),
+        }
+        for cid, (service, args, why) in calls.items():
+            ws.send(json.dumps({"op": "call_service", "service": service, "args": args,
+                                "id": cid}))  # fmt: skip
+            t_end = time.monotonic() + 5
+            answer = None
+            while answer is None and time.monotonic() < t_end:
+                op = json.loads(ws.recv(timeout=5))
+                if op.get("op") == "service_response" and op.get("id") == cid:
+                    answer = op
+            print(f"\n{service} {args}: {answer}")
+            assert answer is not None and answer["result"] is False, (cid, answer)
+            assert why in str(answer["values"]), (cid, answer)
+    assert _status(h)["internal_errors"] == errors
+
+
+def test_wrong_arguments_of_the_new_client_options_are_named():
+    from xrdt.twin.clients.sim_headset import run_sim_headsets
+    from xrdt.twin.clients.sim_robot import run_sim_robot
+    from xrdt.twin.clients.vanish import vanish_drill
+
+    url = "ws://127.0.0.1:9"
+    with pytest.raises(ValueError, match="--others 'some': one of tracked, none"):
+        run_sim_headsets(url, people=2, person=0, others="some")
+    with pytest.raises(ValueError, match="--tracker streams every person"):
+        run_sim_headsets(url, people=2, person=0, tracker=True)
+    with pytest.raises(ValueError, match="cmd_timeout must be positive"):
+        run_sim_robot(url, cmd_timeout=0.0)
+    with pytest.raises(ValueError, match="variant 'fast': one of headsets"):
+        vanish_drill(Path("unused"), "fast")

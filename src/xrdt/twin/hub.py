@@ -799,11 +799,26 @@ class Hub:
         )
 
     def _service(self, c: Client, op: proto.CallService, now: float) -> None:
+        answered = False
+
         def respond(values: Any, ok: bool) -> None:
+            nonlocal answered
+            answered = True
             body = {"op": "service_response", "service": op.service, "values": values, "result": ok}
             if op.id is not None:
                 body["id"] = op.id
             c.reply(proto.dumps(body))
+
+        try:
+            self._serve(c, op, now, respond)
+        except proto.ProtocolError as exc:
+            # Wrong args: a caller waiting on its response gets one, as a failure naming why.
+            if not answered:
+                respond(str(exc), False)
+            raise proto.ProtocolError(str(exc), op.id) from None
+
+    def _serve(self, c: Client, op: proto.CallService, now: float, respond: Any) -> None:
+        """Answer one service call with respond(values, ok); ProtocolError for wrong args."""
 
         if op.service == "/xrdt/whatif":
             req_w = proto.validate_msg("xrdt_msgs/srv/WhatIf_Request", op.args or {}, op.service)
