@@ -15,9 +15,9 @@ import urllib.request
 import pytest
 from twin_helpers import goal_msg, odom_msg
 from websockets.exceptions import ConnectionClosed, InvalidStatus
-from websockets.sync.client import connect
 
 from xrdt.twin import auth
+from xrdt.twin.clients.blocking import connect
 from xrdt.twin.clients.live import free_port
 from xrdt.twin.config import HubConfig
 from xrdt.twin.hub import HubThread

@@ -165,7 +165,7 @@ def test_roslibpy_over_wss_with_a_token_and_a_refused_viewer_command(secured, tl
 
 def test_a_client_that_does_not_trust_the_certificate_cannot_connect(secured):
     h, _, tok = secured
-    from websockets.sync.client import connect as plain_connect
+    from xrdt.twin.clients.blocking import connect as plain_connect
 
     with pytest.raises(ssl.SSLCertVerificationError):
         plain_connect(f"wss://localhost:{h.port}/?token={tok['viewer']}", open_timeout=5)

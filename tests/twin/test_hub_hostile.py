@@ -160,7 +160,7 @@ def test_new_people_beyond_the_caps_are_refused_whole(h):
 
 
 def test_connections_beyond_the_cap_are_refused_with_503(h):
-    from websockets.sync.client import connect as plain
+    from xrdt.twin.clients.blocking import connect as plain
 
     opened = []
     try:
@@ -273,7 +273,7 @@ def test_a_400_digit_stamp_and_a_1e200_gaze_are_refused_not_internal_errors(h):
 def test_status_ops_only_after_set_level():
     """roslibpy has no handler for `status` and raised on each: a client gets them only once
     it asks (rosbridge v2's set_level)."""
-    from websockets.sync.client import connect as plain
+    from xrdt.twin.clients.blocking import connect as plain
 
     cfg = HubConfig(port=0, peds=0, tick_process=False, insecure_local=True)
     with HubThread(cfg) as hub, plain(f"ws://127.0.0.1:{hub.port}") as ws:
@@ -295,7 +295,7 @@ def test_status_ops_only_after_set_level():
 
 def test_many_clients_of_one_role_share_its_budget():
     """Three clients at their own limit each: the role's budget (and the total) holds them."""
-    from websockets.sync.client import connect as plain
+    from xrdt.twin.clients.blocking import connect as plain
 
     cfg = HubConfig(port=0, peds=0, tick_process=False, insecure_local=True,
                     rate_limit=1e6, rate_burst=1e6, role_rate_limit=300.0,

@@ -146,9 +146,10 @@ class Walkers:
 
 @contextlib.contextmanager
 def ws_connect(url: str, **kw: Any) -> Iterator[Any]:
-    """A raw WebSocket (websockets' sync client) to the hub that asks for `status` ops
-    (rosbridge v2's `set_level`), as a client that wants to know why an op failed does."""
-    from websockets.sync.client import connect as _connect
+    """A raw WebSocket to the hub (`clients/blocking.py`: websockets' asyncio client behind a
+    blocking facade, safe over wss://) that asks for `status` ops (rosbridge v2's `set_level`),
+    as a client that wants to know why an op failed does."""
+    from xrdt.twin.clients.blocking import connect as _connect
 
     with _connect(url, **kw) as ws:
         with contextlib.suppress(Exception):  # a connection the hub closes at once

@@ -1,8 +1,9 @@
 """A small blocking rosbridge client for the simulated robot and headsets.
 
-Our sim clients speak the protocol with `websockets`' threaded client (their loops are plain
-fixed-rate loops, which suits a blocking client); the protocol tests use stock roslibpy instead,
-so this client is never what proves the hub works.
+Our sim clients speak the protocol through a blocking facade over `websockets`' asyncio client
+(`clients/blocking.py`: their loops are plain fixed-rate loops, which suits a blocking client, and
+all TLS I/O stays on one thread); the protocol tests use stock roslibpy instead, so this client is
+never what proves the hub works.
 """
 
 from __future__ import annotations
@@ -14,8 +15,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from websockets.exceptions import ConnectionClosed
-from websockets.sync.client import ClientConnection, connect
+from xrdt.twin.clients.blocking import BlockingWebSocket
 
 log = logging.getLogger("xrdt.client")
 Callback = Callable[[dict[str, Any]], None]
@@ -42,14 +42,12 @@ class Connection:
         t_end = time.monotonic() + wait
         while True:
             try:
-                # Entered by hand: it lives as long as this object (closed in close()).
                 ssl = None
                 if url.startswith("wss://"):
                     from xrdt.twin.tls import client_context
 
                     ssl = client_context(cafile)
-                self._cm = connect(url, open_timeout=open_timeout, max_size=None, ssl=ssl)
-                self.ws: ClientConnection = self._cm.__enter__()
+                self.ws = BlockingWebSocket(url, open_timeout=open_timeout, max_size=None, ssl=ssl)
                 break
             except (OSError, TimeoutError) as exc:
                 if time.monotonic() >= t_end:
@@ -70,7 +68,7 @@ class Connection:
 
     def _receive(self) -> None:
         try:
-            for raw in self.ws:
+            for raw in self.ws:  # ends when the connection closes
                 op = json.loads(raw)
                 if op.get("op") == "publish" and op.get("topic") in self.callbacks:
                     try:
@@ -82,8 +80,6 @@ class Connection:
                 elif op.get("op") == "status":
                     self.errors.append(str(op.get("msg")))
                     log.warning("hub: %s", op.get("msg"))
-        except ConnectionClosed:
-            pass
         finally:
             self.closed.set()
 
@@ -120,7 +116,7 @@ class Connection:
         raise TimeoutError(f"no answer from {service} within {timeout:g} s")
 
     def close(self) -> None:
-        self._cm.__exit__(None, None, None)
+        self.ws.close()
         self._rx.join(timeout=2)
 
     def __enter__(self) -> Connection:
