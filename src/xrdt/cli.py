@@ -12,13 +12,18 @@ from rich.console import Console
 from rich.table import Table
 
 from xrdt import __version__
-from xrdt.experiments.bench import BENCH_METHODS
-from xrdt.experiments.executors import EXECUTORS
-from xrdt.experiments.predictors import LIVE_PREDICTORS
-from xrdt.planning.planners import PLANNERS
-from xrdt.prediction.evaluation import PREDICTORS
-from xrdt.robot import ROBOTS
-from xrdt.sim.crowds import CROWDS
+
+# Registries with lazy entries: every command's help lists their choices without importing the
+# parts (torch, scipy); each command imports what it needs when it runs.
+from xrdt.catalog import (
+    BENCH_METHODS,
+    CROWDS,
+    EXECUTORS,
+    LIVE_PREDICTORS,
+    PLANNERS,
+    PREDICTORS,
+    ROBOTS,
+)
 
 app = typer.Typer(
     help="xrdt: safe, human-aware robot navigation with an extended-reality digital twin.",
@@ -987,10 +992,6 @@ def _print_prediction_table(title: str, rows: dict[str, dict], predictors: list[
     console.print(table)
 
 
-if __name__ == "__main__":
-    app()
-
-
 # ---- the digital twin (src/xrdt/twin) -----------------------------------------------------
 
 URL_HELP = "Hub address (ws://HOST:PORT or wss://)."
@@ -1471,3 +1472,7 @@ def live(
     from xrdt.twin.clients.live import run_live
 
     run_live(scenario, peds, seeds, method, out, compare, port, console)
+
+
+if __name__ == "__main__":
+    app()

@@ -7,13 +7,19 @@ validation names when a name is unknown; adding a part is one new file plus one 
     from xrdt.registry import Registry
     CROWDS: Registry[type[Crowd]] = Registry("human model")
     CROWDS.register("social_force", SocialForceCrowd, "social force + time-to-collision")
+
+The registries the command line lists live in `xrdt/catalog.py` with *lazy* entries
+(`register_lazy("name", "module:attribute", help)`): their names and help are known without
+importing the module, which is imported when the entry is first used, so `xrdt --help` does not
+load torch.
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar, cast
 
 T = TypeVar("T")
 
@@ -23,6 +29,17 @@ class Entry(Generic[T]):
     name: str
     value: T
     help: str = ""
+
+
+@dataclass(frozen=True)
+class _Lazy:
+    """Where a lazy entry's value lives: `module:attribute`."""
+
+    target: str
+
+    def load(self) -> Any:
+        module, _, attr = self.target.partition(":")
+        return getattr(importlib.import_module(module), attr)
 
 
 class Registry(Generic[T]):
@@ -39,6 +56,14 @@ class Registry(Generic[T]):
         self._entries[name] = Entry(name, value, help)
         return value
 
+    def register_lazy(self, name: str, target: str, help: str = "") -> None:
+        """Add `name` whose value is `target`, "package.module:attribute", imported when the
+        entry is first used (`get`); its name and help are known before."""
+        module, sep, attr = target.partition(":")
+        if not sep or not module or not attr.isidentifier():
+            raise ValueError(f"a lazy {self.kind} target is 'module:attribute', got {target!r}")
+        self.register(name, cast(T, _Lazy(target)), help)
+
     def unregister(self, name: str) -> None:
         """Remove `name` (KeyError when it is not registered)."""
         del self._entries[name]
@@ -47,11 +72,16 @@ class Registry(Generic[T]):
         """The value of `name`; ValueError naming the choices when it is unknown."""
         if name not in self._entries:
             raise ValueError(f"unknown {self.kind} {name!r}; choose from {self.choices()}")
-        return self._entries[name].value
+        entry = self._entries[name]
+        if isinstance(entry.value, _Lazy):
+            entry = Entry(name, entry.value.load(), entry.help)
+            self._entries[name] = entry
+        return entry.value
 
     def check(self, name: str) -> str:
-        """`name` when registered (ValueError otherwise)."""
-        self.get(name)
+        """`name` when registered (ValueError naming the choices otherwise); imports nothing."""
+        if name not in self._entries:
+            raise ValueError(f"unknown {self.kind} {name!r}; choose from {self.choices()}")
         return name
 
     def names(self) -> list[str]:

@@ -18,7 +18,7 @@ import math
 import torch
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from xrdt.registry import Registry
+from xrdt.catalog import ROBOTS as _ROBOTS
 
 
 class UnicycleLimits(BaseModel):
@@ -56,10 +56,8 @@ HUSKY = UnicycleLimits(v_min=-0.5)
 #: The paper's configuration (PAPER.md): forwards only, v in [0, 1] m/s; otherwise as HUSKY.
 HUSKY_FORWARD = UnicycleLimits(v_min=0.0)
 
-#: Robot presets by name (`robot:` in experiment files).
-ROBOTS: Registry[UnicycleLimits] = Registry("robot")
-ROBOTS.register("husky", HUSKY, "Clearpath Husky, v in [-0.5, 1] m/s (default)")
-ROBOTS.register("husky-forward", HUSKY_FORWARD, "the paper's Husky, v in [0, 1] m/s")
+#: Robot presets by name (`robot:` in experiment files): `xrdt.catalog.ROBOTS`.
+ROBOTS = _ROBOTS
 
 
 def wrap_angle(theta: torch.Tensor) -> torch.Tensor:

@@ -35,9 +35,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from xrdt.catalog import BENCH_METHODS as _BENCH_METHODS
 from xrdt.experiments.config import EpisodeConfig, merged
 from xrdt.experiments.executors import Executor, LocalExecutor
-from xrdt.registry import Registry
 
 
 class PlannerFactory(Protocol):
@@ -102,25 +102,14 @@ def _mppi(name: str, **cfg: Any) -> PlannerFactory:
     return make
 
 
-BENCH_METHODS: Registry[Method] = Registry("method")
-BENCH_METHODS.register("sh-mpc", Method("SH-MPC", _sh_mpc), "scenario MPC, CasADi + IPOPT")
-BENCH_METHODS.register("vanilla", Method("Vanilla MPPI", _mppi("vanilla")), "mean predictions")
+# The methods; `xrdt.catalog.BENCH_METHODS` names them (and says what each is).
+SH_MPC = Method("SH-MPC", _sh_mpc)
+VANILLA = Method("Vanilla MPPI", _mppi("vanilla"))
 # DRA-MPPI with its authors' K = 400 and, for this CPU's budget, 4000 points per step.
-BENCH_METHODS.register(
-    "dra-mppi",
-    Method("DRA-MPPI", _mppi("dra-mppi", num_samples=400, risk={"density_samples": 4000})),
-    "K = 400, 4000 Monte Carlo points",
-)
-BENCH_METHODS.register(
-    "ha-mppi",
-    Method("HA-MPPI w/o XR-DT", _mppi("ha-mppi"), human_aware=True),
-    "people do not see the plan",
-)
-BENCH_METHODS.register(
-    "ha-mppi-xr",
-    Method("HA-MPPI w/ XR-DT", _mppi("ha-mppi"), plan_aware=True, human_aware=True),
-    "people see the plan",
-)
+DRA_MPPI = Method("DRA-MPPI", _mppi("dra-mppi", num_samples=400, risk={"density_samples": 4000}))
+HA_MPPI = Method("HA-MPPI w/o XR-DT", _mppi("ha-mppi"), human_aware=True)
+HA_MPPI_XR = Method("HA-MPPI w/ XR-DT", _mppi("ha-mppi"), plan_aware=True, human_aware=True)
+BENCH_METHODS = _BENCH_METHODS
 METHODS = tuple(BENCH_METHODS.names())
 LABELS = {n: BENCH_METHODS.get(n).label for n in METHODS}
 PAPER_METRICS = (

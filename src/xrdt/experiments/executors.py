@@ -19,7 +19,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, Protocol
 
-from xrdt.registry import Registry
+from xrdt.catalog import EXECUTORS as _EXECUTORS
 
 
 class Executor(Protocol):
@@ -149,9 +149,7 @@ class RayExecutor:
             self._started = False
 
 
-EXECUTORS: Registry[Callable[..., Executor]] = Registry("executor")
-EXECUTORS.register("local", LocalExecutor, "a process pool on this machine")
-EXECUTORS.register("ray", RayExecutor, "Ray tasks on --address, or a Ray on loopback for the run")
+EXECUTORS = _EXECUTORS  # `xrdt.catalog.EXECUTORS`
 
 
 def make_executor(name: str = "local", workers: int = 0, address: str | None = None) -> Executor:

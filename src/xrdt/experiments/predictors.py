@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from xrdt.registry import Registry
+from xrdt.catalog import LIVE_PREDICTORS as _LIVE_PREDICTORS
 from xrdt.sim.scenario import Trial
 
 # (crowd, the robot's body (x, y, radius) or None) -> {person index: EgoObservation}
@@ -107,36 +107,15 @@ def _check_atlas_onnx(run: str | Path | None) -> None:
     _check_atlas(run)
 
 
-LIVE_PREDICTORS: Registry[LivePredictor] = Registry("predictor")
-LIVE_PREDICTORS.register("kf", LivePredictor(_kf), "Kalman mean + Σ_h(t) measured on walks")
-LIVE_PREDICTORS.register(
-    "kf-closed-loop",
-    LivePredictor(_kf_closed_loop),
-    "Kalman mean + Σ_h(t) measured in closed loop, as atlas has (`xrdt sigma --predictor kf`; "
-    "measured on first use, a minute or two, then kept on disk)",
-)
-LIVE_PREDICTORS.register("kf-own", LivePredictor(_kf_own), "Kalman mean + its own Σ(t)")
-LIVE_PREDICTORS.register(
-    "atlas",
-    LivePredictor(_atlas_with("auto"), _check_atlas),
-    "a trained ATLAS run fed by simulated headsets, with its closed-loop Σ_h(t) when measured",
-)
-LIVE_PREDICTORS.register(
-    "atlas-onnx",
-    LivePredictor(_atlas_with("auto", backend="onnx"), _check_atlas_onnx),
-    "`atlas` run by ONNX Runtime on the CPU (float32: the same predictions, 2x faster for the "
-    "shipped model; extra `onnx`)",
-)
-LIVE_PREDICTORS.register(
-    "atlas-offline",
-    LivePredictor(_atlas_with("offline"), _check_atlas),
-    "the same with the Σ_h(t) of its validation split",
-)
-LIVE_PREDICTORS.register(
-    "atlas-kf-sigma",
-    LivePredictor(_atlas_kf_sigma, _check_atlas),
-    "diagnostic: ATLAS's mean with the Kalman filter's Σ_h(t) (kf's), to tell mean from spread",
-)
+# The live predictors; `xrdt.catalog.LIVE_PREDICTORS` names them (and says what each is).
+KF = LivePredictor(_kf)
+KF_CLOSED_LOOP = LivePredictor(_kf_closed_loop)
+KF_OWN = LivePredictor(_kf_own)
+ATLAS = LivePredictor(_atlas_with("auto"), _check_atlas)
+ATLAS_ONNX = LivePredictor(_atlas_with("auto", backend="onnx"), _check_atlas_onnx)
+ATLAS_OFFLINE = LivePredictor(_atlas_with("offline"), _check_atlas)
+ATLAS_KF_SIGMA = LivePredictor(_atlas_kf_sigma, _check_atlas)
+LIVE_PREDICTORS = _LIVE_PREDICTORS
 
 
 def baseline_predictor() -> Any:

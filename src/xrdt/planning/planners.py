@@ -13,8 +13,8 @@ Each takes `(config=None, *, world=None, robot=None, seed=None, device="cpu")`.
 
 from __future__ import annotations
 
+from xrdt.catalog import PLANNERS  # the registry's lines (lazy: names known without torch)
 from xrdt.planning.mppi import MPPIPlanner
-from xrdt.registry import Registry
 
 
 class VanillaMPPI(MPPIPlanner):
@@ -39,7 +39,4 @@ class DRAMPPI(MPPIPlanner):
     default_evaluator = "density"
 
 
-PLANNERS: Registry[type[MPPIPlanner]] = Registry("planner")
-PLANNERS.register("vanilla", VanillaMPPI, "MPPI with mean predictions")
-PLANNERS.register("ha-mppi", HAMPPI, "the paper's chance-constrained MPPI")
-PLANNERS.register("dra-mppi", DRAMPPI, "DRA-MPPI's joint risk by spatial Monte Carlo")
+__all__ = ["DRAMPPI", "HAMPPI", "PLANNERS", "VanillaMPPI"]

@@ -8,11 +8,9 @@ from typing import Any
 
 import numpy as np
 
+from xrdt.catalog import PREDICTORS as _PREDICTORS
 from xrdt.prediction.base import Predictor
-from xrdt.prediction.constant_velocity import ConstantVelocityPredictor
-from xrdt.prediction.kalman import KalmanPredictor
 from xrdt.prediction.metrics import ade, fde, heading_error
-from xrdt.registry import Registry
 
 
 def predict_windows(
@@ -35,9 +33,7 @@ def predict_windows(
 
 # Offline predictors by name (`xrdt eval --predictor`): factories of `Predictor`s, evaluated on
 # windows by `predict_windows`.
-PREDICTORS: Registry[Callable[[], Predictor]] = Registry("predictor")
-PREDICTORS.register("cv", ConstantVelocityPredictor, "constant velocity (last displacement)")
-PREDICTORS.register("kf", KalmanPredictor, "constant-velocity Kalman filter")
+PREDICTORS = _PREDICTORS  # `xrdt.catalog.PREDICTORS`
 
 
 def evaluate(name: str, obs: np.ndarray, future: np.ndarray, dt: float) -> dict[str, float]:

@@ -3,13 +3,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from xrdt.catalog import CROWDS as _CROWDS
 from xrdt.geometry import World
-from xrdt.registry import Registry
 from xrdt.sim.pedestrians import Walker
 
 
@@ -47,38 +47,31 @@ class Crowd(Bodies, Protocol):
     ) -> None: ...
 
 
-def _social_force(walkers: Sequence[Walker], world: World) -> Crowd:
+def social_force(walkers: Sequence[Walker], world: World) -> Crowd:
     from xrdt.sim.pedestrians import SocialForceCrowd
 
     return SocialForceCrowd(list(walkers), world)
 
 
-def _orca(walkers: Sequence[Walker], world: World) -> Crowd:
+def orca(walkers: Sequence[Walker], world: World) -> Crowd:
     from xrdt.sim.orca import OrcaCrowd
 
     return OrcaCrowd(list(walkers), world)
 
 
-def _social_force_negotiating(walkers: Sequence[Walker], world: World) -> Crowd:
+def social_force_negotiating(walkers: Sequence[Walker], world: World) -> Crowd:
     from xrdt.sim.negotiation import NegotiationParams
     from xrdt.sim.pedestrians import SocialForceCrowd
 
     return SocialForceCrowd(list(walkers), world, negotiation=NegotiationParams())
 
 
-def _orca_negotiating(walkers: Sequence[Walker], world: World) -> Crowd:
+def orca_negotiating(walkers: Sequence[Walker], world: World) -> Crowd:
     from xrdt.sim.negotiation import NegotiationParams
     from xrdt.sim.orca import OrcaCrowd
 
     return OrcaCrowd(list(walkers), world, negotiation=NegotiationParams())
 
 
-CROWDS: Registry[Callable[[Sequence[Walker], World], Crowd]] = Registry("human model")
-CROWDS.register("social_force", _social_force, "social force + time-to-collision, reactive")
-CROWDS.register("orca", _orca, "ORCA through pyrvo")
-CROWDS.register(
-    "social_force_negotiating",
-    _social_force_negotiating,
-    "social force + a passing-side decision towards the robot (sim/negotiation.py)",
-)
-CROWDS.register("orca_negotiating", _orca_negotiating, "ORCA + the same passing-side decision")
+#: The crowd models by name: `xrdt.catalog.CROWDS` (its lines name the factories above).
+CROWDS = _CROWDS
