@@ -1341,7 +1341,9 @@ def sim_robot(
     duration: float | None = typer.Option(
         None, min=0.0, help="Stop after this many seconds. Default: run until interrupted."
     ),
-    wait: float = typer.Option(0.0, min=0.0, help="Retry connecting for this many seconds."),
+    wait: float = typer.Option(
+        30.0, min=0.0, help="Retry connecting for this many seconds (a hub still starting)."
+    ),
     token: str | None = typer.Option(None, envvar="XRDT_TOKEN", help=TOKEN_HELP),
     cafile: Path | None = typer.Option(None, help=CAFILE_HELP),
 ) -> None:
@@ -1373,7 +1375,9 @@ def sim_headset(
     duration: float | None = typer.Option(
         None, min=0.0, help="Stop after this many seconds. Default: run until interrupted."
     ),
-    wait: float = typer.Option(0.0, min=0.0, help="Retry connecting for this many seconds."),
+    wait: float = typer.Option(
+        30.0, min=0.0, help="Retry connecting for this many seconds (a hub still starting)."
+    ),
     token: str | None = typer.Option(None, envvar="XRDT_TOKEN", help=TOKEN_HELP),
     cafile: Path | None = typer.Option(None, help=CAFILE_HELP),
     tracker: bool = typer.Option(

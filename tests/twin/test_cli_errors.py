@@ -19,7 +19,7 @@ runner = CliRunner()
         (["live", "--method", "vanilla"], "--method must be ha-mppi or ha-mppi-xr"),
         (["sim-headset", "--person", "5", "--url", "{url}"], "--person 5: the trial has people"),
         (["sim-robot", "--url", "http://127.0.0.1:1"], "--url must start with ws://"),
-        (["sim-robot", "--url", "{url}"], "cannot connect to the hub"),
+        (["sim-robot", "--url", "{url}", "--wait", "0"], "cannot connect to the hub"),
         (["serve", "--config", "{bad_config}"], "port"),
         (["serve", "--tokens", "{missing}"], "not found; create one with"),
         (["serve", "--tokens", "{bad_tokens}"], "token file"),

@@ -191,9 +191,14 @@ class Hub:
 
         self.dt = cfg.mppi_config().dt
         self.radius = ROBOTS.get(cfg.robot).radius
+        # The tick process builds its planner while the hub already listens (`/health` says
+        # `ready: false` and the robot is held until it has planned once).
         self.engine: TickEngine | TickProcess = (
-            TickProcess(cfg) if cfg.tick_process else TickEngine(cfg)
+            TickProcess(cfg, wait=False) if cfg.tick_process else TickEngine(cfg)
         )
+        self.engine_ready = not cfg.tick_process
+        self.engine_error: str | None = None
+        self.failed: asyncio.Event | None = None  # set when the tick process cannot start
         self._record = record
         self.recorder: HubRecorder | None = None  # opened once the port is bound
         self.clients: dict[str, Client] = {}
@@ -271,10 +276,33 @@ class Hub:
                 await self.foxglove_gate.start()
                 log.info("Foxglove view on %s", self.foxglove_gate.url)
         loop = asyncio.get_running_loop()
+        self.failed = asyncio.Event()
         self._tasks = [loop.create_task(self._tick_loop()), loop.create_task(self._watch_loop())]
+        if not self.engine_ready:
+            self._tasks.append(loop.create_task(self._engine_started()))
         if self.cfg.whatif_every is not None:
             self._tasks.append(loop.create_task(self._whatif_loop()))
         log.info("xrdt hub on %s://%s:%d", "wss" if ssl_ctx else "ws", self.cfg.host, self.port)
+
+    async def _engine_started(self) -> None:
+        assert isinstance(self.engine, TickProcess)
+        t0 = time.monotonic()
+        try:
+            await self.engine.started()
+        except Exception as exc:
+            self.engine_error = str(exc)
+            log.error("%s; the hub stops", exc)
+            assert self.failed is not None
+            self.failed.set()
+            return
+        self.engine_ready = True
+        log.info("tick process ready after %.1f s", time.monotonic() - t0)
+
+    @property
+    def ready(self) -> bool:
+        """The hub plans: its tick engine is built and has planned once (`TickEngine.warm_up`;
+        an in-process engine, `tick_process: false`, is built before the hub listens)."""
+        return self.engine_ready
 
     async def stop(self) -> None:
         for t in self._tasks:
@@ -310,7 +338,13 @@ class Hub:
                 )  # fmt: skip
             return None
         if path == "/health":  # open: a liveness probe says nothing about the twin
-            body: Any = {"ok": True, "uptime_s": time.time() - self.started}
+            body: Any = {
+                "ok": self.engine_error is None,
+                "ready": self.ready,  # false until the planner has planned once
+                "uptime_s": time.time() - self.started,
+            }
+            if self.engine_error is not None:
+                body["error"] = self.engine_error
             data = json.dumps(body).encode()
             headers = Headers(
                 {"Content-Type": "application/json", "Content-Length": str(len(data))}
@@ -376,6 +410,7 @@ class Hub:
         up = max(time.time() - self.started, 1e-9)
         return {
             "uptime_s": up,
+            "ready": self.ready,
             "ticks": self.ticks,
             "tick_hz": self.cfg.tick_hz,
             "deadline_ms": 1e3 * self.cfg.deadline,
@@ -1047,6 +1082,9 @@ class Hub:
                 delay = next_t - time.monotonic()
             await asyncio.sleep(delay)
             t = time.time()
+            if not self.engine_ready:  # no tick (and none recorded) before the planner exists
+                self._hold(["planner starting"], t)
+                continue
             try:
                 snap = self.state.snapshot(t)
             except Exception as exc:  # the loop goes on: a hold with its reason, every tick
@@ -1207,14 +1245,16 @@ async def run_hub(
     for sig in (signal.SIGINT, signal.SIGTERM):
         with contextlib.suppress(NotImplementedError, RuntimeError):
             loop.add_signal_handler(sig, stop.set)
+    assert hub.failed is not None
+    waits = [loop.create_task(stop.wait()), loop.create_task(hub.failed.wait())]
     try:
-        if duration is None:
-            await stop.wait()
-        else:
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(stop.wait(), duration)
+        await asyncio.wait(waits, timeout=duration, return_when=asyncio.FIRST_COMPLETED)
     finally:
+        for w in waits:
+            w.cancel()
         await hub.stop()
+    if hub.engine_error is not None:
+        raise ValueError(f"the hub could not plan: {hub.engine_error}")
     return hub
 
 
@@ -1242,6 +1282,12 @@ class HubThread:
             try:
                 self.hub = Hub(self.cfg, self.record)
                 await self.hub.start()
+                # Entered once the planner exists, as a hub that is ready to plan.
+                assert self.hub.failed is not None
+                while not self.hub.engine_ready:
+                    if self.hub.failed.is_set():
+                        raise ValueError(f"the hub could not plan: {self.hub.engine_error}")
+                    await asyncio.sleep(0.02)
             except BaseException as exc:
                 if self.hub is not None:
                     await self.hub.stop()
@@ -1262,7 +1308,8 @@ class HubThread:
 
     def __enter__(self) -> HubThread:
         self._thread.start()
-        self._ready.wait(timeout=120)
+        if not self._ready.wait(timeout=300):
+            raise RuntimeError("the hub thread did not start within 300 s")
         if self._error is not None:
             raise self._error
         return self

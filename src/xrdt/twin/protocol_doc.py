@@ -18,7 +18,9 @@ INTRO = """# The xrdt live twin protocol
 The hub (`xrdt serve`, default `ws://127.0.0.1:9090`) speaks the
 [rosbridge v2 protocol](https://github.com/RobotWebTools/rosbridge_suite/blob/ros2/ROSBRIDGE_PROTOCOL.md)
 over WebSocket, so roslibpy, roslibjs and ROS# clients connect unchanged. HTTP on the same port:
-`/health` (open), and, with a token as the WebSocket needs one, `/status` (clients, message rates
+`/health` (open; `ready: false` while the planner is still being built, the robot held until
+it has planned once; clients that connect meanwhile are served), and, with a token as the
+WebSocket needs one, `/status` (clients, message rates
 over the last 5 s per connected client, tick timings, watchdog, lost people), `/world` (the
 planner's obstacles), `/schemas` (the JSON schemas below) and `/` (the web client). Every pose is in the `map` frame (x along the corridor, y to the left, z up; SI units).
 This file is generated from the code: `python -m xrdt.twin.protocol_doc > docs/protocol.md`.

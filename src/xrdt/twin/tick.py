@@ -98,6 +98,23 @@ class TickEngine:
             else GoalPolicy(s, 1, self.world, self.robot.radius)
         )
 
+    def warm_up(self) -> None:
+        """Plan once on a scratch problem (a person 2 m ahead of a robot at the origin) and
+        forget it: the first real tick then pays no first-call costs. The planner's noise
+        streams are restored and it is reset, so the ticks after are those of a fresh engine."""
+        p = self.planner
+        streams = [g.get_state() for g in p.generators]
+        N = self.horizon
+        t = np.arange(1, N + 1)[:, None] * self.dt
+        mean = np.array([2.0, 0.3]) + t * np.array([-0.5, 0.0])
+        cov = np.broadcast_to(np.eye(2) * 0.04, (N, 2, 2))
+        try:
+            p.step(np.zeros(3), np.array([1.0, 0.0]), Prediction(mean=mean[None], cov=cov[None]))
+        finally:
+            for g, s in zip(p.generators, streams, strict=True):
+                g.set_state(s)
+            p.reset()
+
     def _use_strategy(self, name: str | None) -> None:
         """The planner follows strategy `name` from this tick (None: none)."""
         self.strategy = None if name is None else by_name(self.strategies, name)

@@ -22,7 +22,12 @@ from xrdt.twin.tick import TickEngine, TickOutput
 
 
 def _serve(cfg_json: str, conn: Connection) -> None:
-    engine = TickEngine(HubConfig.model_validate_json(cfg_json))
+    try:
+        engine = TickEngine(HubConfig.model_validate_json(cfg_json))
+        engine.warm_up()  # "ready" means: it has planned once
+    except Exception as exc:  # the hub says why and stops
+        conn.send(f"{type(exc).__name__}: {exc}")
+        return
     conn.send("ready")
     while True:
         try:
@@ -41,20 +46,56 @@ class TickProcess:
     """`step(snapshot)` in a child process: `await step_async(snapshot)` on the hub's event
     loop, or the blocking `step` from any thread."""
 
-    def __init__(self, cfg: HubConfig, timeout: float = 300.0) -> None:
+    def __init__(self, cfg: HubConfig, timeout: float = 300.0, wait: bool = True) -> None:
+        """wait: block until the child has built its engine (else `await started()` does;
+        the hub listens meanwhile and reports `ready: false`)."""
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
+        self.timeout = timeout
         self.proc = ctx.Process(
             target=_serve, args=(cfg.model_dump_json(), child), daemon=True, name="xrdt-tick"
         )
         self.proc.start()
         child.close()
-        if not self._conn.poll(timeout):
-            self.close()
-            raise RuntimeError(f"the tick process did not start within {timeout:.0f} s")
-        msg: Any = self._conn.recv()
+        if wait:
+            if not self._conn.poll(timeout):
+                self.close()
+                raise RuntimeError(f"the tick process did not start within {timeout:.0f} s")
+            self._check(self._conn.recv())
+
+    @staticmethod
+    def _check(msg: Any) -> None:
         if msg != "ready":
             raise RuntimeError(f"the tick process failed to start: {msg}")
+
+    async def started(self) -> None:
+        """Wait (on the event loop) until the child has built its engine; RuntimeError if it
+        fails or takes longer than `timeout`."""
+        loop = asyncio.get_running_loop()
+        done: asyncio.Future[Any] = loop.create_future()
+        fd = self._conn.fileno()
+
+        def readable() -> None:
+            loop.remove_reader(fd)
+            if not done.done():
+                try:
+                    done.set_result(self._conn.recv())
+                except (EOFError, OSError) as exc:
+                    code = self.proc.exitcode
+                    done.set_exception(
+                        RuntimeError(f"the tick process exited (code {code}) while starting: {exc}")
+                    )
+
+        loop.add_reader(fd, readable)
+        try:
+            msg = await asyncio.wait_for(done, self.timeout)
+        except TimeoutError:
+            raise RuntimeError(
+                f"the tick process did not start within {self.timeout:.0f} s"
+            ) from None
+        finally:
+            loop.remove_reader(fd)
+        self._check(msg)
 
     def step(self, snap: Snapshot) -> TickOutput:
         self._conn.send(snap)

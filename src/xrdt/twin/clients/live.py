@@ -57,17 +57,22 @@ def xrdt_command(*args: str) -> list[str]:
 
 
 def wait_health(port: int, proc: subprocess.Popen, timeout: float = 120.0) -> None:
+    """Until the hub on `port` says `ready: true` on /health (it has planned once)."""
     t0 = time.monotonic()
+    seen = False
     while time.monotonic() - t0 < timeout:
         if proc.poll() is not None:
-            raise RuntimeError(f"the hub exited with code {proc.returncode} before listening")
+            raise RuntimeError(f"the hub exited with code {proc.returncode} before it was ready")
         try:
             with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=1) as r:
-                if r.status == 200:
+                seen = True
+                if r.status == 200 and json.loads(r.read()).get("ready"):
                     return
         except OSError:
-            time.sleep(0.2)
-    raise RuntimeError(f"the hub did not answer on port {port} within {timeout:.0f} s")
+            pass
+        time.sleep(0.1)
+    what = "was not ready" if seen else "did not answer"
+    raise RuntimeError(f"the hub on port {port} {what} within {timeout:.0f} s")
 
 
 class TwinProcesses:
