@@ -28,6 +28,7 @@ from xrdt.geometry import SDFGrid, World, geodesic_field, planar_norm
 from xrdt.planning.config import MPPIConfig
 from xrdt.planning.costs import (
     ChanceConstraintCost,
+    CostBreakdown,
     CostTerm,
     RolloutBatch,
     default_cost_terms,
@@ -667,6 +668,11 @@ class MPPIPlanner:
         start = s[0] if B == 1 else s.repeat_interleave(K, dim=0)  # (3,) or (B K, 3)
         steer_ok = ~waiting
         every_steers = not self._passages or bool(steer_ok.all())
+        prepared: dict[Any, Any] = {}
+        flags = (False, False, False)
+        if B == 1:  # the host decisions of the step, once: its scoring then needs none
+            flags = (bool(has_yaw[0]), bool(waiting[0]), bool(local[0]))
+            prepared = self._prepare(start, U, prev, g, mean, cov, flags, sides)
         for _ in range(cfg.iterations):
             ta = time.perf_counter()
             draws = [
@@ -711,11 +717,19 @@ class MPPIPlanner:
             applied = self.robot.clamp_controls(
                 perturbed.reshape(B * K, N, 2), cfg.dt, previous=prev
             )
-            batch = self._batch(
-                start, applied, prev, g, mean, cov, has_yaw, waiting, people, local, sides
-            )
             tb = time.perf_counter()
-            breakdown = total_cost(self.terms, batch)
+            if B == 1:
+                states = self.robot.rollout(start, applied, cfg.dt)
+                batch, breakdown = self._score_result(
+                    self._cost(states, applied, prev, g[0], mean[0],
+                                   None if cov is None else cov[0], flags, sides, prepared),
+                    states, applied, prev, g, mean, cov, flags, sides, prepared,
+                )  # fmt: skip
+            else:
+                batch = self._batch(
+                    start, applied, prev, g, mean, cov, has_yaw, waiting, people, local, sides
+                )
+                breakdown = total_cost(self.terms, batch)
             costs = breakdown.total.reshape(B, K)
             tc = time.perf_counter()
             feasible = None if breakdown.infeasible is None else ~breakdown.infeasible.reshape(B, K)
@@ -796,6 +810,99 @@ class MPPIPlanner:
             "goals": g,
             "_last": (costs, weights, batch, breakdown, fallback),
         }
+
+    def _one(
+        self,
+        states: torch.Tensor,
+        controls: torch.Tensor,
+        previous: torch.Tensor,
+        goal: torch.Tensor,
+        mean: torch.Tensor,
+        cov: torch.Tensor | None,
+        flags: tuple[bool, bool, bool],
+        sides: torch.Tensor | None,
+        prepared: dict[Any, Any],
+    ) -> RolloutBatch:
+        """One problem's batch: goal (3,), mean (H, N, 2), cov (H, N, 2, 2) or None, flags
+        (goal has a yaw, waiting, local goal)."""
+        return RolloutBatch(
+            states, controls, previous, goal, mean, cov, self.config.dt,
+            has_goal_yaw=flags[0], waiting=flags[1], local_goal=flags[2], lane_side=sides,
+            prepared=prepared,
+        )  # fmt: skip
+
+    def _prepare(
+        self,
+        start: torch.Tensor,
+        U: torch.Tensor,
+        prev: torch.Tensor,
+        g: torch.Tensor,
+        mean: torch.Tensor,
+        cov: torch.Tensor | None,
+        flags: tuple[bool, bool, bool],
+        sides: torch.Tensor | None,
+    ) -> dict[Any, Any]:
+        """What the step's terms decide on the host from its inputs alone (one problem): the
+        goal's geodesic field, whether every Σ is isotropic, and each term's `prepare` on the
+        nominal sequence's rollout (`RolloutBatch.prepared`)."""
+        from xrdt.planning.risk.base import _is_isotropic
+
+        out: dict[Any, Any] = {}
+        if self.world is not None and self.world.polygons and not flags[2]:
+            out[("geodesic", float(self.robot.radius))] = geodesic_field(
+                self.world, g[0, :2].detach().cpu().numpy(), self.robot.radius,
+                device=self.device, dtype=self.dtype,
+            )  # fmt: skip
+        if cov is not None and self.chance is not None and mean.shape[1] > 0:
+            out["isotropic"] = True if bool(_is_isotropic(cov).all()) else None
+        nominal = U.reshape(1, *U.shape[-2:])
+        probe = self._one(
+            self.robot.rollout(start, nominal, self.config.dt), nominal, prev, g[0], mean[0],
+            None if cov is None else cov[0], flags, sides, dict(out),
+        )  # fmt: skip
+        for term in self.terms:
+            out.update(term.prepare(probe))
+        return out
+
+    def _cost(
+        self,
+        states: torch.Tensor,
+        applied: torch.Tensor,
+        prev: torch.Tensor,
+        goal: torch.Tensor,
+        mean: torch.Tensor,
+        cov: torch.Tensor | None,
+        flags: tuple[bool, bool, bool],
+        sides: torch.Tensor | None,
+        prepared: dict[Any, Any],
+    ) -> tuple[Any, ...]:
+        """Cost one problem's K rollouts states (K, N+1, 3) of applied (K, N, 2): what
+        torch.compile traces as one graph (no host sync; docs/decisions/planner-compile.md),
+        so it returns tensors only: (total, per-term costs,
+        infeasible or None, risk violation or None, joint or None, chance stage or None)."""
+        batch = self._one(states, applied, prev, goal, mean, cov, flags, sides, prepared)
+        b = total_cost(self.terms, batch)
+        risk = b.risk
+        return (
+            b.total, b.terms, b.infeasible,
+            None if risk is None else risk.violation,
+            None if risk is None else risk.joint,
+            b.chance_stage,
+        )  # fmt: skip
+
+    def _score_result(
+        self, out: tuple[Any, ...], states: torch.Tensor, applied: torch.Tensor,
+        prev: torch.Tensor, g: torch.Tensor, mean: torch.Tensor, cov: torch.Tensor | None,
+        flags: tuple[bool, bool, bool], sides: torch.Tensor | None, prepared: dict[Any, Any],
+    ) -> tuple[RolloutBatch, CostBreakdown]:  # fmt: skip
+        """`_cost`'s tensors as the batch and breakdown the update reads."""
+        from xrdt.planning.risk import RiskResult
+
+        total, terms, infeasible, violation, joint, stage = out
+        batch = self._one(states, applied, prev, g[0], mean[0], None if cov is None else cov[0],
+                          flags, sides, prepared)  # fmt: skip
+        risk = None if violation is None else RiskResult(None, violation, joint)
+        return batch, CostBreakdown(total, terms, risk, stage, infeasible)
 
     def _batch(
         self,

@@ -3,15 +3,33 @@ from, and the sum over terms with its per-term breakdown."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from functools import cached_property
-from typing import Any, ClassVar
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, TypeVar
 
 import torch
 from pydantic import BaseModel, ConfigDict
 
 from xrdt.geometry import SDFGrid, World, geodesic_field
 from xrdt.planning.risk import RiskResult
+
+_T = TypeVar("_T")
+
+
+def _once(fn: Callable[[Any], _T]) -> property:
+    """A property computed on first use and kept in the instance: `functools.cached_property`
+    without its lock (Python 3.11 takes one per first access), which torch.compile cannot trace
+    and broke the scoring graph at every shared quantity."""
+    key = f"_once_{fn.__name__}"
+
+    def get(self: Any) -> _T:
+        d = self.__dict__
+        if key not in d:
+            d[key] = fn(self)
+        return d[key]
+
+    get.__doc__ = fn.__doc__
+    return property(get)
 
 
 @dataclass
@@ -53,8 +71,13 @@ class RolloutBatch:
     # (B,) the side each problem keeps to, +1 right, −1 left (`MPPIPlanner.step_batch`'s
     # sides); None: the lane term's configured side.
     lane_side: torch.Tensor | None = None
+    # What the planner worked out on the host once per step from the inputs alone (not the
+    # rollouts), so that scoring the rollouts needs no host sync (`MPPIPlanner._cost`, one
+    # graph under torch.compile): ("geodesic", clearance) → the goal's GeodesicField, "isotropic"
+    # → every Σ is s²I, and each term's own (`CostTerm.prepare`). Empty: terms work it out.
+    prepared: dict[Any, Any] = field(default_factory=dict)
 
-    @cached_property
+    @_once
     def positions(self) -> torch.Tensor:
         """(K, T, 2) positions after each control, contiguous: on CPU, elementwise operations on
         the strided view of the states ran ~10× slower (0.79 vs 0.07 ms for a (4096, 40, 2)
@@ -162,6 +185,16 @@ class RolloutBatch:
             lane_side=None if self.lane_side is None else self.lane_side[b : b + 1],
         )
 
+    def geodesic(self, world: Any, goal: torch.Tensor, clearance: float) -> Any:
+        """The `GeodesicField` of `goal` (2,) in `world` for a disc of `clearance`: the one the
+        planner prepared for this problem's goal, else built (or taken from the cache)."""
+        if self.problems == 1:
+            hit = self.prepared.get(("geodesic", float(clearance)))
+            if hit is not None:
+                return hit
+        return geodesic_field(world, goal.detach().cpu().numpy(), clearance,
+                              device=self.states.device, dtype=self.states.dtype)  # fmt: skip
+
     def along_free_space(self, world: Any, clearance: float) -> tuple[torch.Tensor, torch.Tensor]:
         """(distance (K, T) m, unit direction (2, K, T): x and y components, each contiguous)
         from each position to its goal along the free space of `world` for a disc of
@@ -185,9 +218,7 @@ class RolloutBatch:
         if len(groups) == 2 and groups[0][0] is None and groups[1][0] is not None:
             # Local goals and one other goal (a what-if's strategies): both on every row, then
             # chosen per row, cheaper than gathering and scattering the two sets of rows.
-            field = geodesic_field(world, groups[1][0].detach().cpu().numpy(), clearance,
-                                   device=pos.device, dtype=pos.dtype)  # fmt: skip
-            d_geo, u_geo = field.lookup(pos)
+            d_geo, u_geo = self.geodesic(world, groups[1][0], clearance).lookup(pos)
             d_line, u_line = straight()
             local = torch.zeros(pos.shape[0], dtype=torch.bool, device=pos.device)
             local[groups[0][1]] = True
@@ -200,9 +231,9 @@ class RolloutBatch:
                 if rows is not None:
                     d, u = d[rows], u[:, rows]
             else:
-                field = geodesic_field(world, goal.detach().cpu().numpy(), clearance,
-                                       device=pos.device, dtype=pos.dtype)  # fmt: skip
-                d, u = field.lookup(pos if rows is None else pos[rows])
+                d, u = self.geodesic(world, goal, clearance).lookup(
+                    pos if rows is None else pos[rows]
+                )
             if rows is None:
                 dist, unit = d, u
                 break
@@ -215,32 +246,32 @@ class RolloutBatch:
         return dist, unit
 
     # Quantities several terms need are computed once per batch.
-    @cached_property
+    @_once
     def to_goal(self) -> torch.Tensor:
         """(K, T, 2) vector from each position to the goal."""
         if self.problems == 1:
             return self.goal[:2] - self.positions
         return self.merge(self.goal[:, None, None, :2] - self.split(self.positions))
 
-    @cached_property
+    @_once
     def goal_distance(self) -> torch.Tensor:
         """(K, T) distance to the goal, m."""
         v = self.to_goal
         vx, vy = v[..., 0].contiguous(), v[..., 1].contiguous()  # contiguous: see `positions`
         return torch.sqrt(vx * vx + vy * vy)
 
-    @cached_property
+    @_once
     def heading(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(cos, sin) of the yaw at every state, each (K, T+1): several terms need them."""
         yaw = self.states[..., 2].contiguous()
         return torch.cos(yaw), torch.sin(yaw)
 
-    @cached_property
+    @_once
     def speed_turn(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(v, ω) (K, T) of the controls, each contiguous (see `positions`)."""
         return self.controls[..., 0].contiguous(), self.controls[..., 1].contiguous()
 
-    @cached_property
+    @_once
     def ped_distance(self) -> torch.Tensor:
         """(K, T, H) centre distance to each person's predicted mean, m."""
         if self.problems > 1:
@@ -300,6 +331,13 @@ class CostTerm:
         """The term for these parameters in this context (None: nothing to score, e.g. no
         static world for the obstacle term)."""
         return cls(params, ctx)  # type: ignore[call-arg]
+
+    def prepare(self, batch: RolloutBatch) -> dict[Any, Any]:
+        """What the term decides from the inputs alone (the start, the goal, the people), on
+        the host, before the rollouts are scored: entries for `RolloutBatch.prepared`, which
+        `evaluate` then reads instead of deciding (so that scoring needs no host sync). batch:
+        any batch of the step's inputs (the planner passes the nominal rollout alone)."""
+        return {}
 
     def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
         return None

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 
 from xrdt.geometry import planar_norm
@@ -102,6 +104,23 @@ class ChanceConstraintCost(CostTerm):
     def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
         return self.evaluate(batch).stage
 
+    def prepare(self, batch: RolloutBatch) -> dict[Any, Any]:
+        """The critical distances d* of the step's isotropic Σ (analytic evaluator, decisions
+        only): they depend on Σ alone, so scoring compares distances with them."""
+        cov = batch.ped_cov_b
+        critical_of = getattr(self.evaluator, "critical_of", None)
+        if (
+            cov is None
+            or critical_of is None
+            or self.mode != "hard"
+            or not batch.prepared.get("isotropic")
+        ):
+            return {}
+        T = batch.positions.shape[1]
+        M = T if self.steps is None else min(T, self.steps)
+        return {("chance", "critical", M): critical_of(cov[:, :, :M], self.safety_radius,
+                                                       self.sigma)}  # fmt: skip
+
     def evaluate(self, batch: RolloutBatch) -> TermCost:
         if batch.ped_mean.shape[-3] == 0:
             return TermCost(None, None)
@@ -116,6 +135,8 @@ class ChanceConstraintCost(CostTerm):
             self.sigma,
             need_probability=self.mode != "hard",
             distance=batch.split(batch.ped_distance[:, :M]),
+            isotropic=batch.prepared.get("isotropic"),
+            critical=batch.prepared.get(("chance", "critical", M)),
         )
         res = RiskResult(
             None if res.probability is None else batch.merge(res.probability),
@@ -126,7 +147,9 @@ class ChanceConstraintCost(CostTerm):
             moving = batch.controls[:, :M, 0].abs() > self.rest_speed  # (K, M)
             counts = moving[..., None]  # (K, M, 1)
             close = batch.split(res.violation[:, 0]).all(1) if self.retreat else None  # (B, H)
-            if close is not None and bool(close.any()):
+            # Under torch.compile both branches are one graph (no host sync): the terms below are
+            # all False where nobody is that close, so the result is the same either way.
+            if close is not None and (torch.compiler.is_compiling() or bool(close.any())):
                 # Holding counts for a person predicted inside the collision distance of where
                 # the robot stands: avoidance has not kept them away, so being at rest does not
                 # make the step safe; moving away does.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from pydantic import Field
 
-from xrdt.geometry import geodesic_field, planar_norm
+from xrdt.geometry import planar_norm
 from xrdt.planning.costs.base import CostContext, CostTerm, RolloutBatch, TermParams
 
 
@@ -57,13 +57,7 @@ class GoalCost(CostTerm):
                 d = self._straight(batch, points)
                 d = d if rows is None else d[rows]
             else:
-                f = geodesic_field(
-                    self.world,
-                    goal.detach().cpu().numpy(),
-                    self.clearance,
-                    device=points.device,
-                    dtype=points.dtype,
-                )
+                f = batch.geodesic(self.world, goal, self.clearance)
                 d = f(points if rows is None else points[rows])
             if rows is None:
                 return d

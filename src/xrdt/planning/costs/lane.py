@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 import torch
 from pydantic import Field
@@ -112,7 +112,12 @@ class KeepRightCost(CostTerm):
             return None  # no walls: nothing to keep to
         return cls(params, ctx)
 
-    def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
+    def prepare(self, batch: RolloutBatch) -> dict[Any, Any]:
+        return {("lane", "on"): self._gate(batch)}
+
+    def _gate(self, batch: RolloutBatch) -> torch.Tensor | None:
+        """(B,) bool: the problems whose robot keeps right now, from the start, the goal and
+        the people alone (None: none does)."""
         mean = batch.ped_mean_b  # (B, H, T, 2)
         if mean.shape[1] == 0:
             return None
@@ -154,6 +159,13 @@ class KeepRightCost(CostTerm):
             on = on & inside
             if not bool(on.any()):
                 return None
+        return on
+
+    def stage(self, batch: RolloutBatch) -> torch.Tensor | None:
+        key = ("lane", "on")
+        on = batch.prepared[key] if key in batch.prepared else self._gate(batch)
+        if on is None:
+            return None
         cos, sin = batch.heading
         right = torch.stack((sin[:, 1:], -cos[:, 1:]), dim=-1)  # (K, T, 2)
         if batch.lane_side is not None:  # per problem (B,), ±1: the side kept to

@@ -115,14 +115,13 @@ class StaticObstacleCost(CostTerm):
         infeasible = None
         if self.p.hard:
             # A robot already inside the margin (pushed there by noise) may stay or move out but
-            # not closer: the bound is the smaller of the margin and its clearance now.
-            if batch.problems == 1:
-                now = float(self.sdf(batch.states[:1, 0, :2])[0]) - self.robot_radius
-                bound: float | torch.Tensor = min(self.hard_margin, now - 1e-3)
-            else:  # per problem, (B K, 1), in double as above so that both decide alike
-                now_b = self.sdf(batch.start_b[:, :2]).tolist()
-                bounds = [min(self.hard_margin, n - self.robot_radius - 1e-3) for n in now_b]
-                bound = batch.per_sample(clearance.new_tensor(bounds))[:, None]
+            # not closer: the bound is the smaller of the margin and its clearance now, in
+            # double and on the device (no host sync), so that a batch and one problem decide
+            # alike.
+            now = self.sdf(batch.start_b[:, :2]).double() - self.robot_radius - 1e-3  # (B,)
+            bound = now.clamp(max=self.hard_margin).to(clearance.dtype)[:, None]
+            if batch.problems > 1:
+                bound = batch.per_sample(bound)  # (B K, 1)
             infeasible = (clearance[:, : self.hard_steps] < bound).any(-1)
         return TermCost(cost, None, infeasible=infeasible)
 

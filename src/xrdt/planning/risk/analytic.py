@@ -201,17 +201,27 @@ class AnalyticRisk(RiskEvaluator):
         p = F.grid_sample(tab, grid, mode="bilinear", padding_mode="border", align_corners=True)
         return p.reshape(d.shape)
 
+    def critical_of(self, cov: torch.Tensor, radius: float, sigma: float) -> torch.Tensor:
+        """d* (B, 1, N, H) of covariances cov (B, H, N, 2, 2) taken as isotropic, as
+        `evaluate_batch` compares the distances with."""
+        s_iso = (0.5 * (cov[..., 0, 0] + cov[..., 1, 1])).clamp_min(0).sqrt()
+        return self.critical_distance(s_iso.transpose(1, 2)[:, None], radius, sigma)
+
     def critical_distance(self, s: torch.Tensor, r: float, sigma: float) -> torch.Tensor:
         """d*(s) such that P_coll > σ ⟺ d < d* for Σ = s²I; same shape as s."""
         key = (float(sigma), s.device, s.dtype)
         if key not in self._critical:
             lk_grid, g = _critical_table(float(sigma))
+            # The last entry's normalised gap, kept on the host: read per call it was a host
+            # sync inside the planner's scoring.
+            last = max(float(g[-1]), 0.0)
             self._critical[key] = (
                 float(lk_grid[0]),
                 float(lk_grid[1] - lk_grid[0]),
                 torch.as_tensor(g, dtype=s.dtype, device=s.device),
+                last,
             )
-        lk0, dlk, g_t = self._critical[key]
+        lk0, dlk, g_t, g_last = self._critical[key]
         n = g_t.numel()
         lk_max = lk0 + dlk * (n - 1)
         s_c = s.clamp_min(1e-12)
@@ -225,7 +235,7 @@ class AnalyticRisk(RiskEvaluator):
         # Beyond the table (s < r/300) the disc edge is flat on the scale of s: keep the
         # normalised gap delta* = rho* - kappa of the last entry.
         k_max = math.exp(lk_max)
-        delta_max = k_max * math.sqrt(max(float(g_t[-1]), 0.0)) - k_max
+        delta_max = k_max * math.sqrt(g_last) - k_max
         rho = torch.where(kappa > k_max, kappa + delta_max, rho)
         return s_c * rho
 
@@ -265,7 +275,11 @@ class AnalyticRisk(RiskEvaluator):
         *,
         need_probability: bool = True,
         distance: torch.Tensor | None = None,
+        isotropic: bool | None = None,
+        critical: torch.Tensor | None = None,
     ) -> RiskResult:
+        """critical: d*(s) (B, 1, N, H) of `critical_distance` for these isotropic Σ, when the
+        caller has it (it depends on Σ alone: the planner computes it once per step)."""
         B, K, N = positions.shape[:3]
         H = mean.shape[1]
         if H == 0:
@@ -280,7 +294,10 @@ class AnalyticRisk(RiskEvaluator):
             prob = violation.to(d.dtype) if need_probability else None
         else:
             iso = _is_isotropic(cov)  # (B, H, N)
-            any_iso, all_iso = bool(iso.any()), bool(iso.all())
+            if isotropic:  # known to the caller: no host sync to find out
+                any_iso = all_iso = True
+            else:
+                any_iso, all_iso = bool(iso.any()), bool(iso.all())
             s_iso = (0.5 * (cov[..., 0, 0] + cov[..., 1, 1])).clamp_min(0).sqrt()  # (B, H, N)
             s_b = s_iso.transpose(1, 2)[:, None]  # (B, 1, N, H)
             # Decisions alone come from the critical-region table where it covers σ; otherwise
@@ -288,7 +305,9 @@ class AnalyticRisk(RiskEvaluator):
             table = not need_probability and supports(sigma)
             iso_violation = None
             if any_iso or not table:
-                iso_violation = d < self.critical_distance(s_b, radius, sigma)
+                if critical is None:
+                    critical = self.critical_distance(s_b, radius, sigma)
+                iso_violation = d < critical
             violation = iso_violation
             prob = self._iso_probability(d, s_b, radius) if need_probability else None
             if not all_iso and table:

@@ -85,11 +85,16 @@ class RiskEvaluator(ABC):
         *,
         need_probability: bool = True,
         distance: torch.Tensor | None = None,
+        isotropic: bool | None = None,
+        critical: torch.Tensor | None = None,
     ) -> RiskResult:
         """`evaluate` for B problems at once: positions (B, K, N, 2), mean (B, H, N, 2), cov
         (B, H, N, 2, 2) or None, distance (B, K, N, H) or None; the result's tensors carry the
-        leading B. This default evaluates each problem in turn; an evaluator whose operations
-        take the batch at once overrides it (AnalyticRisk)."""
+        leading B. isotropic: True when the caller knows every Σ is s²I (the planner tests the
+        step's prediction once, outside its scoring of the rollouts), None: the evaluator may test;
+        critical: what an evaluator with critical distances (AnalyticRisk) compares with.
+        This default evaluates each problem in turn; an evaluator whose operations take the
+        batch at once overrides it (AnalyticRisk)."""
         parts = [
             self.evaluate(
                 positions[b],
