@@ -1,9 +1,12 @@
 """Planner step benchmark: one control step, N = 40, dt = 0.1 s, two oncoming people.
 
 Times, in one process and interleaved round-robin, a full `step()` of VanillaMPPI, HA-MPPI with
-each risk evaluator, DRA-MPPI, and pytorch_mppi 0.9.1's `MPPI.command()` on the same dynamics and
-(vanilla) cost terms, for K in {256, 1024, 4096}: median and p90 over >= 50 steps after warm-up.
-Also measures each evaluator's decision agreement with a 10⁶-sample Monte Carlo on the rollouts.
+each risk evaluator, DRA-MPPI, and two anchors: pytorch_mppi 0.9.1's `MPPI.command()` on the same
+dynamics and (vanilla) cost terms, and one fused MPPI step of the same size under torch.compile
+(`fused_probe.py`: rollout, goal/effort/people costs, the exact isotropic chance test, softmax
+update, noise draw included), for K in {256, 1024, 4096}: median and p90 over >= 50 steps after
+warm-up, and HA-MPPI's ratio to each anchor. Also measures each evaluator's decision agreement
+with a 10⁶-sample Monte Carlo on the rollouts.
 
     python benchmarks/planner.py --out out/bench          # or: make bench
 """
@@ -23,6 +26,7 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
+from fused_probe import probe_for  # benchmarks/fused_probe.py
 from machine import cpu_name  # benchmarks/machine.py, next to this script
 from xrdt.experiments.encounters import Encounter, oncoming_encounter
 from xrdt.planning import DRAMPPI, HAMPPI, MPPIConfig, MPPIPlanner, VanillaMPPI
@@ -31,8 +35,10 @@ from xrdt.planning.risk import make_risk_evaluator, monte_carlo_reference
 from xrdt.robot import Unicycle
 
 console = Console()
-TARGET_MS = 4.0
-TARGET_SPEEDUP = 3.0
+# HA-MPPI's default step against the anchors measured in the same run: at most 3x one fused
+# step of the same size, and at most a quarter of pytorch_mppi's lean command().
+TARGET_VS_PROBE = 3.0
+TARGET_VS_PYTORCH_MPPI = 0.25
 
 
 def make_ours(kind: str, K: int, enc: Encounter, seed: int) -> MPPIPlanner:
@@ -167,18 +173,29 @@ def main() -> None:
     ap.add_argument(
         "--methods",
         nargs="+",
-        default=["vanilla", "ha:analytic", "ha:mc", "ha:density", "dra-mppi", "pytorch_mppi"],
-    )
+        default=[
+            "vanilla", "ha:analytic", "ha:mc", "ha:density", "dra-mppi", "pytorch_mppi",
+            "fused-probe",
+        ],
+    )  # fmt: skip
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     enc = oncoming_encounter(2)
     rows = []
+    compile_s: dict[int, float] = {}
+    ref = HAMPPI(MPPIConfig(), world=enc.world)
     for K in args.samples:
         runners: dict[str, Callable[[], object]] = {}
         for m in args.methods:
             if m == "pytorch_mppi":
                 ad = PytorchMPPIAdapter(K, enc, args.seed)
                 runners[m] = ad.step
+            elif m == "fused-probe":
+                with console.status(f"K = {K}: compiling the fused probe"):
+                    probe = probe_for(K, 40, enc.prediction, ref.safety_radius,
+                                      ref.config.risk.sigma)  # fmt: skip
+                compile_s[K] = probe.compile_s
+                runners[m] = probe.step
             else:
                 p = make_ours(m, K, enc, args.seed)
                 runners[m] = lambda p=p: p.step(enc.state, enc.goal, enc.prediction)
@@ -207,8 +224,11 @@ def main() -> None:
     with console.status("decision agreement with a 10⁶-sample Monte Carlo"):
         agree = agreement(enc, 1024, args.seed, args.agreement_triples)
     base = {r["K"]: r["median_ms"] for r in rows if r["method"] == "pytorch_mppi"}
+    fused = {r["K"]: r["median_ms"] for r in rows if r["method"] == "fused-probe"}
     for r in rows:
         r["speedup_vs_pytorch_mppi"] = base[r["K"]] / r["median_ms"] if r["K"] in base else None
+        r["ratio_to_pytorch_mppi"] = r["median_ms"] / base[r["K"]] if r["K"] in base else None
+        r["ratio_to_fused_probe"] = r["median_ms"] / fused[r["K"]] if r["K"] in fused else None
     machine = {
         "cpu": cpu_name(),
         "cores": os.cpu_count(),
@@ -220,38 +240,45 @@ def main() -> None:
     head = next((r for r in rows if r["method"] == "ha:analytic" and r["K"] == 1024), None)
     verdict = None
     if head is not None:
+        vs_probe, vs_pt = head["ratio_to_fused_probe"], head["ratio_to_pytorch_mppi"]
         verdict = {
             "ha_mppi_default_K1024_median_ms": head["median_ms"],
-            "target_ms": TARGET_MS,
-            "speedup_vs_pytorch_mppi": head["speedup_vs_pytorch_mppi"],
-            "target_speedup": TARGET_SPEEDUP,
-            "meets_time": head["median_ms"] <= TARGET_MS,
-            "meets_speedup": (head["speedup_vs_pytorch_mppi"] or 0) >= TARGET_SPEEDUP,
+            "ratio_to_fused_probe": vs_probe,
+            "target_ratio_to_fused_probe": TARGET_VS_PROBE,
+            "ratio_to_pytorch_mppi": vs_pt,
+            "target_ratio_to_pytorch_mppi": TARGET_VS_PYTORCH_MPPI,
+            "meets_probe_target": vs_probe is not None and vs_probe <= TARGET_VS_PROBE,
+            "meets_pytorch_mppi_target": vs_pt is not None and vs_pt <= TARGET_VS_PYTORCH_MPPI,
+            "fused_probe_compile_s": compile_s.get(1024),
         }
     table = Table(
         title=f"planner step, N = 40, 2 people — {machine['cpu']}, {args.threads} threads"
     )
-    for col in ("method", "K", "median ms", "p90 ms", "× vs pytorch_mppi", "agree vs 1e6 MC"):
+    for col in ("method", "K", "median ms", "p90 ms", "÷ pytorch_mppi", "÷ fused probe",
+                "agree vs 1e6 MC"):  # fmt: skip
         table.add_column(col, justify="right")
     for r in rows:
         ev = r["method"].split(":")[1] if r["method"].startswith("ha:") else None
         ev = "density" if r["method"] == "dra-mppi" else ev
-        sp = r["speedup_vs_pytorch_mppi"]
+        rp, rf = r["ratio_to_pytorch_mppi"], r["ratio_to_fused_probe"]
         table.add_row(
             r["method"],
             str(r["K"]),
             f"{r['median_ms']:.2f}",
             f"{r['p90_ms']:.2f}",
-            "" if sp is None else f"{sp:.2f}",
+            "" if rp is None else f"{rp:.2f}",
+            "" if rf is None else f"{rf:.2f}",
             "" if ev is None else f"{100 * agree[ev]:.1f}%",
         )
     console.print(table)
-    if verdict:
+    if verdict and verdict["ratio_to_fused_probe"] and verdict["ratio_to_pytorch_mppi"]:
+        met = {True: "met", False: "NOT met"}
         console.print(
-            f"HA-MPPI (analytic, K=1024): {verdict['ha_mppi_default_K1024_median_ms']:.2f} ms "
-            f"(target <= {TARGET_MS} ms: {'met' if verdict['meets_time'] else 'NOT met'}), "
-            f"{verdict['speedup_vs_pytorch_mppi']:.2f}× pytorch_mppi "
-            f"(target >= {TARGET_SPEEDUP}×: {'met' if verdict['meets_speedup'] else 'NOT met'})"
+            f"HA-MPPI (analytic, K=1024): {verdict['ha_mppi_default_K1024_median_ms']:.2f} ms = "
+            f"{verdict['ratio_to_fused_probe']:.2f}× the fused probe (target <= "
+            f"{TARGET_VS_PROBE:g}×: {met[verdict['meets_probe_target']]}), "
+            f"{verdict['ratio_to_pytorch_mppi']:.2f}× pytorch_mppi (target <= "
+            f"{TARGET_VS_PYTORCH_MPPI:g}×: {met[verdict['meets_pytorch_mppi_target']]})"
         )
     args.out.mkdir(parents=True, exist_ok=True)
     result = {
@@ -275,8 +302,9 @@ def markdown_table(rows: list[dict], agree: dict[str, float], machine: dict) -> 
         f"{machine['cpu']}, {machine['cores']} cores, torch {machine['torch']} "
         f"with {machine['torch_threads']} threads; median / p90 of one step in ms.",
         "",
-        "| method | K | median ms | p90 ms | × vs pytorch_mppi | decisions = 10⁶ MC (K = 1024) |",
-        "|---|---:|---:|---:|---:|---:|",
+        "| method | K | median ms | p90 ms | ÷ pytorch_mppi | ÷ fused probe | decisions = 10⁶ MC "
+        "(K = 1024) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
     ]
     names = {
         "vanilla": "VanillaMPPI",
@@ -285,14 +313,15 @@ def markdown_table(rows: list[dict], agree: dict[str, float], machine: dict) -> 
         "ha:density": "HAMPPI, DensityMCRisk (N_mc = 20 000)",
         "dra-mppi": "DRAMPPI (DensityMCRisk, joint, soft + hard)",
         "pytorch_mppi": "pytorch_mppi 0.9.1 `command()` (vanilla costs)",
+        "fused-probe": "one fused step, torch.compile (`fused_probe.py`)",
     }
     for r in rows:
         m = r["method"]
         ev = m.split(":")[1] if m.startswith("ha:") else ("density" if m == "dra-mppi" else None)
-        sp = r["speedup_vs_pytorch_mppi"]
+        rp, rf = r["ratio_to_pytorch_mppi"], r["ratio_to_fused_probe"]
         lines.append(
             f"| {names.get(m, m)} | {r['K']} | {r['median_ms']:.2f} | {r['p90_ms']:.2f} | "
-            f"{'' if sp is None else f'{sp:.2f}'} | "
+            f"{'' if rp is None else f'{rp:.2f}'} | {'' if rf is None else f'{rf:.2f}'} | "
             f"{'' if ev is None else f'{100 * agree[ev]:.1f}%'} |"
         )
     return "\n".join(lines) + "\n"
