@@ -11,8 +11,12 @@ on arrival) subscribed to /xrdt/overlays and /xrdt/state, on the same host clock
   hub's CPU, its tick process included (user + system time over wall time; 100% = one core),
   and the CPU of the sim robot and headset processes, which share the machine's cores.
 The robot drives between its start and goal for the whole run (a new goal when it arrives).
+`--busy N` runs N CPU-bound processes beside it for the whole run (a robot computer that does
+more than plan); `--anytime on off` gives a row with and one without the anytime tick
+(twin/anytime.py: fewer samples when the tick's budget is short), with the samples planned per
+tick (p50 and the fewest).
 
-    python benchmarks/hub.py --out out/bench_hub [--duration 60] [--atlas-run RUN]
+    python benchmarks/hub.py --out out/bench_hub [--duration 60] [--atlas-run RUN] [--busy 2]
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import asyncio
 import json
 import os
 import platform
+import subprocess
 import sys
 import threading
 import time
@@ -105,9 +110,11 @@ def run(
     out: Path,
     client_nice: int = 0,
     threads: int = 1,
+    anytime: bool = True,
 ) -> dict[str, Any]:
     cfg: dict[str, Any] = {"scenario": SCENARIO, "seed": 0, "peds": headsets,
-                           "predictor": predictor, "samples": 1024, "threads": threads}  # fmt: skip
+                           "predictor": predictor, "samples": 1024, "threads": threads,
+                           "anytime": anytime}  # fmt: skip
     if atlas_run:
         cfg["atlas_run"] = atlas_run
     heads = ["--scenario", SCENARIO, "--people", str(headsets), "--plan-aware"]
@@ -150,10 +157,12 @@ def run(
     ticks = [t for t in got[0] if t0 <= t <= t1 and t in got[1]]
     processing = np.array([max(got[0][t], got[1][t]) - t for t in ticks]) * 1e3
     ages, at_tick, newest = [], [], []
-    tick_ms = []
+    tick_ms, samples = [], []
     for recv, st in states:
         if t0 <= m.stamp_of(st) <= t1:
             tick_ms.append(st["tick_ms"])
+            if st.get("samples"):
+                samples.append(st["samples"])
             heads = [p for p in st["people"] if p["source"].startswith("headset/")]
             if heads:
                 ages.append(1e3 * (recv - min(p["stamp"] for p in heads)))
@@ -162,6 +171,9 @@ def run(
     ages_a, tick_a = np.array(ages), np.array(tick_ms)
     return {
         "label": label,
+        "anytime": anytime,
+        "samples_p50": float(np.percentile(samples, 50)) if samples else None,
+        "samples_min": int(min(samples)) if samples else None,
         "client_nice": client_nice,
         "threads": threads,
         "predictor": predictor,
@@ -205,37 +217,45 @@ def main() -> None:
         "headsets and a robot on other machines)",
     )
     ap.add_argument("--threads", type=int, default=1, help="torch threads of the hub's ticks")
+    ap.add_argument("--busy", type=int, default=0, help="CPU-bound processes beside the twin")
+    ap.add_argument("--anytime", nargs="+", choices=["on", "off"], default=["on"],
+                    help="one row per setting of the anytime tick")  # fmt: skip
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
-    rows = [
-        run(
-            f"Kalman + Σ_h, {n} headsets" + (f", clients at nice {k}" if k else ""),
-            "kf",
-            None,
-            n,
-            a.duration,
-            a.out / f"kf{n}_nice{k}",
-            k,
-            a.threads,
-        )
-        for k in a.clients_nice
-        for n in a.headsets
-    ]
-    if a.atlas_run:
-        n = a.headsets[0]
-        rows.append(run(f"ATLAS, {n} headsets", "atlas", a.atlas_run, n, a.duration,
-                        a.out / f"atlas{n}"))  # fmt: skip
-    else:
-        console.print("ATLAS row skipped: give --atlas-run RUN (a trained d = 64 run)")
+    burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(a.busy)]
+    try:
+        rows = [
+            run(
+                f"Kalman + Σ_h, {n} headsets" + (f", clients at nice {k}" if k else "")
+                + ("" if at == "on" else ", anytime off"),
+                "kf", None, n, a.duration, a.out / f"kf{n}_nice{k}_{at}", k, a.threads,
+                at == "on",
+            )
+            for at in a.anytime
+            for k in a.clients_nice
+            for n in a.headsets
+        ]  # fmt: skip
+        if a.atlas_run:
+            n = a.headsets[0]
+            rows.append(run(f"ATLAS, {n} headsets", "atlas", a.atlas_run, n, a.duration,
+                            a.out / f"atlas{n}"))  # fmt: skip
+        else:
+            console.print("ATLAS row skipped: give --atlas-run RUN (a trained d = 64 run)")
+    finally:
+        for b in burners:
+            b.kill()
+            b.wait()
     cpu = cpu_name()
     table = Table(
-        title=f"twin hub, {a.headsets} sim headsets + sim robot, HA-MPPI K = 1024 — {cpu}"
+        title=f"twin hub, {a.headsets} sim headsets + sim robot, HA-MPPI K = 1024, {a.busy} "
+        f"busy processes beside — {cpu}"
     )
     cols = [
         ("predictor", "label", "{}"), ("ticks", "ticks", "{}"),
         ("processing p50/p99 (ms)", ("processing_p50_ms", "processing_p99_ms"), "{:.1f}"),
         ("frame age p50/p99 (ms)", ("frame_age_p50_ms", "frame_age_p99_ms"), "{:.1f}"),
         ("tick p50/p99 (ms)", ("tick_p50_ms", "tick_p99_ms"), "{:.1f}"),
+        ("samples p50/min", ("samples_p50", "samples_min"), "{}"),
         ("deadline misses", "deadline_misses", "{}"), ("hub CPU (%)", "hub_cpu_percent", "{:.0f}"),
         ("clients CPU (%)", "clients_cpu_percent", "{:.0f}"),
     ]  # fmt: skip
@@ -254,7 +274,7 @@ def main() -> None:
     verdict = {k: (kf[k] <= v) for k, v in TARGETS.items()}
     console.print(f"targets ({kf['label']}): {TARGETS} → {verdict}")
     meta = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-            "targets": TARGETS, "met": verdict}  # fmt: skip
+            "busy_processes": a.busy, "targets": TARGETS, "met": verdict}  # fmt: skip
     (a.out / "hub.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
     console.print(f"wrote {a.out / 'hub.json'}")
     if kf["internal_errors"]:

@@ -281,6 +281,8 @@ class MPPIPlanner:
         ][: max(0, room) if self.sdf is not None else 0]
         self._guide_speeds = np.array([c[0] for c in combos]) if combos else None
         self._guide_delays = np.array([c[1] for c in combos]) if combos else None
+        # Rows 0 .. structured - 1 are the nominal, the stop and the families; noise follows.
+        self.structured_rows = cfg.num_samples - room + len(combos)
         self.reset()
 
     def _arc_controls(self, count: int) -> torch.Tensor | None:
@@ -509,19 +511,33 @@ class MPPIPlanner:
         prediction: Prediction | None = None,
         *,
         local_goal: bool = False,
+        samples: int | None = None,
     ) -> Plan:
         """One control cycle. state (3,) [x, y, yaw]; goal (2,) or (3,); prediction of people
         over at least the planner's horizon; local_goal: the goal is a nearby target in sight
-        (a strategy's, twin/strategies.py), measured in straight lines. Returns the Plan (see
-        xrdt.types.Plan)."""
+        (a strategy's, twin/strategies.py), measured in straight lines; samples: plan with
+        this many of the K samples (the structured ones and fewer noisy ones: a step that must
+        fit a time budget, `twin/anytime.py`), between `structured_rows` + 1 and K (None: K).
+        Returns the Plan (see xrdt.types.Plan; `info["samples"]` says how many)."""
         if self.batch is not None:
             raise ValueError(f"this planner plans a batch of {self.batch}: call step_batch")
+        K = self.config.num_samples
+        if samples is not None and (
+            isinstance(samples, bool)
+            or not isinstance(samples, int | np.integer)
+            or not self.structured_rows < samples <= K
+        ):
+            raise ValueError(
+                f"samples must be an integer in [{self.structured_rows + 1}, {K}] (the "
+                f"structured samples and at least one noisy one), got {samples!r}"
+            )
         t0 = time.perf_counter()
         s, g, mean, cov = self._inputs(state, goal, prediction)
         local = torch.tensor([bool(local_goal)], device=self.device)
         out = self._plan(
-            s[None], g[None], mean[None], cov if cov is None else cov[None], None, t0, local
-        )
+            s[None], g[None], mean[None], cov if cov is None else cov[None], None, t0, local,
+            samples=None if samples is None else int(samples),
+        )  # fmt: skip
         costs, weights, batch, breakdown, fallback = out.pop("_last")
         plan = out["plan"]
         g = out["goals"][0]
@@ -559,6 +575,7 @@ class MPPIPlanner:
         timings["diagnostics_ms"] = 1e3 * (time.perf_counter() - tf) + timings.pop("_diag_ms")
         timings["total_ms"] = 1e3 * (time.perf_counter() - t0)
         info["timings"] = timings
+        info["samples"] = int(plan.info["samples"])
         return Plan(
             control=plan.control[0],
             trajectory=plan.trajectory[0],
@@ -640,10 +657,12 @@ class MPPIPlanner:
         local: torch.Tensor,
         sides: torch.Tensor | None = None,
         advance: int = 1,
+        samples: int | None = None,
     ) -> dict[str, Any]:
         """The step of B problems: s (B, 3), g (B, 3) (NaN yaw: none), mean (B, H, N, 2), cov
         (B, H, N, 2, 2) or None, people per problem (None: B = 1, all H), sides (B,) ±1 or
-        None and advance the steps executed before the next call (`step_batch`)."""
+        None, advance the steps executed before the next call (`step_batch`) and samples the
+        rows to plan with (None: all K)."""
         cfg = self.config
         B = s.shape[0]
         U, last, history = self._state()
@@ -659,7 +678,7 @@ class MPPIPlanner:
                     waiting[b] = True
         has_yaw = ~torch.isnan(g[:, 2])
         t_in = time.perf_counter()
-        K, N = cfg.num_samples, cfg.horizon
+        K, N = samples or cfg.num_samples, cfg.horizon
         timings: dict[str, float] = {"inputs_ms": 1e3 * (t_in - t0)}
         all_unsafe = torch.zeros(B, dtype=torch.bool, device=self.device)
         all_blocked = torch.zeros(B, dtype=torch.bool, device=self.device)
@@ -804,6 +823,7 @@ class MPPIPlanner:
             "all_blocked": all_blocked,
             "waiting": waiting,
             "timings": timings,
+            "samples": K,
         }
         return {
             "plan": PlanBatch(control=control, trajectory=trajectory, controls=controls, info=info),

@@ -53,6 +53,15 @@ class HubConfig(SetupConfig):
     deadline_ms: float | None = Field(
         None, gt=0, description="a tick longer than this is a miss (default: the period)"
     )
+    anytime: bool = Field(
+        True,
+        description="plan each tick with as many of the K samples as fit `plan_budget` of the "
+        "deadline (down to K/4; twin/anytime.py), so that a slow tick degrades the plan instead "
+        "of missing the deadline and holding the robot; false: always K",
+    )
+    plan_budget: float = Field(
+        0.6, gt=0, le=1, description="the share of the deadline a tick's planning aims at"
+    )
     goal_tolerance: float = Field(0.3, gt=0, description="goal reached within this, m")
     device: str = Field("cpu", description="torch device of the planner and predictor")
     threads: int = Field(1, ge=1, description="torch threads of the tick (1: exact replay)")

@@ -47,6 +47,7 @@ from websockets.http11 import Request, Response
 from xrdt.twin import auth
 from xrdt.twin import messages as msgs
 from xrdt.twin import protocol as proto
+from xrdt.twin.anytime import SampleBudget
 from xrdt.twin.config import HubConfig
 from xrdt.twin.phase import shift_to, tick_phase
 from xrdt.twin.record import HubEvent, HubRecorder
@@ -189,7 +190,15 @@ class Hub:
         self._whatif_pool = ThreadPoolExecutor(1, thread_name_prefix="xrdt-whatif")
         self.decision_auto = False
 
-        self.dt = cfg.mppi_config().dt
+        mppi = cfg.mppi_config()
+        self.dt = mppi.dt
+        # How many samples the next tick plans with (twin/anytime.py); None: always K.
+        self.budget = (
+            SampleBudget(mppi.num_samples, max(1, mppi.num_samples // 4),
+                         cfg.plan_budget * 1e3 * cfg.deadline)
+            if cfg.anytime
+            else None
+        )  # fmt: skip
         self.radius = ROBOTS.get(cfg.robot).radius
         # The tick process builds its planner while the hub already listens (`/health` says
         # `ready: false` and the robot is held until it has planned once).
@@ -415,6 +424,7 @@ class Hub:
             "tick_hz": self.cfg.tick_hz,
             "deadline_ms": 1e3 * self.cfg.deadline,
             "deadline_misses": self.misses,
+            "samples": None if self._last_out is None else self._last_out.samples,
             "tick_ms": {
                 "p50": float(np.percentile(ms, 50)),
                 "p99": float(np.percentile(ms, 99)),
@@ -1090,7 +1100,9 @@ class Hub:
             except Exception as exc:  # the loop goes on: a hold with its reason, every tick
                 self._hold([self._state_failed(exc)], time.time())
                 continue
-            self._event(HubEvent(kind="tick", t=t, tick=snap.tick))
+            if self.budget is not None:
+                snap.samples = self.budget.samples
+            self._event(HubEvent(kind="tick", t=t, tick=snap.tick, samples=snap.samples or 0))
             try:
                 if isinstance(self.engine, TickProcess):
                     out = await self.engine.step_async(snap)
@@ -1104,6 +1116,8 @@ class Hub:
                            time.time())  # fmt: skip
                 continue
             self._last_out = out
+            if self.budget is not None and out.samples:
+                self.budget.observe(out.samples, out.compute_ms)
             try:
                 await self._publish_tick(out, snap)
             except Exception as exc:

@@ -442,6 +442,12 @@ class TwinState(Msg):
     estop: bool = False
     tick_ms: float = 0.0
     deadline_misses: int = 0
+    samples: int = Field(
+        0,
+        ge=0,
+        description="the planner's samples this tick: fewer than K when the tick's "
+        "time budget was short (twin/anytime.py); 0: it did not plan",
+    )
 
 
 class SetBoolRequest(Msg):

@@ -43,6 +43,7 @@ class HubEvent(BaseModel):
     value: bool = False
     name: str = ""  # the strategy the hub chose itself (`auto_strategy`); who cleared
     ids: list[int] = []  # clear_lost: the track ids cleared
+    samples: int = 0  # tick: the planner's samples (twin/anytime.py; 0: all K)
 
 
 def _schema(name: str) -> bytes:

@@ -113,6 +113,7 @@ def replay_recording(path: str | Path, override: dict[str, Any] | None = None) -
                 state.clear_lost(r.data.get("ids") or None, r.t, "cleared by an operator")
             elif kind == "tick":
                 snap = state.snapshot(r.data["t"])
+                snap.samples = r.data.get("samples") or None  # the hub's budget that tick
                 if snap.tick != r.data["tick"]:
                     problems.append(f"tick numbering differs at tick {r.data['tick']}")
                 replayed.append(engine.step(snap))

@@ -123,6 +123,7 @@ class Snapshot:
     ] = ()  # sensed obstacle polygons (V, 2), map (twin/environment)
     env_version: int = 0  # changes when `obstacles` do
     strategy: str | None = None  # the strategy the planner follows (twin/strategies.py)
+    samples: int | None = None  # the planner's samples this tick (twin/anytime.py; None: K)
     lost: dict[int, LostView] = field(default_factory=dict)  # track id -> lost person
 
 

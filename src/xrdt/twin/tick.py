@@ -41,6 +41,7 @@ class TickOutput:
     status: str  # "planning", "no goal", "no odometry", "goal reached"
     compute_ms: float
     rollouts: np.ndarray | None = None  # (32, N+1, 2) float32: sampled rollouts, thinned
+    samples: int = 0  # the planner's samples this tick (0: it did not plan)
     lost_ids: list[int] = field(default_factory=list)  # those of track_ids the twin lost
 
 
@@ -188,6 +189,7 @@ class TickEngine:
             pred = Prediction(mean=mean, cov=cov)
         planned, plan, risk = np.zeros(2), np.zeros((0, 3)), [0.0] * len(ids)
         rollouts = None
+        samples = 0
         if snap.robot is None:
             status = "no odometry"
         elif snap.goal is None:
@@ -200,7 +202,12 @@ class TickEngine:
                 self.planner.reset()  # a new goal: no warm start towards the old one
                 self._last_goal = snap.goal.copy()
             goal, local = self._goal(snap, mean)
-            out = self.planner.step(snap.robot[:3], goal, pred, local_goal=local)
+            k = None
+            if snap.samples is not None:  # the hub's budget (twin/anytime.py), clamped as valid
+                k = min(self.planner.config.num_samples,
+                        max(int(snap.samples), self.planner.structured_rows + 1))  # fmt: skip
+            out = self.planner.step(snap.robot[:3], goal, pred, local_goal=local, samples=k)
+            samples = int(out.info["samples"])
             planned = clamp(out.control.detach().cpu().double().numpy(), self.robot.limits)
             plan = out.trajectory.detach().cpu().double().numpy()
             risk = [float(r) for r in out.info.get("risk", risk)]
@@ -218,6 +225,7 @@ class TickEngine:
             status=status,
             compute_ms=1e3 * (time.perf_counter() - t0),
             rollouts=rollouts,
+            samples=samples,
             lost_ids=lost_ids,
         )
 
@@ -416,4 +424,5 @@ def state_msg(
         estop=snap.estop,
         tick_ms=tick_ms,
         deadline_misses=misses,
+        samples=out.samples,
     ).model_dump()
