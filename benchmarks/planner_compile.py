@@ -1,5 +1,6 @@
 """Eager against torch.compile'd scoring of one HA-MPPI step (every cost term and the chance
-constraint, `MPPIPlanner._cost`), on the planner benchmark's problem: K = 1024, N = 40, the
+constraint on one problem's rollout batch, `total_cost` of `MPPIPlanner._one`'s batch), on the
+planner benchmark's problem: K = 1024, N = 40, the
 corridor with two oncoming people, one torch thread.
 
 The planner scores eagerly; this measures what compiling that function would give (and what the
@@ -24,6 +25,7 @@ from rich.table import Table
 from machine import cpu_name  # benchmarks/machine.py, next to this script
 from xrdt.experiments.encounters import oncoming_encounter
 from xrdt.planning import HAMPPI, MPPIConfig
+from xrdt.planning.costs import total_cost
 
 
 def main() -> None:
@@ -36,16 +38,21 @@ def main() -> None:
     enc = oncoming_encounter(2)
     planner = HAMPPI(MPPIConfig(num_samples=args.samples), world=enc.world, seed=0)
     seen: dict[str, tuple] = {}
-    eager = planner._cost
+    one = planner._one
 
     def spy(*a: object) -> object:
         seen["args"] = a
-        return eager(*a)
+        return one(*a)  # type: ignore[arg-type]
 
-    planner._cost = spy  # type: ignore[method-assign]
+    planner._one = spy  # type: ignore[method-assign]
     for _ in range(3):
         planner.step(enc.state, enc.goal, enc.prediction)
+    planner._one = one  # type: ignore[method-assign]
     a = seen["args"]
+
+    def eager(*args: object) -> torch.Tensor:
+        return total_cost(planner.terms, one(*args)).total  # type: ignore[arg-type]
+
     explain = torch._dynamo.explain(eager)(*a)
     compiled = torch.compile(eager, dynamic=False)
     t0 = time.perf_counter()
@@ -59,7 +66,7 @@ def main() -> None:
             t0 = time.perf_counter()
             f(*a)
             times[name].append(1e3 * (time.perf_counter() - t0))
-    e_tot, c_tot = eager(*a)[0], compiled(*a)[0]
+    e_tot, c_tot = eager(*a), compiled(*a)
     rows = {k: {"median_ms": float(np.median(v)), "p90_ms": float(np.percentile(v, 90))}
             for k, v in times.items()}  # fmt: skip
     table = Table(title=f"scoring one step, K = {args.samples}, N = 40 — {cpu_name()}, 1 thread")

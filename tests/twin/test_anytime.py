@@ -14,11 +14,16 @@ from xrdt.twin.anytime import SampleBudget
 def test_a_slow_tick_shrinks_the_next_and_fast_ones_grow_it_back_gradually():
     b = SampleBudget(1024, 256, budget_ms=60.0)
     assert b.samples == 1024
+    # one slow tick (a new goal's field, say) changes nothing; a second in a row does
+    assert b.observe(1024, 90.0) == 1024
+    assert b.observe(1024, 40.0) == 1024
+    assert b.observe(1024, 0.2 * 1024) == 1024
     # 0.2 ms per sample (a loaded machine): 1024 samples took 205 ms, 60 ms fit 300 → 288
     assert b.observe(1024, 0.2 * 1024) == 288
     assert 0.2 * b.samples <= 60.0
     # much slower still: never below `least`
     assert b.observe(288, 10.0 * 288) == 256
+    assert b.observe(256, 10.0 * 256) == 256
     # quiet again (0.02 ms per sample): back up by at most 1.5x per tick, then to `most`
     seen = [b.observe(b.samples, 0.02 * b.samples) for _ in range(20)]
     assert seen[0] <= 1.5 * 256 and seen == sorted(seen) and seen[-1] == 1024

@@ -28,7 +28,6 @@ from xrdt.geometry import SDFGrid, World, geodesic_field, planar_norm
 from xrdt.planning.config import MPPIConfig
 from xrdt.planning.costs import (
     ChanceConstraintCost,
-    CostBreakdown,
     CostTerm,
     RolloutBatch,
     default_cost_terms,
@@ -738,12 +737,13 @@ class MPPIPlanner:
             )
             tb = time.perf_counter()
             if B == 1:
-                states = self.robot.rollout(start, applied, cfg.dt)
-                batch, breakdown = self._score_result(
-                    self._cost(states, applied, prev, g[0], mean[0],
-                                   None if cov is None else cov[0], flags, sides, prepared),
-                    states, applied, prev, g, mean, cov, flags, sides, prepared,
+                # One problem: its scoring reads the step's prepared decisions, no host sync
+                # (one graph under torch.compile; docs/decisions/planner-compile.md).
+                batch = self._one(
+                    self.robot.rollout(start, applied, cfg.dt), applied, prev, g[0], mean[0],
+                    None if cov is None else cov[0], flags, sides, prepared,
                 )  # fmt: skip
+                breakdown = total_cost(self.terms, batch)
             else:
                 batch = self._batch(
                     start, applied, prev, g, mean, cov, has_yaw, waiting, people, local, sides
@@ -883,46 +883,6 @@ class MPPIPlanner:
         for term in self.terms:
             out.update(term.prepare(probe))
         return out
-
-    def _cost(
-        self,
-        states: torch.Tensor,
-        applied: torch.Tensor,
-        prev: torch.Tensor,
-        goal: torch.Tensor,
-        mean: torch.Tensor,
-        cov: torch.Tensor | None,
-        flags: tuple[bool, bool, bool],
-        sides: torch.Tensor | None,
-        prepared: dict[Any, Any],
-    ) -> tuple[Any, ...]:
-        """Cost one problem's K rollouts states (K, N+1, 3) of applied (K, N, 2): what
-        torch.compile traces as one graph (no host sync; docs/decisions/planner-compile.md),
-        so it returns tensors only: (total, per-term costs,
-        infeasible or None, risk violation or None, joint or None, chance stage or None)."""
-        batch = self._one(states, applied, prev, goal, mean, cov, flags, sides, prepared)
-        b = total_cost(self.terms, batch)
-        risk = b.risk
-        return (
-            b.total, b.terms, b.infeasible,
-            None if risk is None else risk.violation,
-            None if risk is None else risk.joint,
-            b.chance_stage,
-        )  # fmt: skip
-
-    def _score_result(
-        self, out: tuple[Any, ...], states: torch.Tensor, applied: torch.Tensor,
-        prev: torch.Tensor, g: torch.Tensor, mean: torch.Tensor, cov: torch.Tensor | None,
-        flags: tuple[bool, bool, bool], sides: torch.Tensor | None, prepared: dict[Any, Any],
-    ) -> tuple[RolloutBatch, CostBreakdown]:  # fmt: skip
-        """`_cost`'s tensors as the batch and breakdown the update reads."""
-        from xrdt.planning.risk import RiskResult
-
-        total, terms, infeasible, violation, joint, stage = out
-        batch = self._one(states, applied, prev, g[0], mean[0], None if cov is None else cov[0],
-                          flags, sides, prepared)  # fmt: skip
-        risk = None if violation is None else RiskResult(None, violation, joint)
-        return batch, CostBreakdown(total, terms, risk, stage, infeasible)
 
     def _batch(
         self,

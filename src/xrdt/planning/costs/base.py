@@ -72,7 +72,7 @@ class RolloutBatch:
     # sides); None: the lane term's configured side.
     lane_side: torch.Tensor | None = None
     # What the planner worked out on the host once per step from the inputs alone (not the
-    # rollouts), so that scoring the rollouts needs no host sync (`MPPIPlanner._cost`, one
+    # rollouts), so that scoring the rollouts needs no host sync (`MPPIPlanner.step`, one
     # graph under torch.compile): ("geodesic", clearance) → the goal's GeodesicField, "isotropic"
     # → every Σ is s²I, and each term's own (`CostTerm.prepare`). Empty: terms work it out.
     prepared: dict[Any, Any] = field(default_factory=dict)

@@ -188,8 +188,10 @@ def live_episode(
     out.mkdir(parents=True, exist_ok=True)
     spec = load_scenario(scenario)
     trial = spec.sample(seed, peds, plan_aware=plan_aware)
+    # Every tick with all K samples (no anytime tick): the row is compared with the in-process
+    # episode, which plans so, and the comparison is about the transport.
     hub_cfg: dict[str, Any] = {"scenario": scenario, "seed": seed, "peds": peds,
-                               "method": "ha-mppi", "port": port}  # fmt: skip
+                               "method": "ha-mppi", "port": port, "anytime": False}  # fmt: skip
     if strategy is not None:
         hub_cfg["strategy"] = strategy
     if whatif is not None:
