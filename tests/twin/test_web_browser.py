@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import re
 import shutil
 import subprocess
 import time
@@ -205,7 +206,11 @@ def test_the_whatif_panel_and_the_decision_in_chromium(tmp_path):
     print(f"after the grip: {res['squeezed']}")
     assert [r[1] for r in res["rows"]] == res["ranked"] and len(res["rows"]) == 4
     assert [int(r[0]) for r in res["rows"]] == [1, 2, 3, 4]
-    assert res["decision"].startswith("chosen: yield (rank") and "σ = 0.05" in res["decision"]
+    # A choice made more than 1 s after the what-if's snapshot (a busy machine: the answer
+    # alone can take that long) is shown with the what-if's age, not as current.
+    assert re.match(r"chosen: (stale \(a what-if of \d+\.\d s ago\): )?yield \(rank",
+                    res["decision"]), res["decision"]  # fmt: skip
+    assert "σ = 0.05" in res["decision"]
     assert res["chosenRow"] == "yield"
     assert "yield" in chosen  # the hub's planner followed the choice
     assert {"decision/crossing", "whatif/yield", "whatif/pass_left"} <= set(res["overlayIds"])

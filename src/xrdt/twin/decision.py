@@ -56,7 +56,17 @@ def score_msg(o: StrategyOutcome) -> m.StrategyScore:
     )  # fmt: skip
 
 
-def whatif_msg(res: WhatIfResult) -> dict[str, Any]:
+# A what-if older than this (s from its snapshot) is not the twin now: its decision is shown as
+# stale.
+CURRENT_S = 1.0
+
+
+def is_current(res: WhatIfResult | None, now: float) -> bool:
+    return res is not None and now - res.t <= CURRENT_S
+
+
+def whatif_msg(res: WhatIfResult, now: float | None = None) -> dict[str, Any]:
+    """now: when it is published (hub clock; None: at its snapshot), for its `age`."""
     return m.WhatIfResult(
         header=m.Header(stamp=m.Time.of(res.t), frame_id="map"),
         duration=res.config.duration,
@@ -64,6 +74,7 @@ def whatif_msg(res: WhatIfResult) -> dict[str, Any]:
         samples=res.config.samples,
         sigma=res.sigma,
         wall_ms=res.wall_ms,
+        age=0.0 if now is None else max(0.0, now - res.t),
         strategies=[score_msg(o) for o in res.outcomes],
     ).model_dump()
 
@@ -97,12 +108,19 @@ def reasons(res: WhatIfResult | None, name: str) -> m.DecisionReasons:
 
 
 def decision_msg(res: WhatIfResult | None, name: str, auto: bool, t: float) -> dict[str, Any]:
+    """The decision at hub time t; reasons from a what-if older than `CURRENT_S` say so."""
+    why = reasons(res, name)
+    current = is_current(res, t)
+    if res is not None and not current:
+        why.text = f"stale (a what-if of {t - res.t:.1f} s ago): {why.text}"
     return m.Decision(
         header=m.Header(stamp=m.Time.of(t), frame_id="map"),
         strategy=name,
         auto=auto,
-        reasons=reasons(res, name),
+        reasons=why,
         alternatives=[] if res is None else [score_msg(o) for o in res.outcomes],
+        age=-1.0 if res is None else max(0.0, t - res.t),
+        current=current,
     ).model_dump()
 
 

@@ -189,6 +189,7 @@ class Hub:
         self._whatif_task: asyncio.Task[Any] | None = None
         self._whatif_pool = ThreadPoolExecutor(1, thread_name_prefix="xrdt-whatif")
         self.decision_auto = False
+        self._decision_current = False  # the last /xrdt/decision was from a current what-if
 
         mppi = cfg.mppi_config()
         self.dt = mppi.dt
@@ -958,8 +959,9 @@ class Hub:
             return None
         self.whatif_result = res
         self.whatifs += 1
-        msg = whatif_msg(res)
-        self.publish("/xrdt/whatif", msg, time.time())
+        now = time.time()
+        msg = whatif_msg(res, now)
+        self.publish("/xrdt/whatif", msg, now)
         if respond is not None:
             respond(msg, True)
         if self.cfg.auto_strategy:
@@ -982,11 +984,12 @@ class Hub:
                     await asyncio.wait({self._whatif_task})
 
     def _publish_decision(self, now: float) -> None:
-        from xrdt.twin.decision import decision_msg
+        from xrdt.twin.decision import decision_msg, is_current
 
         name = self.state.strategy
         if name is None:
             return
+        self._decision_current = is_current(self.whatif_result, now)
         self.publish("/xrdt/decision", decision_msg(self.whatif_result, name,
                                                      self.decision_auto, now), now)  # fmt: skip
 
@@ -1157,9 +1160,11 @@ class Hub:
         self.publish("/robot/cmd_vel", twist(command), now)
         overlays = overlays_msg(out, snap, self.radius, bool(reasons))
         if self.whatif_result is not None:
-            from xrdt.twin.decision import decision_overlays
+            from xrdt.twin.decision import decision_overlays, is_current
 
             overlays["overlays"] += decision_overlays(self.whatif_result, snap.strategy)
+            if self._decision_current and not is_current(self.whatif_result, now):
+                self._publish_decision(now)  # once, as it turns stale: shown as such
         self.publish("/xrdt/overlays", overlays, now)
         self.publish(
             "/xrdt/state",

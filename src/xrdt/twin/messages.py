@@ -520,6 +520,12 @@ class WhatIfResult(Msg):
     samples: int
     sigma: float = Field(description="the chance constraint's risk level, beside `contact`")
     wall_ms: float
+    age: float = Field(
+        0.0,
+        ge=0,
+        description="s from the twin snapshot it simulated from (the header's stamp) "
+        "to its publication: what it says is about the twin that long ago",
+    )
     strategies: list[StrategyScore]
 
 
@@ -551,6 +557,14 @@ class Decision(Msg):
     auto: bool = Field(description="chosen by the hub (best-ranked), not by the operator")
     reasons: DecisionReasons
     alternatives: list[StrategyScore] = Field(default_factory=list)
+    age: float = Field(
+        -1.0, description="s since the snapshot of the what-if behind the reasons (-1: none)"
+    )
+    current: bool = Field(
+        False,
+        description="that what-if is at most 1 s old; an older one is not the twin now, "
+        "so its reasons are marked stale",
+    )
 
 
 #: Every message type of the protocol by its ROS name.

@@ -204,9 +204,9 @@ def _examples() -> dict[str, Any]:
     return {k: json.loads(json.dumps(v, default=float)) for k, v in ex.items()}
 
 
-def _whatif_examples(t: float) -> dict[str, Any]:
-    """A what-if result with two strategies (made up, not simulated) and the decision for one."""
-    from xrdt.twin.decision import decision_msg, whatif_msg
+def example_whatif(t: float) -> Any:
+    """A `twin.whatif.WhatIfResult` of the twin at t with two strategies (made up, not
+    simulated): the doc's example, and a fixture for tests."""
     from xrdt.twin.strategies import DEFAULT_STRATEGIES
     from xrdt.twin.whatif import Interval, StrategyOutcome, WhatIfConfig, WhatIfResult
 
@@ -219,11 +219,18 @@ def _whatif_examples(t: float) -> dict[str, Any]:
             crossing=(3.2, 4.1, -0.6), path=np.array([[0.0, 0.0], [0.5, -0.2], [1.0, -0.5]]),
         )  # fmt: skip
 
-    res = WhatIfResult(t, WhatIfConfig(rollouts=16), [outcome(0, 18.4, 0.0), outcome(2, 21.0, 0.0)],
-                       812.0, 0.05)  # fmt: skip
+    return WhatIfResult(t, WhatIfConfig(rollouts=16),
+                        [outcome(0, 18.4, 0.0), outcome(2, 21.0, 0.0)], 812.0, 0.05)  # fmt: skip
+
+
+def _whatif_examples(t: float) -> dict[str, Any]:
+    """The example what-if's answer, published 0.8 s after its snapshot, and the decision."""
+    from xrdt.twin.decision import decision_msg, whatif_msg
+
+    res = example_whatif(t)
     return {
-        "/xrdt/whatif": whatif_msg(res),
-        "/xrdt/decision": decision_msg(res, "yield", False, t),
+        "/xrdt/whatif": whatif_msg(res, t + 0.8),
+        "/xrdt/decision": decision_msg(res, "yield", False, t + 0.9),
     }
 
 
