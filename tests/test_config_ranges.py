@@ -23,10 +23,11 @@ def test_planner_fields_have_a_sane_range(bad):
     "bad",
     [{"watchdog": {"odom_max_age": 1e308}}, {"watchdog": {"person_max_age": 1e9}},
      {"watchdog": {"lost": {"creep_speed": 5.0}}}, {"queue_length": 10**9},
-     {"max_connections": 0}, {"max_message_bytes": 10**12}],
+     {"max_connections": 0}, {"max_message_bytes": 10**12}, {"plan_budget": 0.0},
+     {"plan_budget": 1.5}, {"anytime": "sometimes"}],
 )  # fmt: skip
 def test_hub_fields_have_a_sane_range(bad):
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=next(iter(bad))):
         HubConfig(**bad)
 
 

@@ -898,24 +898,10 @@ class MPPIPlanner:
         local: torch.Tensor,
         sides: torch.Tensor | None = None,
     ) -> RolloutBatch:
-        """The rollouts of controls (B K, N, 2) from start (3,) or (B K, 3) as the cost terms
-        see them: unbatched when B = 1, else batched (`RolloutBatch.problems`)."""
+        """The rollouts of controls (B K, N, 2) from start (B K, 3) of B > 1 problems as the
+        cost terms see them (`RolloutBatch.problems`); one problem's batch is `_one`'s."""
         states = self.robot.rollout(start, controls, self.config.dt)
         B = goal.shape[0]
-        if B == 1:
-            return RolloutBatch(
-                states,
-                controls,
-                previous,
-                goal[0],
-                mean[0],
-                None if cov is None else cov[0],
-                self.config.dt,
-                has_goal_yaw=bool(has_yaw[0]),
-                waiting=bool(waiting[0]),
-                local_goal=bool(local[0]),
-                lane_side=sides,
-            )
         return RolloutBatch(
             states,
             controls,
